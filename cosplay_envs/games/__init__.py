@@ -1,0 +1,1 @@
+"""Pure rules modules: one per game, no Gymnasium import, randomness passed in."""
