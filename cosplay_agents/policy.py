@@ -62,7 +62,11 @@ class RandomPolicy:
         unit_orders = info.get("legal_orders")
         if isinstance(unit_orders, Mapping) and unit_orders:
             # Diplomacy: the whole power's orders, one legal order for every unit.
-            picks = [str(self.rng.choice(sorted(orders))) for _, orders in sorted(unit_orders.items()) if orders]
+            picks = [
+                str(self.rng.choice(sorted(orders)))
+                for _, orders in sorted(unit_orders.items())
+                if orders
+            ]
             return "\n".join(picks)
         valid = list(info.get("valid_actions") or [])
         if not valid:

@@ -128,7 +128,8 @@ def require_grid(
         raise ScenarioError(f"field {name!r} must be a {shape[0]}x{shape[1]} grid: {exc}") from exc
     if grid.shape != shape:
         raise ScenarioError(
-            f"field {name!r} must be a {shape[0]}x{shape[1]} grid of integers, got shape {grid.shape}"
+            f"field {name!r} must be a {shape[0]}x{shape[1]} grid of integers, "
+            f"got shape {grid.shape}"
         )
     if grid.dtype.kind not in "iu":
         if grid.dtype.kind == "f" and np.all(np.isfinite(grid)) and np.all(grid == np.round(grid)):

@@ -1,0 +1,63 @@
+"""Wrappers that present cosplay envs to libraries that do not read text observations.
+
+stable-baselines3 cannot build a policy for a ``Text`` subspace, and sb3-contrib's
+``MaskablePPO`` asks the env for ``action_masks()`` rather than reading the mask from the
+observation. :class:`NumericMaskedObservation` bridges both without changing the game: the
+observation becomes the numeric ``observation`` array and the mask moves to a method.
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = ["NumericMaskedObservation"]
+
+
+class NumericMaskedObservation(gym.Wrapper):
+    """Expose only the numeric observation and provide ``action_masks()`` for MaskablePPO.
+
+    Text rendering is switched off in the wrapped env where it supports ``text=False`` at
+    construction (pass ``gym.make(id, text=False)``): a numeric learner never reads it.
+
+    Example:
+        >>> env = NumericMaskedObservation(gym.make("cosplay/2048-v0", text=False))
+        >>> obs, info = env.reset(seed=0)
+        >>> env.action_masks().dtype
+        dtype('bool')
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Dict) or not {"observation", "action_mask"} <= set(
+            space.spaces
+        ):
+            raise ValueError(
+                "NumericMaskedObservation needs a cosplay Discrete-action env whose observation "
+                f"is Dict(observation, text, action_mask); got {space}"
+            )
+        self.observation_space = space["observation"]
+        self._mask = np.ones(space["action_mask"].shape, dtype=bool)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the game and keep its action mask for :meth:`action_masks`."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._mask = np.asarray(obs["action_mask"], dtype=bool)
+        return obs["observation"], info
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the game and keep its action mask for :meth:`action_masks`."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._mask = np.asarray(obs["action_mask"], dtype=bool)
+        return obs["observation"], reward, terminated, truncated, info
+
+    def action_masks(self) -> np.ndarray:
+        """Legal actions now, as the boolean vector MaskablePPO expects."""
+        if not self._mask.any():  # a terminal state masks everything; learners need one action
+            return np.ones_like(self._mask)
+        return self._mask.copy()

@@ -1,0 +1,126 @@
+"""The env contract of DESIGN.md, checked the same way on every registered single-player id."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import cosplay_envs
+from cosplay_agents.policy import RandomPolicy
+
+MARIO_ID = "cosplay/SuperMario-v0"
+
+
+def _make(env_id: str, **kwargs: object) -> gym.Env:
+    if env_id == MARIO_ID:
+        pytest.importorskip("gym_super_mario_bros", reason="the mario extra is not installed")
+    return gym.make(env_id, **kwargs)
+
+
+IDS = [
+    pytest.param(i, marks=pytest.mark.slow) if i == MARIO_ID else i
+    for i in cosplay_envs.SINGLE_PLAYER_IDS
+]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env_without_warnings(env_id: str) -> None:
+    env = _make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_observation_and_info_follow_the_contract(env_id: str) -> None:
+    env = _make(env_id, render_mode="ansi")
+    obs, info = env.reset(seed=3)
+    assert set(obs) == {"observation", "text", "action_mask"}
+    assert obs["action_mask"].dtype == np.int8
+    assert obs["action_mask"].shape == (env.action_space.n,)
+    assert env.observation_space.contains(obs)
+    assert env.render() == obs["text"]
+    for key in ("valid_actions", "predicates", "score"):
+        assert key in info, key
+    assert len(info["valid_actions"]) == int(obs["action_mask"].sum())
+    assert all(isinstance(v, bool | int | str) for v in info["predicates"].values())
+    json.dumps(info)  # infos are JSON-safe
+    policy = RandomPolicy(seed=0)
+    for _ in range(5):
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs, info))
+        assert isinstance(reward, float | int)
+        json.dumps(info)
+        if terminated or truncated:
+            break
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_out_of_space_action_is_a_clear_error(env_id: str) -> None:
+    env = _make(env_id)
+    env.reset(seed=0)
+    n = env.action_space.n
+    with pytest.raises(ValueError, match=str(n)):
+        env.step(n)
+    with pytest.raises(ValueError, match="integer"):
+        env.step("left")
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_reset_with_bad_scenario_names_the_problem(env_id: str) -> None:
+    env = _make(env_id)
+    with pytest.raises(ValueError, match="state"):
+        env.reset(seed=0, options={"state": 42})
+    env.close()
+
+
+_ROLLOUT = """
+import hashlib, json, sys
+import gymnasium as gym
+import cosplay_envs
+from cosplay_agents.policy import RandomPolicy
+env = gym.make(sys.argv[1])
+policy = RandomPolicy(seed=7)
+obs, info = env.reset(seed=11)
+digest = hashlib.sha256()
+for _ in range(int(sys.argv[2])):
+    action = policy.act(obs, info)
+    obs, reward, terminated, truncated, info = env.step(action)
+    digest.update(obs["text"].encode())
+    digest.update(obs["observation"].tobytes())
+    record = [action, float(reward), terminated, truncated, info]
+    digest.update(json.dumps(record, sort_keys=True).encode())
+    if terminated or truncated:
+        obs, info = env.reset(seed=12)
+print(digest.hexdigest())
+"""
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_same_seed_same_episode_across_processes(env_id: str) -> None:
+    _make(env_id).close()  # skips Mario where its extra is missing
+    steps = "60" if env_id == MARIO_ID else "250"
+
+    def run(hash_seed: str) -> str:
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        out = subprocess.run(
+            [sys.executable, "-c", _ROLLOUT, env_id, steps],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=True,
+            timeout=300,
+        )
+        return out.stdout.strip()
+
+    assert run("1") == run("2")
