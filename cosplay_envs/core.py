@@ -9,6 +9,7 @@ so the six adapters do not each reinvent (and subtly vary) the contract.
 
 from __future__ import annotations
 
+import re
 import string
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -37,6 +38,8 @@ TEXT_CHARSET = string.printable
 #: Upper bound on a text observation. Generous on purpose: the text is a prompt, and the
 #: space exists to document and check it, not to truncate it.
 TEXT_MAX_LENGTH = 16384
+
+_OUTSIDE_CHARSET = re.compile(f"[^{re.escape(TEXT_CHARSET)}]")
 
 
 class ScenarioError(ValueError):
@@ -70,10 +73,9 @@ def text_observation_space(numeric: spaces.Box) -> spaces.Dict:
 
 def printable(text: str, max_length: int = TEXT_MAX_LENGTH) -> str:
     """Coerce ``text`` into the text space: unknown characters become ``?``, long text is cut."""
-    if all(ch in TEXT_CHARSET for ch in text) and len(text) <= max_length:
-        return text
-    cleaned = "".join(ch if ch in TEXT_CHARSET else "?" for ch in text)
-    return cleaned[:max_length]
+    if len(text) <= max_length and _OUTSIDE_CHARSET.search(text) is None:
+        return text  # the common case, checked in C: renderers emit printable ASCII
+    return _OUTSIDE_CHARSET.sub("?", text)[:max_length]
 
 
 def action_index(action: Any, n_actions: int) -> int:

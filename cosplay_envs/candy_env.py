@@ -1,0 +1,321 @@
+"""Gymnasium adapter for Candy Crush; the rules live in :mod:`cosplay_envs.games.candy`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from cosplay_envs import core
+from cosplay_envs.games import candy
+
+__all__ = ["CandyCrushEnv"]
+
+
+class CandyCrushEnv(gym.Env[dict[str, Any], int]):
+    """Candy Crush: swap adjacent candies on an 8x8 board to make lines of three or more.
+
+    ## Description
+    The match-3 game of lmgame-bench and the COS-PLAY paper: 8x8 board, 4 colours, no special
+    candies, a fixed budget of moves (50). A move swaps two orthogonally adjacent candies. If
+    the swap makes a line (three or more equal colours in a row or column), every line on the
+    board is cleared at once, the candies above fall down, new candies drop in from the top,
+    and any new lines clear in the next *wave*, until the board is stable. A swap that makes
+    no line is undone but still uses a move. A board with no matching swap left is
+    reshuffled (same candies, rearranged; unscored).
+
+    Cascade rule (chosen): each wave clears **all** lines present simultaneously (a candy on
+    two crossing lines counts once), then gravity, then refill of the empty cells in row-major
+    order from the env's generator. lmgame-bench instead clears the lowest line first per
+    pass; simultaneous clearing is order-independent and is how the original game plays.
+
+    ## Observation
+    `Dict(observation=Box(0, 3, (8, 8), int8), text=Text, action_mask=Box(0, 1, (112,), int8))`.
+    `observation[r, c]` is the colour index (0 R red, 1 G green, 2 B blue, 3 Y yellow), row 0 at
+    the top. `action_mask` marks the *matching swaps* (swaps that clear something now).
+
+    ## Actions
+    `Discrete(112)`, lmgame-bench's numbering. Ids 0-55 swap (r, c) with (r+1, c) where
+    r = i // 8, c = i % 8; ids 56-111 swap (r, c) with (r, c+1) where j = i - 56, r = j // 7,
+    c = j % 7. So 0 is ((0,0),(1,0)), 55 ((6,7),(7,7)), 56 ((0,0),(0,1)), 111 ((7,6),(7,7)).
+    Action names in `info["valid_actions"]` are written `((r1,c1),(r2,c2))`.
+    A masked (non-matching) id is still a real move: it uses a move, scores 0, leaves the
+    board unchanged and sets `info["illegal_reason"]`. An id outside 0-111 raises ValueError.
+
+    ## Rewards
+    `scoring="eliminated"` (default, lmgame-bench): candies cleared by the move, summed over
+    every cascade wave (a 3-line is 3, a 4-line 4, an L or T of 5 is 5). `scoring="saga"`: per
+    match group (lines sharing a cell) 60 for 3, 120 for 4, 200 for 5, +60 per further candy,
+    times the wave number (1 for the swap's own matches, 2 for the first cascade, ...).
+    Reshuffles score nothing.
+
+    ## Episode end
+    Terminates when the moves run out (`moves`, 50 by default). There is no truncation of its
+    own. Steps after the end are no-ops (reward 0, `illegal_reason` set).
+
+    ## Info
+    `valid_actions` (names of the matching swaps), `predicates`, `score` (cumulative, in the
+    chosen scoring), `eliminated` (candies cleared so far: lmgame-bench's score),
+    `moves_left`, `moves_used`, `matching_swaps` (how many), `best_clear` (most candies one
+    swap clears at once), `last_eliminated`, `last_waves`, `wave_eliminated` (per wave of the
+    last move), `last_reward`, `reshuffles` (so far), `illegal_reason` (only after a no-op).
+
+    ## Predicates
+    `matching_swaps_available` (bool), `matching_swaps` (int), `best_clear` (int),
+    `big_match_available` (a swap clears 4 or more at once), `moves_left_bucket`
+    (`"many"` > 20, `"some"` 6-20, `"few"` 1-5, `"none"`), `last_move_matched`,
+    `last_move_cascaded` (the last move had 2+ waves), `dominant_colour` (letter of the most
+    common colour, lowest index on ties).
+
+    ## Text format
+    The board with row and column indices, score, moves left, the last move, and every
+    matching swap with its id and how many candies it clears at once. Example
+    (`reset(seed=0)`):
+
+        Candy Crush 8x8, 4 colours. Score: 0  Moves left: 50  Moves used: 0
+        Colours: R=red G=green B=blue Y=yellow
+            0 1 2 3 4 5 6 7
+          0 Y B B R G R R G
+          ...
+        Last move: none yet
+        Matching swaps (29), as id ((r1,c1),(r2,c2)) -> candies cleared at once:
+          9 ((1,1),(2,1)) -> 3
+          ...
+
+    See `docs/envs/candy.md` for a complete example.
+
+    ## Scenario format
+    `reset(options={"state": {"board": 8x8 list of colour indices 0-3, "moves_left": int >= 1,
+    "score": int >= 0 (optional, default 0)}})`. The board must have no line (ScenarioError
+    otherwise); a deadlocked scenario board is reshuffled at reset (`info["reshuffles"] == 1`).
+
+    ## Arguments
+    `gym.make("cosplay/Candy-v0", moves=50, scoring="eliminated", text=True,
+    render_mode="ansi")`. `text=False` leaves the text observation empty (for throughput);
+    `render()` still returns it.
+
+    ## Version history
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        moves: int = 50,
+        scoring: str = "eliminated",
+        text: bool = True,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        if isinstance(moves, bool) or not isinstance(moves, int) or moves < 1:
+            raise ValueError(f"moves must be a positive integer, got {moves!r}")
+        if scoring not in candy.SCORINGS:
+            raise ValueError(f"scoring must be one of {candy.SCORINGS}, got {scoring!r}")
+        self.render_mode = render_mode
+        self.moves = moves
+        self.scoring = scoring
+        self.text = text
+        board_space = spaces.Box(0, candy.N_COLOURS - 1, (candy.ROWS, candy.COLS), np.int8)
+        self.observation_space = core.discrete_observation_space(board_space, candy.N_ACTIONS)
+        self.action_space = spaces.Discrete(candy.N_ACTIONS)
+        self._board = np.zeros((candy.ROWS, candy.COLS), dtype=np.int64)
+        self._counts = np.zeros(candy.N_ACTIONS, dtype=np.int64)
+        self._moves_left = moves
+        self._moves_used = 0
+        self._score = 0
+        self._eliminated = 0
+        self._reshuffles = 0
+        self._last: candy.Move | None = None
+
+    # ----------------------------------------------------------------- gym API
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Start a game: a random start board, or the scenario in ``options["state"]``."""
+        super().reset(seed=seed)
+        state = (options or {}).get("state")
+        self._score = 0
+        self._eliminated = 0
+        self._reshuffles = 0
+        self._last = None
+        self._moves_left = self.moves
+        self._moves_used = 0
+        if state is None:
+            self._set_board(candy.random_board(self.np_random))
+        else:
+            self._load(state)
+        return self._observation(), self._info()
+
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Play one swap; see the class docstring for rewards and masked actions."""
+        index = core.action_index(action, candy.N_ACTIONS)
+        if self._moves_left <= 0:
+            info = self._info()
+            info["illegal_reason"] = "game over: no moves left; call reset()"
+            return self._observation(), 0.0, True, False, info
+        move = candy.play(
+            self._board,
+            index,
+            self.np_random,
+            self.scoring,
+            reshuffle_deadlock=self._moves_left > 1,
+        )
+        self._moves_left -= 1
+        self._moves_used += 1
+        self._score += move.cascade.points
+        self._eliminated += move.cascade.eliminated
+        self._reshuffles += int(move.reshuffled)
+        self._last = move
+        self._board, self._counts = move.board, move.clear_counts
+        info = self._info()
+        if not move.matched:
+            info["illegal_reason"] = (
+                f"swap {candy.action_name(index)} makes no line: candies swapped back, "
+                "one move used, no score"
+            )
+        return self._observation(), float(move.cascade.points), self._moves_left == 0, False, info
+
+    def render(self) -> str | None:
+        """The text observation (``render_mode="ansi"``), even when ``text=False``."""
+        if self.render_mode == "ansi":
+            return self._text()
+        return None
+
+    # ----------------------------------------------------------------- helpers
+
+    def _load(self, state: Mapping[str, Any]) -> None:
+        """Validate and load a scenario state; errors name the offending field."""
+        accepted = "an 8x8 list of colour indices 0-3"
+        board = core.require_grid(
+            core.require_field(state, "board", accepted),
+            "board",
+            (candy.ROWS, candy.COLS),
+            allowed=range(candy.N_COLOURS),
+            accepted="colour indices 0-3",
+        )
+        lines = np.argwhere(candy.matched_mask(board))
+        if lines.size:
+            r, c = (int(v) for v in lines[0])
+            raise core.ScenarioError(
+                f"field 'board' already contains a line (at row {r}, column {c}); "
+                "a scenario board must be stable"
+            )
+        moves_left = core.require_field(state, "moves_left", "an integer >= 1")
+        if isinstance(moves_left, bool) or not isinstance(moves_left, int | np.integer):
+            raise core.ScenarioError(f"field 'moves_left' must be an integer, got {moves_left!r}")
+        if moves_left < 1:
+            raise core.ScenarioError(f"field 'moves_left' must be >= 1, got {moves_left}")
+        score = state.get("score", 0)
+        if isinstance(score, bool) or not isinstance(score, int | np.integer) or score < 0:
+            raise core.ScenarioError(f"field 'score' must be an integer >= 0, got {score!r}")
+        self._moves_left = int(moves_left)
+        self._score = int(score)
+        if not candy.has_matching_swap(board):
+            board = candy.reshuffle(board, self.np_random)
+            self._reshuffles += 1
+        self._set_board(board)
+
+    def _set_board(self, board: np.ndarray) -> None:
+        self._board = board
+        self._counts = candy.swap_clear_counts(board)
+
+    def _observation(self) -> dict[str, Any]:
+        return {
+            "observation": self._board.astype(np.int8),
+            "text": self._text() if self.text else "",
+            "action_mask": (self._counts > 0).astype(np.int8),
+        }
+
+    def _matching(self) -> list[int]:
+        return [int(i) for i in np.flatnonzero(self._counts)]
+
+    def _info(self) -> dict[str, Any]:
+        matching = self._matching()
+        best = int(self._counts.max())
+        last = self._last
+        waves = list(last.cascade.wave_eliminated) if last else []
+        moves_left = self._moves_left
+        bucket = (
+            "many"
+            if moves_left > 20
+            else "some"
+            if moves_left > 5
+            else "few"
+            if moves_left
+            else "none"
+        )
+        colours = np.bincount(self._board.reshape(-1), minlength=candy.N_COLOURS)
+        return {
+            "valid_actions": [candy.ACTION_NAMES[i] for i in matching],
+            "predicates": {
+                "matching_swaps_available": bool(matching),
+                "matching_swaps": len(matching),
+                "best_clear": best,
+                "big_match_available": best >= 4,
+                "moves_left_bucket": bucket,
+                "last_move_matched": bool(last and last.matched),
+                "last_move_cascaded": len(waves) >= 2,
+                "dominant_colour": candy.COLOUR_LETTERS[int(np.argmax(colours))],
+            },
+            "score": self._score,
+            "eliminated": self._eliminated,
+            "moves_left": moves_left,
+            "moves_used": self._moves_used,
+            "matching_swaps": len(matching),
+            "best_clear": best,
+            "last_eliminated": sum(waves),
+            "last_waves": len(waves),
+            "wave_eliminated": waves,
+            "last_reward": last.cascade.points if last else 0,
+            "reshuffles": self._reshuffles,
+        }
+
+    def _text(self) -> str:
+        lines = [
+            f"Candy Crush 8x8, 4 colours. Score: {self._score}  "
+            f"Moves left: {self._moves_left}  Moves used: {self._moves_used}",
+            "Colours: "
+            + " ".join(
+                f"{k}={n}" for k, n in zip(candy.COLOUR_LETTERS, candy.COLOUR_NAMES, strict=True)
+            ),
+            "    " + " ".join(str(c) for c in range(candy.COLS)),
+        ]
+        for r in range(candy.ROWS):
+            row = " ".join(candy.COLOUR_LETTERS[int(v)] for v in self._board[r])
+            lines.append(f"  {r} {row}")
+        lines.append("Last move: " + self._describe_last())
+        matching = self._matching()
+        if self._moves_left <= 0:
+            lines.append("Game over: no moves left.")
+        elif matching:
+            lines.append(
+                f"Matching swaps ({len(matching)}), as id ((r1,c1),(r2,c2)) "
+                "-> candies cleared at once:"
+            )
+            lines.extend(
+                f"  {i} {candy.ACTION_NAMES[i]} -> {int(self._counts[i])}" for i in matching
+            )
+        return core.printable("\n".join(lines))
+
+    def _describe_last(self) -> str:
+        last = self._last
+        if last is None:
+            return "none yet" + (" (board reshuffled)" if self._reshuffles else "")
+        name = candy.action_name(last.action)
+        if not last.matched:
+            text = f"{name} made no line (swapped back, move used, reward 0)"
+        else:
+            waves = last.cascade.wave_eliminated
+            detail = "+".join(str(n) for n in waves)
+            plural = "wave" if len(waves) == 1 else "waves"
+            text = (
+                f"{name} cleared {sum(waves)} candies in {len(waves)} {plural} ({detail}), "
+                f"reward {last.cascade.points}"
+            )
+        return text + ("; no matching swap was left, board reshuffled" if last.reshuffled else "")
