@@ -1,0 +1,138 @@
+"""Scripted Tetris baseline: one-piece placement search with Dellacherie / El-Tetris weights.
+
+The policy reads only the numeric observation (board and current piece) and the action mask,
+simulates every legal placement with the env's own rules module, and scores the resulting
+board with Pierre Dellacherie's six features, weighted as Islam El-Ashi's El-Tetris tuned them.
+That simple one-ply search keeps a clean stack indefinitely, which is what makes it a strong
+reference point against random play and LLM agents.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cosplay_envs.games import tetris as rules
+
+__all__ = ["EL_TETRIS_WEIGHTS", "DellacheriePolicy", "Features", "placement_features"]
+
+
+@dataclass(frozen=True)
+class Features:
+    """Dellacherie's features of the board after one placement."""
+
+    landing_height: float
+    eroded_cells: int
+    row_transitions: int
+    column_transitions: int
+    holes: int
+    wells: int
+
+    def as_array(self) -> np.ndarray:
+        """The features in :data:`EL_TETRIS_WEIGHTS` order."""
+        return np.array(
+            [
+                self.landing_height,
+                self.eroded_cells,
+                self.row_transitions,
+                self.column_transitions,
+                self.holes,
+                self.wells,
+            ],
+            dtype=np.float64,
+        )
+
+
+#: El-Tetris weights for (landing height, eroded cells, row transitions, column transitions,
+#: holes, cumulative wells); higher totals are better.
+EL_TETRIS_WEIGHTS = np.array(
+    [-4.500158825082766, 3.4181268101392694, -3.2178882868487753, -9.348695305445199,
+     -7.899265427351652, -3.3855972247263626],
+)  # fmt: skip
+
+
+def placement_features(
+    board: np.ndarray, heights: np.ndarray, piece: int, action: int
+) -> Features | None:
+    """Features of the board after placing ``piece`` by ``action``; ``None`` if illegal.
+
+    Definitions (as Dellacherie's, with the walls and the floor counted as filled):
+    landing height = level of the piece's middle row after it lands; eroded cells = lines
+    cleared x piece cells removed with them; row / column transitions = filled-empty changes
+    along each row (walls included) / each column (floor included); holes = covered empty
+    cells; wells = for every column lower than both neighbours by depth d, 1 + 2 + ... + d.
+    """
+    rotation, column = divmod(action, rules.COLS)
+    placed = rules.drop(board, heights, piece, rotation, column)
+    if placed is None:
+        return None
+    after = placed.board
+    shape = rules.SHAPES[piece][rotation]
+    assert shape is not None
+    landing = placed.landing_level + (shape.height - 1) / 2
+    padded_rows = np.pad(after, ((0, 0), (1, 1)), constant_values=1)
+    row_transitions = int(np.count_nonzero(np.diff(padded_rows, axis=1)))
+    padded_cols = np.pad(after, ((0, 1), (0, 0)), constant_values=1)
+    column_transitions = int(np.count_nonzero(np.diff(padded_cols, axis=0)))
+    new_heights = rules.column_heights(after)
+    holes = rules.count_holes(after, new_heights)
+    walls = np.concatenate([[rules.ROWS], new_heights, [rules.ROWS]])
+    depth = np.maximum(np.minimum(walls[:-2], walls[2:]) - new_heights, 0)
+    wells = int((depth * (depth + 1) // 2).sum())
+    return Features(
+        landing_height=landing,
+        eroded_cells=placed.lines * placed.eroded_cells,
+        row_transitions=row_transitions,
+        column_transitions=column_transitions,
+        holes=holes,
+        wells=wells,
+    )
+
+
+class DellacheriePolicy:
+    """Greedy placement by El-Tetris-weighted Dellacherie features.
+
+    Ties go to the lowest action id, so the policy is deterministic; ``seed`` is accepted for
+    the common baseline constructor and does not change play.
+
+    Args:
+        seed: accepted for interface compatibility; the policy uses no randomness.
+        weights: six feature weights overriding :data:`EL_TETRIS_WEIGHTS`.
+    """
+
+    name = "scripted"
+
+    def __init__(self, seed: int | None = None, weights: Any = None) -> None:
+        self.seed = seed
+        chosen = EL_TETRIS_WEIGHTS if weights is None else np.asarray(weights, dtype=np.float64)
+        if chosen.shape != (6,):
+            raise ValueError(f"weights must hold 6 numbers, got shape {chosen.shape}")
+        self.weights = chosen
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to reset: the policy is stateless and deterministic."""
+        if seed is not None:
+            self.seed = seed
+
+    def act(self, observation: Mapping[str, Any], info: Mapping[str, Any]) -> int:
+        """The legal placement whose resulting board scores highest."""
+        numeric = np.asarray(observation["observation"])
+        board = numeric[: rules.ROWS * rules.COLS].reshape(rules.ROWS, rules.COLS)
+        board = board.astype(np.uint8)
+        piece = int(np.argmax(numeric[rules.ROWS * rules.COLS : rules.ROWS * rules.COLS + 7]))
+        heights = rules.column_heights(board)
+        legal = np.flatnonzero(np.asarray(observation["action_mask"]))
+        if legal.size == 0:
+            return 0
+        best_action, best_value = int(legal[0]), -np.inf
+        for action in legal:
+            features = placement_features(board, heights, piece, int(action))
+            if features is None:
+                continue
+            value = float(features.as_array() @ self.weights)
+            if value > best_value:
+                best_action, best_value = int(action), value
+        return best_action

@@ -1,0 +1,420 @@
+"""Tetris rules: a 20x10 well, the seven tetrominoes from a 7-bag, macro placements.
+
+Pure Python/numpy, no Gymnasium. The env adapter (``cosplay_envs.tetris_env``) and the scripted
+baseline both build on this module, so a policy can simulate exactly what the env will do.
+
+Conventions used everywhere here:
+
+* The board is a ``(20, 10)`` ``uint8`` array of 0/1, row 0 at the top.
+* A column's *height* is the number of rows from the floor up to and including its highest
+  filled cell (0 for an empty column); *levels* count rows upward from the floor (level 0 is
+  the bottom row, i.e. board row 19).
+* A placement is ``(rotation, column)``; its action id is ``rotation * 10 + column``. Rotation
+  ``r`` is the spawn shape turned clockwise ``r`` quarter turns, each cut to its tight bounding
+  box; ``column`` is the leftmost column the piece occupies. Only *distinct* rotations are
+  legal (O has 1, I/S/Z have 2, T/J/L have 4), so every legal id names a different landing.
+* A placement drops the piece straight down from above the board in its target columns: it
+  rests on the highest filled cell below it (overhangs cannot be slid under) and is legal iff
+  it then lies entirely inside the 20 rows. Column heights alone decide this, which is what
+  makes the mask cheap.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "ACTION_NAMES",
+    "COLS",
+    "N_ACTIONS",
+    "PIECES",
+    "ROWS",
+    "SHAPES",
+    "LockResult",
+    "Placement",
+    "Previews",
+    "SevenBag",
+    "Shape",
+    "TetrisGame",
+    "action_id",
+    "bumpiness",
+    "column_heights",
+    "count_holes",
+    "drop",
+    "legal_mask",
+    "lmgame_points",
+    "nes_points",
+    "piece_index",
+    "preview_placements",
+    "shape_picture",
+    "spawn_column",
+    "spawn_fits",
+]
+
+ROWS = 20
+COLS = 10
+N_ROTATIONS = 4
+N_ACTIONS = N_ROTATIONS * COLS
+#: Piece letters; a piece's index in this string is its id in the numeric observation.
+PIECES = "IOTSZJL"
+#: Name of every action id, ``rot{r}_col{c}``.
+ACTION_NAMES: tuple[str, ...] = tuple(f"rot{a // COLS}_col{a % COLS}" for a in range(N_ACTIONS))
+#: NES points for 1-4 lines at level 0; multiplied by ``level + 1``.
+NES_LINE_POINTS = (0, 40, 100, 300, 1200)
+
+# Spawn shapes (rotation 0), as in the Tetris Guideline: flat side down for T/J/L, I flat.
+_SPAWN = {
+    "I": ["####"],
+    "O": ["##", "##"],
+    "T": [".#.", "###"],
+    "S": [".##", "##."],
+    "Z": ["##.", ".##"],
+    "J": ["#..", "###"],
+    "L": ["..#", "###"],
+}
+
+
+@dataclass(frozen=True)
+class Shape:
+    """One rotation state of one piece, in its tight bounding box.
+
+    Attributes:
+        piece: the piece letter.
+        rotation: clockwise quarter turns from the spawn shape.
+        grid: the ``(height, width)`` 0/1 picture, row 0 at the top.
+        cells: ``(row, col)`` of each of the four cells inside the box.
+        bottom: per box column, how far its lowest cell sits above the box's bottom row.
+        row_cells: per box row (top first), how many cells the piece has there.
+        columns: ``(n_positions, width)`` board columns covered at each legal leftmost column.
+    """
+
+    piece: str
+    rotation: int
+    grid: np.ndarray
+    cells: tuple[tuple[int, int], ...]
+    bottom: np.ndarray
+    row_cells: np.ndarray
+    columns: np.ndarray
+
+    @property
+    def height(self) -> int:
+        """Rows spanned by the shape."""
+        return int(self.grid.shape[0])
+
+    @property
+    def width(self) -> int:
+        """Columns spanned by the shape."""
+        return int(self.grid.shape[1])
+
+
+def _build_shapes() -> tuple[tuple[Shape | None, ...], ...]:
+    """Every piece's distinct rotations; a rotation equal to an earlier one is ``None``."""
+    table = []
+    for piece in PIECES:
+        spawn = np.array([[ch == "#" for ch in row] for row in _SPAWN[piece]], dtype=np.uint8)
+        rotations: list[Shape | None] = []
+        seen: list[np.ndarray] = []
+        for r in range(N_ROTATIONS):
+            grid = np.ascontiguousarray(np.rot90(spawn, -r))
+            if any(g.shape == grid.shape and np.array_equal(g, grid) for g in seen):
+                rotations.append(None)
+                continue
+            seen.append(grid)
+            h, w = grid.shape
+            lowest = [max(i for i in range(h) if grid[i, j]) for j in range(w)]
+            rotations.append(
+                Shape(
+                    piece=piece,
+                    rotation=r,
+                    grid=grid,
+                    cells=tuple((int(i), int(j)) for i, j in np.argwhere(grid)),
+                    bottom=np.array([h - 1 - lo for lo in lowest], dtype=np.int64),
+                    row_cells=grid.sum(axis=1).astype(np.int64),
+                    columns=np.arange(COLS - w + 1)[:, None] + np.arange(w)[None, :],
+                )
+            )
+        table.append(tuple(rotations))
+    return tuple(table)
+
+
+#: ``SHAPES[piece_index][rotation]``: the shape, or ``None`` for a duplicate rotation.
+SHAPES = _build_shapes()
+
+
+def action_id(rotation: int, column: int) -> int:
+    """The action id of a placement."""
+    return rotation * COLS + column
+
+
+def spawn_column(piece: int) -> int:
+    """Leftmost column of a newly spawned piece: centred, rounding left (I/T/S/Z/J/L 3, O 4)."""
+    return (COLS - SHAPES[piece][0].width) // 2
+
+
+def spawn_fits(board: np.ndarray, piece: int) -> bool:
+    """Whether ``piece`` can appear in its spawn shape with its box's top row on board row 0."""
+    shape = SHAPES[piece][0]
+    left = spawn_column(piece)
+    return not any(board[i, left + j] for i, j in shape.cells)
+
+
+def column_heights(board: np.ndarray) -> np.ndarray:
+    """Height of each column (0 for an empty column)."""
+    filled = board.any(axis=0)
+    return np.where(filled, ROWS - board.argmax(axis=0), 0).astype(np.int64)
+
+
+def count_holes(board: np.ndarray, heights: np.ndarray | None = None) -> int:
+    """Empty cells that have a filled cell somewhere above them in their column."""
+    if heights is None:
+        heights = column_heights(board)
+    return int(heights.sum()) - int(board.sum())
+
+
+def bumpiness(heights: np.ndarray) -> int:
+    """Sum of absolute height differences between neighbouring columns."""
+    return int(np.abs(np.diff(heights)).sum())
+
+
+def nes_points(lines: int, level: int) -> int:
+    """NES score for clearing ``lines`` rows at once while at ``level``."""
+    return NES_LINE_POINTS[lines] * (level + 1)
+
+
+def lmgame_points(lines: int) -> int:
+    """lmgame-bench reward for one locked piece: +1 for the piece, +10 per line."""
+    return 1 + 10 * lines
+
+
+def _landings(heights: np.ndarray, shape: Shape) -> np.ndarray:
+    """Resting level of the box's bottom row at each leftmost column of ``shape``."""
+    return (heights[shape.columns] - shape.bottom).max(axis=1)
+
+
+def legal_mask(heights: np.ndarray, piece: int) -> np.ndarray:
+    """``int8`` mask over the 40 ids: 1 where the dropped piece lies inside the board."""
+    mask = np.zeros(N_ACTIONS, dtype=np.int8)
+    for shape in SHAPES[piece]:
+        if shape is None:
+            continue
+        fits = _landings(heights, shape) + shape.height <= ROWS
+        base = shape.rotation * COLS
+        mask[base : base + fits.size] = fits
+    return mask
+
+
+@dataclass(frozen=True)
+class Placement:
+    """The outcome of dropping one piece.
+
+    Attributes:
+        board: the board after the piece locked and full rows were removed.
+        lines: rows cleared (0-4).
+        landing_level: level of the piece box's bottom row where it came to rest.
+        top_row: board row of the box's top row before clearing.
+        eroded_cells: cells of the piece itself that vanished with the cleared rows.
+    """
+
+    board: np.ndarray
+    lines: int
+    landing_level: int
+    top_row: int
+    eroded_cells: int
+
+
+def drop(
+    board: np.ndarray,
+    heights: np.ndarray,
+    piece: int,
+    rotation: int,
+    column: int,
+) -> Placement | None:
+    """Drop ``piece`` at ``(rotation, column)``; ``None`` if that placement is not legal.
+
+    ``heights`` must be ``column_heights(board)`` (callers keep it to avoid recomputing).
+    The input board is not modified.
+    """
+    shape = SHAPES[piece][rotation] if 0 <= rotation < N_ROTATIONS else None
+    if shape is None or not 0 <= column <= COLS - shape.width:
+        return None
+    level = int((heights[column : column + shape.width] - shape.bottom).max())
+    top = ROWS - level - shape.height
+    if top < 0:
+        return None
+    new = board.copy()
+    new[top : top + shape.height, column : column + shape.width] |= shape.grid
+    full = new[top : top + shape.height].all(axis=1)
+    lines = int(full.sum())
+    eroded = 0
+    if lines:
+        eroded = int(shape.row_cells[full].sum())
+        rows = np.arange(top, top + shape.height)[full]
+        kept = np.delete(new, rows, axis=0)
+        new = np.vstack([np.zeros((lines, COLS), dtype=board.dtype), kept])
+    return Placement(new, lines, level, top, eroded)
+
+
+@dataclass(frozen=True)
+class Previews:
+    """What every legal placement of the current piece would do (index = action id).
+
+    Entries for illegal ids are 0. ``new_holes`` is holes after minus holes before, so it can
+    be negative when a line clear uncovers a hole.
+    """
+
+    mask: np.ndarray
+    lines: np.ndarray
+    new_holes: np.ndarray
+    height_after: np.ndarray
+
+
+def preview_placements(board: np.ndarray, heights: np.ndarray, piece: int) -> Previews:
+    """Lines cleared, new holes and stack height after each legal placement.
+
+    Vectorised per rotation from column heights and row fill counts; only the (rare)
+    placements that clear lines are simulated cell by cell, because a clear reshapes heights.
+    """
+    mask = np.zeros(N_ACTIONS, dtype=np.int8)
+    lines = np.zeros(N_ACTIONS, dtype=np.int64)
+    new_holes = np.zeros(N_ACTIONS, dtype=np.int64)
+    height_after = np.zeros(N_ACTIONS, dtype=np.int64)
+    row_fill = board.sum(axis=1, dtype=np.int64)
+    stack = int(heights.max())
+    holes_before = count_holes(board, heights)
+    for shape in SHAPES[piece]:
+        if shape is None:
+            continue
+        levels = _landings(heights, shape)
+        fits = levels + shape.height <= ROWS
+        base = shape.rotation * COLS
+        n = fits.size
+        mask[base : base + n] = fits
+        tops = np.where(fits, ROWS - levels - shape.height, 0)
+        rows = tops[:, None] + np.arange(shape.height)[None, :]
+        cleared = ((row_fill[rows] + shape.row_cells) == COLS).sum(axis=1)
+        gaps = (levels[:, None] + shape.bottom - heights[shape.columns]).sum(axis=1)
+        lines[base : base + n] = np.where(fits, cleared, 0)
+        new_holes[base : base + n] = np.where(fits, gaps, 0)
+        height_after[base : base + n] = np.where(fits, np.maximum(stack, levels + shape.height), 0)
+        for col in np.flatnonzero(fits & (cleared > 0)):
+            placed = drop(board, heights, piece, shape.rotation, int(col))
+            assert placed is not None
+            after = column_heights(placed.board)
+            new_holes[base + col] = count_holes(placed.board, after) - holes_before
+            height_after[base + col] = int(after.max())
+    return Previews(mask, lines, new_holes, height_after)
+
+
+class SevenBag:
+    """The 7-bag randomiser: each consecutive group of seven pieces is a permutation of all 7.
+
+    Draws one permutation per bag from the generator it is given, so the piece sequence is a
+    pure function of the generator's state.
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._bag: deque[int] = deque()
+
+    def next(self) -> int:
+        """The next piece index (into :data:`PIECES`)."""
+        if not self._bag:
+            self._bag.extend(int(p) for p in self._rng.permutation(len(PIECES)))
+        return self._bag.popleft()
+
+    def take(self, n: int) -> list[int]:
+        """The next ``n`` pieces."""
+        return [self.next() for _ in range(n)]
+
+
+def piece_index(letter: str) -> int:
+    """Index of a piece letter; ``ValueError`` for anything that is not one of IOTSZJL."""
+    if not isinstance(letter, str) or len(letter) != 1 or letter.upper() not in PIECES:
+        raise ValueError(f"unknown piece {letter!r}; accepted: one of {', '.join(PIECES)}")
+    return PIECES.index(letter.upper())
+
+
+def shape_picture(shape: Shape, fill: str = "#") -> Sequence[str]:
+    """The rows of a shape drawn with ``fill`` and ``.``, top row first."""
+    return ["".join(fill if v else "." for v in row) for row in shape.grid]
+
+
+@dataclass(frozen=True)
+class LockResult:
+    """What one legal placement did: rows cleared and the points under both scoring rules."""
+
+    lines: int
+    nes_points: int
+    lmgame_points: int
+    placement: Placement
+
+
+class TetrisGame:
+    """A game in progress: board, current piece, preview queue, bag and tallies.
+
+    The queue always holds ``preview`` pieces; after each lock the front of the queue becomes
+    the current piece and the bag refills the back. The game is over once the new current
+    piece cannot spawn (its spawn cells are taken) or has no legal placement at all.
+    """
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        preview: int = 4,
+        board: np.ndarray | None = None,
+        current: int | None = None,
+        queue: Sequence[int] | None = None,
+        lines: int = 0,
+    ) -> None:
+        """Start a game; with no board/current/queue the pieces come from a fresh 7-bag.
+
+        A given ``current`` and ``queue`` are played first; the bag then starts a new
+        permutation for every piece after them.
+        """
+        self.bag = SevenBag(rng)
+        self.preview = preview
+        self.board = (
+            np.zeros((ROWS, COLS), dtype=np.uint8) if board is None else board.astype(np.uint8)
+        )
+        self.current = self.bag.next() if current is None else int(current)
+        given = [] if queue is None else [int(p) for p in queue]
+        self.queue: deque[int] = deque(given[:preview])
+        while len(self.queue) < preview:
+            self.queue.append(self.bag.next())
+        self.lines = lines
+        self.pieces = 0
+        self.nes_score = 0
+        self.lmgame_score = 0
+        self.heights = column_heights(self.board)
+        self.mask = legal_mask(self.heights, self.current)
+        self.over = not spawn_fits(self.board, self.current) or not self.mask.any()
+
+    @property
+    def level(self) -> int:
+        """Level = lines // 10."""
+        return self.lines // 10
+
+    def place(self, action: int) -> LockResult | None:
+        """Drop the current piece by action id; ``None`` (state unchanged) if it is illegal."""
+        if self.over or not self.mask[action]:
+            return None
+        placed = drop(self.board, self.heights, self.current, action // COLS, action % COLS)
+        assert placed is not None  # the mask said it fits
+        nes = nes_points(placed.lines, self.level)
+        lm = lmgame_points(placed.lines)
+        self.board = placed.board
+        self.lines += placed.lines
+        self.pieces += 1
+        self.nes_score += nes
+        self.lmgame_score += lm
+        self.heights = column_heights(self.board)
+        self.current = self.queue.popleft() if self.queue else self.bag.next()
+        if self.preview:
+            self.queue.append(self.bag.next())
+        self.mask = legal_mask(self.heights, self.current)
+        self.over = not spawn_fits(self.board, self.current) or not self.mask.any()
+        return LockResult(placed.lines, nes, lm, placed)

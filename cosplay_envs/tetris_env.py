@@ -1,0 +1,380 @@
+"""Gymnasium adapter for Tetris with macro placements (``cosplay/Tetris-v0``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from io import StringIO
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from cosplay_envs import core
+from cosplay_envs.games import tetris as rules
+
+__all__ = ["TetrisEnv"]
+
+SCORINGS = ("lmgame", "nes")
+
+
+class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
+    """Tetris on a 10x20 board, one action per piece placement.
+
+    ## Description
+    The seven tetrominoes come from a seeded 7-bag (each consecutive group of 7 pieces is a
+    permutation of IOTSZJL), with a preview queue of ``preview`` pieces and no hold. Each step
+    places the current piece: the agent names a rotation and a column, the piece drops straight
+    down, locks, full rows clear, and the next piece spawns. This is the COS-PLAY / lmgame-bench
+    Tetris task with macro actions instead of per-frame controls.
+
+    ## Observation
+    ``Dict`` with
+    - ``observation``: ``Box(0, 1, (200 + 7 * (1 + preview),), int8)``. Entries 0-199 are the
+      board row by row (row 0 at the top, 1 = filled); then 7 entries one-hot encode the
+      current piece in the order ``I O T S Z J L``; then 7 entries per preview piece, nearest
+      first.
+    - ``text``: the prompt an LLM reads (see Text format); empty when ``text=False``.
+    - ``action_mask``: ``Box(0, 1, (40,), int8)``, 1 for each legal placement.
+
+    ## Actions
+    ``Discrete(40)``; id = ``rotation * 10 + column``, named ``rot{r}_col{c}``.
+    - ``rotation`` r is the spawn shape turned clockwise r quarter turns, cut to its tight box
+      (``#`` = cell, rows top first)::
+
+          I  rot0 ####          rot1 # (4 tall)
+          O  rot0 ## / ##
+          T  rot0 .#. / ###     rot1 #. / ## / #.   rot2 ### / .#.   rot3 .# / ## / .#
+          S  rot0 .## / ##.     rot1 #. / ## / .#
+          Z  rot0 ##. / .##     rot1 .# / ## / #.
+          J  rot0 #.. / ###     rot1 ## / #. / #.   rot2 ### / ..#   rot3 .# / .# / ##
+          L  rot0 ..# / ###     rot1 #. / #. / ##   rot2 ### / #..   rot3 ## / .# / .#
+
+      Only distinct rotations are legal: O has rot0 only; I, S, Z have rot0-1; T, J, L rot0-3.
+    - ``column`` is the leftmost board column the piece occupies (0-9), so a piece of width w
+      can take columns 0..10-w.
+    - The piece falls straight down from above the board in those columns and rests on the
+      highest filled cell beneath it (it cannot slide under overhangs). A placement is legal
+      iff the piece then lies entirely inside the board; the mask marks exactly these.
+    - A masked (illegal) id is a no-op: the board and piece are unchanged, the step is used,
+      the reward is 0 and ``info["illegal_reason"]`` says why. An id outside 0..39 raises
+      ``ValueError``.
+
+    ## Rewards
+    ``scoring="lmgame"`` (default, lmgame-bench): +1 per piece placed + 10 per line cleared.
+    ``scoring="nes"``: 40 / 100 / 300 / 1200 x (level + 1) for 1 / 2 / 3 / 4 lines at once,
+    using the level before the clear; nothing per piece.
+
+    ## Episode end
+    Terminated when the next piece cannot spawn (its rotation-0 cells at the top centre,
+    columns 3-5, 3-6 for I, 4-5 for O, are taken) or has no legal placement at all.
+    ``cosplay/Tetris-v0`` truncates after 200 steps (``max_episode_steps``).
+
+    ## Info
+    ``valid_actions`` (names of legal placements), ``predicates``, ``score`` (cumulative score
+    under the chosen scoring), ``scoring``, ``nes_score``, ``lmgame_score`` (both tallies, so
+    results compare with either convention), ``lines``, ``level`` (lines // 10), ``pieces``,
+    ``current``, ``queue``, ``stack_height``, ``holes``, ``bumpiness``, ``lines_cleared``
+    (this step), ``illegal_actions`` (count so far) and, on an illegal step, ``illegal_reason``.
+
+    ## Predicates
+    - ``holes`` (int), ``has_holes`` (bool): empty cells with a filled cell above them.
+    - ``stack_height`` (int) and ``height_bucket``: ``low`` (0-5), ``medium`` (6-10), ``high``
+      (11-15), ``critical`` (16-20).
+    - ``surface``: bumpiness ``flat`` (0-5), ``rough`` (6-12), ``jagged`` (13+).
+    - ``well_present`` (bool), ``deepest_well`` (int): a well is a column at least 3 rows lower
+      than both neighbours (walls count as full height).
+    - ``can_clear_line`` (bool), ``best_lines`` (int), ``tetris_ready`` (bool): what the best
+      legal placement of the current piece would clear.
+    - ``clean_placements`` (int): legal placements that create no new hole.
+    - ``current_piece``, ``next_piece`` (letters; ``next_piece`` is ``""`` with no preview),
+      ``game_over`` (bool).
+
+    ## Text format
+    The board with row and column indices, the current piece with its distinct rotations, the
+    queue, the stack statistics and one line per legal placement::
+
+        Tetris | score 0 (lmgame) | lines 0 | level 0 | pieces 0
+        Board (row 0 at the top; '#' filled, '.' empty):
+            0123456789
+          0 ..........
+          ...
+         19 ..........
+        Current piece: T   Next: I, O, S, Z
+        Rotations of T (leftmost cell = the column you name):
+          rot0  rot1  rot2  rot3
+          .#.   #.    ###   .#
+          ###   ##    .#.   ##
+                #.          .#
+        Stack height 0 | holes 0 | bumpiness 0
+        Legal placements (action: lines cleared, new holes, stack height after):
+          rot0_col0: lines 0, new holes 0, height 2
+          ...
+
+    See ``docs/envs/tetris.md`` for a full example produced by the env.
+
+    ## Scenario format
+    ``reset(options={"state": {...}})`` with ``board`` (20x10 list of 0/1, row 0 at the top, no
+    full row), ``current`` (piece letter), ``queue`` (list of exactly ``preview`` letters) and
+    optionally ``lines`` (int, sets the level) and ``score`` (int, the starting cumulative score
+    under the chosen scoring). Pieces after the queue come from fresh 7-bags. The current piece
+    must be able to spawn and have a legal placement. A malformed state raises
+    ``cosplay_envs.core.ScenarioError`` naming the field.
+
+    ## Arguments
+    ``gym.make("cosplay/Tetris-v0", scoring="lmgame", text=True, preview=4, render_mode=None)``
+    - ``scoring``: ``"lmgame"`` or ``"nes"``.
+    - ``text``: build the text observation (``False`` leaves it empty, for fast training).
+    - ``preview``: number of queued pieces shown (0-14).
+    - ``render_mode``: ``"ansi"`` makes ``render()`` return the text.
+
+    ## Version history
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        scoring: str = "lmgame",
+        text: bool = True,
+        preview: int = 4,
+    ) -> None:
+        if scoring not in SCORINGS:
+            raise ValueError(f"scoring must be one of {SCORINGS}, got {scoring!r}")
+        if isinstance(preview, bool) or not isinstance(preview, int) or not 0 <= preview <= 14:
+            raise ValueError(f"preview must be an int in 0..14, got {preview!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.scoring = scoring
+        self.text_enabled = bool(text)
+        self.preview = preview
+        n_obs = rules.ROWS * rules.COLS + len(rules.PIECES) * (1 + preview)
+        numeric = spaces.Box(0, 1, (n_obs,), np.int8)
+        self.observation_space = core.discrete_observation_space(numeric, rules.N_ACTIONS)
+        self.action_space = spaces.Discrete(rules.N_ACTIONS)
+        self._game: rules.TetrisGame | None = None
+        self._score = 0
+        self._illegal = 0
+
+    # -- Gymnasium API -------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Start a game from a fresh bag, or from ``options["state"]`` (see Scenario format)."""
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"state"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; accepted: 'state'")
+        self._illegal = 0
+        if "state" in options:
+            self._game, self._score = self._load(options["state"])
+        else:
+            self._game = rules.TetrisGame(self.np_random, self.preview)
+            self._score = 0
+        return self._observe()
+
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Place the current piece; a masked id is a no-op (see Actions)."""
+        index = core.action_index(action, rules.N_ACTIONS)
+        game = self._require_game()
+        result = game.place(index)
+        extra: dict[str, Any] = {}
+        if result is None:
+            self._illegal += 1
+            extra["illegal_reason"] = self._illegal_reason(game, index)
+            reward, cleared = 0, 0
+        else:
+            reward = result.lmgame_points if self.scoring == "lmgame" else result.nes_points
+            cleared = result.lines
+            self._score += reward
+        obs, info = self._observe(lines_cleared=cleared)
+        info.update(extra)
+        return obs, float(reward), game.over, False, info
+
+    def render(self) -> str | None:
+        """The text observation (``render_mode="ansi"``); ``None`` without a render mode."""
+        if self.render_mode != "ansi":
+            return None
+        game = self._require_game()
+        return self._text(game, rules.preview_placements(game.board, game.heights, game.current))
+
+    # -- internals -----------------------------------------------------------------------
+
+    def _require_game(self) -> rules.TetrisGame:
+        if self._game is None:
+            raise RuntimeError("call reset() before step() or render()")
+        return self._game
+
+    @staticmethod
+    def _illegal_reason(game: rules.TetrisGame, index: int) -> str:
+        name = rules.ACTION_NAMES[index]
+        letter = rules.PIECES[game.current]
+        if game.over:
+            return f"{name}: the game is over"
+        rotation, column = divmod(index, rules.COLS)
+        shape = rules.SHAPES[game.current][rotation]
+        if shape is None:
+            return f"{name}: rotation {rotation} of {letter} repeats an earlier rotation"
+        if column > rules.COLS - shape.width:
+            last = rules.COLS - shape.width
+            return f"{name}: {letter} rotation {rotation} is {shape.width} wide; last column {last}"
+        return f"{name}: {letter} would stick out above the board"
+
+    def _load(self, state: Any) -> tuple[rules.TetrisGame, int]:
+        board = core.require_grid(
+            core.require_field(state, "board", "a 20x10 list of 0/1, row 0 at the top"),
+            "board",
+            (rules.ROWS, rules.COLS),
+            allowed=(0, 1),
+            accepted="0 (empty) or 1 (filled)",
+        )
+        full = np.flatnonzero(board.all(axis=1))
+        if full.size:
+            raise core.ScenarioError(
+                f"field 'board' has a full row {int(full[0])}; full rows are cleared at once"
+            )
+        current = self._letter(core.require_field(state, "current", "a piece letter"), "current")
+        queue = core.require_field(state, "queue", f"a list of {self.preview} piece letters")
+        if not isinstance(queue, list | tuple) or len(queue) != self.preview:
+            raise core.ScenarioError(
+                f"field 'queue' must be a list of exactly {self.preview} piece letters, "
+                f"got {queue!r}"
+            )
+        pieces = [self._letter(p, "queue") for p in queue]
+        lines = self._count(state, "lines")
+        score = self._count(state, "score")
+        game = rules.TetrisGame(self.np_random, self.preview, board, current, pieces, lines)
+        if game.over:
+            raise core.ScenarioError(
+                f"field 'board' leaves no room for the current piece {rules.PIECES[current]!r}"
+                " (it cannot spawn or has no legal placement)"
+            )
+        return game, score
+
+    @staticmethod
+    def _letter(value: Any, field: str) -> int:
+        try:
+            return rules.piece_index(value)
+        except ValueError as exc:
+            raise core.ScenarioError(f"field {field!r}: {exc}") from None
+
+    @staticmethod
+    def _count(state: Mapping[str, Any], field: str) -> int:
+        value = state.get(field, 0)
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+            raise core.ScenarioError(f"field {field!r} must be a non-negative int, got {value!r}")
+        return int(value)
+
+    def _observe(self, lines_cleared: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
+        game = self._require_game()
+        previews = rules.preview_placements(game.board, game.heights, game.current)
+        if game.over:
+            previews.mask[:] = 0
+        numeric = np.zeros(self.observation_space["observation"].shape, dtype=np.int8)
+        numeric[: rules.ROWS * rules.COLS] = game.board.reshape(-1)
+        base = rules.ROWS * rules.COLS
+        for slot, piece in enumerate([game.current, *game.queue]):
+            numeric[base + slot * len(rules.PIECES) + piece] = 1
+        obs = {
+            "observation": numeric,
+            "text": self._text(game, previews) if self.text_enabled else "",
+            "action_mask": previews.mask.copy(),
+        }
+        return obs, self._info(game, previews, lines_cleared)
+
+    def _info(
+        self, game: rules.TetrisGame, previews: rules.Previews, lines_cleared: int
+    ) -> dict[str, Any]:
+        heights = game.heights
+        holes = rules.count_holes(game.board, heights)
+        bump = rules.bumpiness(heights)
+        stack = int(heights.max())
+        walls = np.concatenate([[rules.ROWS], heights, [rules.ROWS]])
+        wells = np.minimum(walls[:-2], walls[2:]) - heights
+        deepest = int(max(0, wells.max()))
+        legal = np.flatnonzero(previews.mask)
+        best = int(previews.lines[legal].max()) if legal.size else 0
+        predicates: dict[str, bool | int | str] = {
+            "holes": holes,
+            "has_holes": holes > 0,
+            "stack_height": stack,
+            "height_bucket": _bucket(stack, ((5, "low"), (10, "medium"), (15, "high")), "critical"),
+            "surface": _bucket(bump, ((5, "flat"), (12, "rough")), "jagged"),
+            "well_present": deepest >= 3,
+            "deepest_well": deepest,
+            "can_clear_line": best > 0,
+            "best_lines": best,
+            "tetris_ready": best == 4,
+            "clean_placements": int((previews.new_holes[legal] <= 0).sum()),
+            "current_piece": rules.PIECES[game.current],
+            "next_piece": rules.PIECES[game.queue[0]] if game.queue else "",
+            "game_over": game.over,
+        }
+        return {
+            "valid_actions": [rules.ACTION_NAMES[a] for a in legal],
+            "predicates": predicates,
+            "score": self._score,
+            "scoring": self.scoring,
+            "nes_score": game.nes_score,
+            "lmgame_score": game.lmgame_score,
+            "lines": game.lines,
+            "level": game.level,
+            "pieces": game.pieces,
+            "current": rules.PIECES[game.current],
+            "queue": [rules.PIECES[p] for p in game.queue],
+            "stack_height": stack,
+            "holes": holes,
+            "bumpiness": bump,
+            "lines_cleared": lines_cleared,
+            "illegal_actions": self._illegal,
+        }
+
+    def _text(self, game: rules.TetrisGame, previews: rules.Previews) -> str:
+        out = StringIO()
+        letter = rules.PIECES[game.current]
+        out.write(
+            f"Tetris | score {self._score} ({self.scoring}) | lines {game.lines} | "
+            f"level {game.level} | pieces {game.pieces}\n"
+        )
+        out.write("Board (row 0 at the top; '#' filled, '.' empty):\n")
+        out.write("    " + "".join(str(c) for c in range(rules.COLS)) + "\n")
+        for r, row in enumerate(game.board):
+            out.write(f"{r:>3} " + "".join("#" if v else "." for v in row) + "\n")
+        queue = ", ".join(rules.PIECES[p] for p in game.queue) or "(none)"
+        out.write(f"Current piece: {letter}   Next: {queue}\n")
+        shapes = [s for s in rules.SHAPES[game.current] if s is not None]
+        out.write(f"Rotations of {letter} (leftmost cell = the column you name):\n")
+        pictures = [rules.shape_picture(s) for s in shapes]
+        out.write("  " + "".join(f"rot{s.rotation}".ljust(6) for s in shapes).rstrip() + "\n")
+        for i in range(max(len(p) for p in pictures)):
+            cells = "".join((p[i] if i < len(p) else "").ljust(6) for p in pictures)
+            out.write("  " + cells.rstrip() + "\n")
+        holes = rules.count_holes(game.board, game.heights)
+        out.write(
+            f"Stack height {int(game.heights.max())} | holes {holes} | "
+            f"bumpiness {rules.bumpiness(game.heights)}\n"
+        )
+        legal = np.flatnonzero(previews.mask)
+        if game.over or not legal.size:
+            out.write("Game over: no legal placement.\n")
+            return core.printable(out.getvalue())
+        out.write("Legal placements (action: lines cleared, new holes, stack height after):\n")
+        for a in legal:
+            out.write(
+                f"  {rules.ACTION_NAMES[a]}: lines {int(previews.lines[a])}, "
+                f"new holes {int(previews.new_holes[a])}, height {int(previews.height_after[a])}\n"
+            )
+        return core.printable(out.getvalue())
+
+
+def _bucket(value: int, bounds: tuple[tuple[int, str], ...], above: str) -> str:
+    """Name of the first ``(upper, name)`` bound that ``value`` does not exceed."""
+    for upper, name in bounds:
+        if value <= upper:
+            return name
+    return above
