@@ -1,0 +1,293 @@
+"""Gymnasium adapter for 2048; the rules live in :mod:`cosplay_envs.games.twenty48`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from cosplay_envs.core import (
+    ScenarioError,
+    action_index,
+    discrete_observation_space,
+    require_field,
+    require_grid,
+)
+from cosplay_envs.games import twenty48 as rules
+
+__all__ = ["TwentyFortyEightEnv"]
+
+_TILE_VALUES = [0] + [1 << e for e in range(1, rules.MAX_EXPONENT + 1)]
+#: Board cells as fixed-width text, indexed by exponent (width 7 fits 131072).
+_CELL_TEXT = ["      ."] + [f"{1 << e:>7}" for e in range(1, rules.MAX_EXPONENT + 1)]
+
+# Everything that depends only on which moves are legal, indexed by the 4-bit legal index
+# (bit 3 = up, bit 2 = right, bit 1 = down, bit 0 = left), so a step builds none of it.
+_LEGAL_BITS = [tuple(bool(i >> (3 - d) & 1) for d in range(4)) for i in range(16)]
+_MASKS = [np.array(bits, dtype=np.int8) for bits in _LEGAL_BITS]
+_VALID = [
+    tuple(n for n, ok in zip(rules.DIRECTIONS, bits, strict=True) if ok) for bits in _LEGAL_BITS
+]
+_N_LEGAL = [len(v) for v in _VALID]
+_LEGAL_TEXT = [", ".join(v) if v else "none (game over)" for v in _VALID]
+
+_MOVE_TEXT = [f"  {name}: legal, +%d, %d empty" for name in rules.DIRECTIONS]
+_ILLEGAL_TEXT = [f"  {name}: illegal (the board would not change)" for name in rules.DIRECTIONS]
+_ILLEGAL_REASON = [f"moving {name} would not change the board" for name in rules.DIRECTIONS]
+_TEXT_TEMPLATE = (
+    "2048 board (tile values, . = empty):\n%s\n%s\n%s\n%s\n"
+    "Score: %d\nMax tile: %d\nEmpty cells: %d\n"
+    "Moves (merge score, empty cells after the slide):\n%s\n%s\n%s\n%s\n"
+    "Legal moves: %s"
+)
+
+
+def _empty_bucket(n: int) -> str:
+    """Coarse empty-cell count, the granularity a skill precondition needs."""
+    if n == 0:
+        return "none"
+    if n <= 3:
+        return "low"
+    if n <= 7:
+        return "medium"
+    return "high"
+
+
+_EMPTY_BUCKET = [_empty_bucket(n) for n in range(17)]
+
+
+class TwentyFortyEightEnv(gym.Env):
+    """2048 on a 4x4 board, with a text view for LLM agents.
+
+    ## Description
+    Tiles slide as far as they can in the chosen direction; two equal tiles that meet merge
+    into one of twice the value, and a tile formed by a merge does not merge again in the same
+    move. After every move that changes the board a new tile appears on a uniformly chosen
+    empty cell: a 2 with probability 0.9, otherwise a 4. A fresh game starts with two such
+    tiles. The registered id ``cosplay/2048-v0`` caps an episode at 200 steps (the COS-PLAY
+    protocol). Tiles stop at 131072 (2**17, the largest a 4x4 board can build): two of them
+    do not merge.
+
+    ## Observation
+    ``Dict`` with
+    - ``observation``: ``Box(0, 17, (4, 4), uint8)``, the board as log2 exponents
+      (0 = empty, ``k`` = tile ``2**k``), row 0 at the top;
+    - ``text``: the text view below (empty when ``text=False``);
+    - ``action_mask``: ``Box(0, 1, (4,), int8)``, 1 where the move would change the board.
+
+    ## Actions
+    ``Discrete(4)``: 0 ``up``, 1 ``right``, 2 ``down``, 3 ``left``.
+
+    ## Rewards
+    The sum of the values of the tiles formed by merges in the move (``[2, 2, 2, 2]`` left
+    gives ``[4, 4, 0, 0]`` and 8), the native 2048 score and lmgame-bench's.
+
+    ## Episode end
+    Terminated when no move changes the board. Truncation is the ``TimeLimit`` of the
+    registration (200 steps).
+
+    An illegal move (masked: it would not change the board) is a no-op that uses a step:
+    reward 0, no tile spawns, ``info["illegal_moves"]`` goes up by one and
+    ``info["illegal_reason"]`` says why. An id outside ``0..3`` raises ``ValueError``.
+
+    ## Info
+    - ``valid_actions``: names of the legal moves, in action-id order;
+    - ``predicates``: see below;
+    - ``score``: cumulative merge score; ``step_score``: this step's reward;
+    - ``max_tile``, ``empty_cells``: tile value and count of empty cells now;
+    - ``moves``: board-changing moves so far; ``illegal_moves``: no-op moves so far;
+    - ``illegal_reason``: present only after an illegal move.
+
+    ## Predicates
+    - ``max_tile`` (int) and ``max_tile_in_corner`` (bool): the largest tile and whether one
+      copy of it sits in a corner;
+    - ``empty_cells`` (int) and ``empty_bucket`` (str): ``none`` (0), ``low`` (1-3),
+      ``medium`` (4-7) or ``high`` (8+);
+    - ``merges_available`` (bool): some legal move merges tiles;
+    - ``legal_moves`` (int) and ``can_up``, ``can_right``, ``can_down``, ``can_left`` (bool);
+    - ``game_over`` (bool): no move changes the board.
+
+    ## Text format
+    The board (tile values, ``.`` for empty), score, max tile, empty cells, and for each
+    direction whether it is legal, the merge score it would earn and the empty cells right
+    after the slide (before the new tile spawns). For the scenario
+    ``{"board": [[2, 4, 8, 16], [0, 2, 8, 16], [0, 0, 2, 4], [0, 0, 0, 2]], "score": 60}``::
+
+        2048 board (tile values, . = empty):
+              2      4      8     16
+              .      2      8     16
+              .      .      2      4
+              .      .      .      2
+        Score: 60
+        Max tile: 16
+        Empty cells: 6
+        Moves (merge score, empty cells after the slide):
+          up: legal, +48, 8 empty
+          right: illegal (the board would not change)
+          down: legal, +48, 8 empty
+          left: legal, +0, 6 empty
+        Legal moves: up, down, left
+
+    ## Scenario format
+    ``reset(options={"state": {"board": [[...] * 4] * 4, "score": 0}})``: ``board`` is a 4x4
+    list of tile values (0 or powers of two from 2 to 131072), loaded as-is with no spawn;
+    ``score`` (optional, default 0) is a non-negative integer starting score. A malformed
+    state raises :class:`~cosplay_envs.core.ScenarioError` naming the field.
+
+    ## Arguments
+    ``gym.make("cosplay/2048-v0", text=True, render_mode=None)``; ``text=False`` leaves the
+    text field empty (faster, for numeric-only learners); ``max_episode_steps`` overrides 200.
+
+    ## Version history
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(self, render_mode: str | None = None, text: bool = True) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.text = bool(text)
+        numeric = spaces.Box(0, rules.MAX_EXPONENT, (rules.SIZE, rules.SIZE), np.uint8)
+        self.observation_space = discrete_observation_space(numeric, 4)
+        self.action_space = spaces.Discrete(4)
+        self._score = 0
+        self._moves = 0
+        self._illegal = 0
+        self._set_board((0,) * 16)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Start a game: two random tiles, or the scenario in ``options["state"]``."""
+        super().reset(seed=seed)
+        state = (options or {}).get("state")
+        if state is None:
+            board = rules.new_game(self.np_random)
+            self._score = 0
+        else:
+            board, self._score = _load_scenario(state)
+        self._moves = 0
+        self._illegal = 0
+        self._set_board(board)
+        return self._observation(), self._info(0)
+
+    def step(self, action: Any) -> tuple[dict[str, Any], int, bool, bool, dict[str, Any]]:
+        """Slide, score the merges and spawn a tile; an illegal move is a counted no-op."""
+        direction = action_index(action, 4)
+        changed, reward, _, lines = self._outcomes[direction]
+        if changed:
+            board, _, _ = rules.spawn(rules.result_board(direction, lines), self.np_random)
+            self._score += reward
+            self._moves += 1
+            self._set_board(board)
+            info = self._info(reward)
+        else:
+            self._illegal += 1
+            info = self._info(0)
+            info["illegal_reason"] = _ILLEGAL_REASON[direction]
+        return self._observation(), reward, self._legal == 0, False, info
+
+    def render(self) -> str | None:
+        """The text view (``render_mode="ansi"``); ``None`` without a render mode."""
+        if self.render_mode == "ansi":
+            return self._render_text()
+        return None
+
+    def _set_board(self, board: rules.Board) -> None:
+        """Install a new board and derive, once, what obs, text and info all read from it."""
+        self._board = board
+        o = self._outcomes = rules.outcomes(board)
+        #: Legal moves as a 4-bit index (bit 3 = up ... bit 0 = left) into the caches below.
+        self._legal = (o[0][0] << 3) | (o[1][0] << 2) | (o[2][0] << 1) | o[3][0]
+        self._top = max(board)
+        self._empty = board.count(0)
+        self._text_cache: str | None = None
+
+    def _observation(self) -> dict[str, Any]:
+        return {
+            # bytearray, not bytes: the array must be writable like any numpy observation.
+            "observation": np.frombuffer(bytearray(self._board), np.uint8).reshape(4, 4),
+            "text": self._render_text() if self.text else "",
+            "action_mask": _MASKS[self._legal].copy(),
+        }
+
+    def _render_text(self) -> str:
+        # Illegal moves leave board and score alone, so their text is the cached one. The
+        # text is built only from ASCII letters, digits and punctuation and so always lies in
+        # the Text space; core.printable's per-character scan would cost more than the whole
+        # rest of a step (the tests check membership instead).
+        if self._text_cache is not None:
+            return self._text_cache
+        b = self._board
+        cell = _CELL_TEXT
+        lines = [
+            _MOVE_TEXT[d] % (score, empty) if changed else _ILLEGAL_TEXT[d]
+            for d, (changed, score, empty, _) in enumerate(self._outcomes)
+        ]
+        text = _TEXT_TEMPLATE % (
+            cell[b[0]] + cell[b[1]] + cell[b[2]] + cell[b[3]],
+            cell[b[4]] + cell[b[5]] + cell[b[6]] + cell[b[7]],
+            cell[b[8]] + cell[b[9]] + cell[b[10]] + cell[b[11]],
+            cell[b[12]] + cell[b[13]] + cell[b[14]] + cell[b[15]],
+            self._score,
+            _TILE_VALUES[self._top],
+            self._empty,
+            lines[0],
+            lines[1],
+            lines[2],
+            lines[3],
+            _LEGAL_TEXT[self._legal],
+        )
+        self._text_cache = text
+        return text
+
+    def _info(self, step_score: int) -> dict[str, Any]:
+        b = self._board
+        o = self._outcomes
+        top = self._top
+        legal = self._legal
+        can_up, can_right, can_down, can_left = _LEGAL_BITS[legal]
+        max_tile = _TILE_VALUES[top]
+        return {
+            "valid_actions": list(_VALID[legal]),
+            "predicates": {
+                "max_tile": max_tile,
+                "max_tile_in_corner": top > 0
+                and (b[0] == top or b[3] == top or b[12] == top or b[15] == top),
+                "empty_cells": self._empty,
+                "empty_bucket": _EMPTY_BUCKET[self._empty],
+                "merges_available": o[0][1] > 0 or o[1][1] > 0 or o[2][1] > 0 or o[3][1] > 0,
+                "legal_moves": _N_LEGAL[legal],
+                "can_up": can_up,
+                "can_right": can_right,
+                "can_down": can_down,
+                "can_left": can_left,
+                "game_over": legal == 0,
+            },
+            "score": self._score,
+            "step_score": step_score,
+            "max_tile": max_tile,
+            "empty_cells": self._empty,
+            "moves": self._moves,
+            "illegal_moves": self._illegal,
+        }
+
+
+def _load_scenario(state: Any) -> tuple[rules.Board, int]:
+    """Validate a scenario dict and return (board of exponents, starting score)."""
+    grid = require_field(state, "board", "a 4x4 list of tile values, 0 = empty")
+    values = require_grid(
+        grid,
+        "board",
+        (rules.SIZE, rules.SIZE),
+        allowed=_TILE_VALUES,
+        accepted=f"0 or a power of two from 2 to {_TILE_VALUES[-1]}",
+    )
+    score = state.get("score", 0)
+    if isinstance(score, bool) or not isinstance(score, int | np.integer) or score < 0:
+        raise ScenarioError(f"field 'score' must be a non-negative integer, got {score!r}")
+    return rules.from_values(values.tolist()), int(score)

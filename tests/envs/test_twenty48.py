@@ -1,0 +1,192 @@
+"""Unit tests of the pure 2048 rules (cosplay_envs.games.twenty48), no Gymnasium involved."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from cosplay_envs.games import twenty48 as rules
+
+
+def exps(values: list[int]) -> tuple[int, ...]:
+    """Tile values -> exponents."""
+    return tuple(v.bit_length() - 1 if v else 0 for v in values)
+
+
+def vals(line: tuple[int, ...]) -> list[int]:
+    return [(1 << e) if e else 0 for e in line]
+
+
+def slide(values: list[int]) -> tuple[list[int], int]:
+    line, score = rules.slide_line(exps(values))
+    return vals(line), score
+
+
+@pytest.mark.parametrize(
+    ("line", "expected", "score"),
+    [
+        ([2, 2, 2, 2], [4, 4, 0, 0], 8),
+        ([2, 2, 4, 4], [4, 8, 0, 0], 12),
+        ([4, 0, 4, 8], [8, 8, 0, 0], 8),  # the new 8 does not merge with the old 8
+        ([2, 2, 4, 0], [4, 4, 0, 0], 4),  # no double merge into 8
+        ([2, 2, 2, 0], [4, 2, 0, 0], 4),  # pairs from the leading edge
+        ([2, 0, 0, 2], [4, 0, 0, 0], 4),
+        ([0, 0, 0, 2], [2, 0, 0, 0], 0),
+        ([2, 4, 8, 16], [2, 4, 8, 16], 0),
+        ([8, 8, 8, 8], [16, 16, 0, 0], 32),
+        ([1024, 1024, 0, 0], [2048, 0, 0, 0], 2048),
+        ([0, 0, 0, 0], [0, 0, 0, 0], 0),
+    ],
+)
+def test_slide_line_exact(line: list[int], expected: list[int], score: int) -> None:
+    assert slide(line) == (expected, score)
+
+
+def test_largest_tiles_do_not_merge_beyond_the_cap() -> None:
+    cap = rules.MAX_EXPONENT
+    assert rules.slide_line((cap, cap, 0, 0)) == ((cap, cap, 0, 0), 0)
+    assert rules.slide_line((16, 16, 0, 0)) == ((17, 0, 0, 0), 1 << 17)
+
+
+def test_table_matches_slide_line_on_every_line() -> None:
+    for key in range(1 << 16):
+        line = ((key >> 12) & 15, (key >> 8) & 15, (key >> 4) & 15, key & 15)
+        result, score = rules.slide_line(line)
+        entry = rules._TABLE[rules.line_key(*line)]
+        assert entry == (result, score, result.count(0), result != line), line
+
+
+GRID = [
+    [2, 2, 0, 4],
+    [0, 4, 4, 4],
+    [2, 0, 2, 8],
+    [2, 8, 0, 8],
+]
+
+
+def test_all_four_directions_on_a_board() -> None:
+    board = rules.from_values(GRID)
+    left, score, changed = rules.move(board, rules.LEFT)
+    assert rules.to_values(left) == [[4, 4, 0, 0], [8, 4, 0, 0], [4, 8, 0, 0], [2, 16, 0, 0]]
+    assert (score, changed) == (4 + 8 + 4 + 16, True)
+    right, score, _ = rules.move(board, rules.RIGHT)
+    assert rules.to_values(right) == [[0, 0, 4, 4], [0, 0, 4, 8], [0, 0, 4, 8], [0, 0, 2, 16]]
+    assert score == 4 + 8 + 4 + 16
+    up, score, _ = rules.move(board, rules.UP)
+    assert rules.to_values(up) == [[4, 2, 4, 8], [2, 4, 2, 16], [0, 8, 0, 0], [0, 0, 0, 0]]
+    assert score == 4 + 8 + 16
+    down, score, _ = rules.move(board, rules.DOWN)
+    assert rules.to_values(down) == [[0, 0, 0, 0], [0, 2, 0, 0], [2, 4, 4, 8], [4, 8, 2, 16]]
+    assert score == 4 + 8 + 16
+
+
+def test_outcomes_report_score_empties_and_legality() -> None:
+    board = rules.from_values([[2, 4, 8, 16], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+    out = rules.outcomes(board)
+    assert [o[0] for o in out] == [False, False, True, False]  # only down moves anything
+    assert [o[1] for o in out] == [0, 0, 0, 0]
+    assert [o[2] for o in out] == [12, 12, 12, 12]
+    for direction, (changed, score, empty, lines) in enumerate(out):
+        assert rules.move(board, direction) == (
+            rules.result_board(direction, lines),
+            score,
+            changed,
+        )
+        assert rules.result_board(direction, lines).count(0) == empty
+
+
+def test_fast_and_slow_paths_agree_on_random_boards() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        board = tuple(int(e) for e in rng.integers(0, 16, 16))
+        fast = rules.outcomes(board)
+        slow = tuple(rules._outcome_slow(board, lines) for lines in rules.LINES)
+        assert fast == slow
+
+
+def test_huge_tiles_take_the_direct_path() -> None:
+    board = rules.from_values([[65536, 65536, 2, 2]] + [[0] * 4] * 3)
+    after, score, changed = rules.move(board, rules.LEFT)
+    assert rules.to_values(after)[0] == [131072, 4, 0, 0]
+    assert (score, changed) == (131072 + 4, True)
+
+
+def test_game_over_detection() -> None:
+    dead = rules.from_values([[2, 4, 2, 4], [4, 2, 4, 2], [2, 4, 2, 4], [4, 2, 4, 2]])
+    assert rules.is_game_over(dead)
+    assert not any(o[0] for o in rules.outcomes(dead))
+    full_with_merge = rules.from_values([[2, 2, 4, 8], [4, 8, 2, 4], [2, 4, 8, 2], [4, 2, 4, 8]])
+    assert not rules.is_game_over(full_with_merge)
+    assert rules.is_game_over((0,) * 16)  # by definition: nothing on the board can move
+
+
+def test_spawn_is_the_documented_function_of_one_draw() -> None:
+    # default_rng(0).random() = 0.6369...; 16 empty cells: 0.6369 * 16 = 10.19 -> cell 10,
+    # fraction 0.19 >= 0.1 -> a 2 (exponent 1).
+    board, cell, exponent = rules.spawn((0,) * 16, np.random.default_rng(0))
+    assert (cell, exponent) == (10, 1)
+    assert board == (0,) * 10 + (1,) + (0,) * 5
+
+
+def test_spawn_uses_only_empty_cells_and_is_seeded() -> None:
+    board = rules.from_values([[2, 0, 4, 0], [0, 8, 0, 0], [16, 0, 0, 32], [0, 0, 64, 0]])
+    empty = set(rules.empty_cells(board))
+    a = [rules.spawn(board, np.random.default_rng(9))[1:] for _ in range(3)]
+    assert a[0] == a[1] == a[2]
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        new, cell, exponent = rules.spawn(board, rng)
+        assert cell in empty and exponent in (1, 2)
+        assert new == rules.place(board, cell, exponent)
+
+
+def test_spawn_distribution() -> None:
+    rng = np.random.default_rng(2048)
+    n = 40000
+    cells = np.zeros(16)
+    fours = 0
+    for _ in range(n):
+        _, cell, exponent = rules.spawn((0,) * 16, rng)
+        cells[cell] += 1
+        fours += exponent == 2
+    assert abs(fours / n - 0.1) < 0.006  # ~4 standard errors
+    assert np.all(np.abs(cells / n - 1 / 16) < 0.006)
+    # value and cell independent: 4s are spread over the cells too
+    rng = np.random.default_rng(1)
+    draws = [rules.spawn((0,) * 16, rng)[1:] for _ in range(3000)]
+    assert {cell for cell, exponent in draws if exponent == 2} == set(range(16))
+
+
+def test_spawn_on_full_board_raises() -> None:
+    with pytest.raises(ValueError, match="full board"):
+        rules.spawn(tuple(range(1, 17)), np.random.default_rng(0))
+
+
+def test_new_game_has_two_tiles() -> None:
+    board = rules.new_game(np.random.default_rng(4))
+    assert len(board) == 16
+    assert sorted(e for e in board if e) in ([1, 1], [1, 2], [2, 2])
+    assert board.count(0) == 14
+
+
+def test_value_conversion_round_trip_and_errors() -> None:
+    assert rules.to_values(rules.from_values(GRID)) == GRID
+    for bad in (3, 1, -2, 1 << 18):
+        grid = [row[:] for row in GRID]
+        grid[2][1] = bad
+        with pytest.raises(ValueError, match="row 2, column 1"):
+            rules.from_values(grid)
+    with pytest.raises(ValueError, match="16 cells"):
+        rules.from_values([[2, 2]])
+    with pytest.raises(ValueError, match="direction"):
+        rules.move(rules.from_values(GRID), 4)
+
+
+def test_move_is_pure() -> None:
+    board = rules.from_values(GRID)
+    snapshot = tuple(board)
+    for direction in itertools.chain(range(4), range(4)):
+        rules.move(board, direction)
+    assert board == snapshot
