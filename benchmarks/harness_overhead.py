@@ -1,0 +1,84 @@
+"""Harness overhead: decisions per second against the ideal C / L, in one run.
+
+A policy that awaits a fixed latency L per decision (standing in for an LLM call) plays
+cosplay/2048-v0 with C episodes in flight, through the real runner (records and MCAP
+trajectories written). Ideal throughput is C / L decisions per second; the ratio shows what
+the harness, the env and the disk cost. Target: >= 90% of ideal at C = 32.
+
+    python benchmarks/harness_overhead.py [--latency 0.05] [--steps 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import tempfile
+import time
+
+import numpy as np
+
+from cosplay_agents.harness.agents import register_agent
+from cosplay_agents.harness.runner import arun_suite
+from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.policy import legal_action_ids
+
+
+class LatencyPolicy:
+    """Waits ``latency`` seconds (asynchronously), then plays a random legal move."""
+
+    def __init__(self, seed: int | None = None, latency: float = 0.05) -> None:
+        self.latency = latency
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+
+    def act(self, observation, info):
+        return int(self.rng.choice(legal_action_ids(observation)))
+
+    async def aact(self, observation, info):
+        await asyncio.sleep(self.latency)
+        return self.act(observation, info)
+
+
+def measure(concurrency: int, latency: float, steps: int, rounds: int) -> tuple[float, float]:
+    """Return (achieved decisions/s, ideal decisions/s)."""
+    episodes = concurrency * rounds
+    suite = parse_suite(
+        {
+            "name": f"overhead-c{concurrency}",
+            "agents": [{"name": "latency", "options": {"latency": latency}}],
+            "concurrency": concurrency,
+            "games": {"2048": {"episodes": episodes, "max_steps": steps}},
+        }
+    )
+    with tempfile.TemporaryDirectory() as run_dir:
+        start = time.perf_counter()
+        summary = asyncio.run(arun_suite(suite, run_dir))
+        wall = time.perf_counter() - start
+        assert summary.failed == 0, "benchmark episodes failed"
+        from cosplay_agents.harness.records import iter_records
+
+        decisions = sum(r["length"] for r in iter_records(run_dir))
+    # Episodes can end early (a full board); the ideal counts the same decisions at C / L.
+    return decisions / wall, concurrency / latency
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--latency", type=float, default=0.05, help="seconds per decision")
+    parser.add_argument("--steps", type=int, default=20, help="step cap per episode")
+    parser.add_argument("--rounds", type=int, default=2, help="episodes per slot")
+    parser.add_argument("--concurrency", type=int, nargs="+", default=[1, 8, 32, 128])
+    args = parser.parse_args()
+    register_agent("latency", lambda game, seed=None, **kw: LatencyPolicy(seed, **kw))
+    print(f"latency L = {args.latency * 1000:.0f} ms, {args.steps} steps/episode, 2048 env")
+    print(f"{'C':>5} {'achieved/s':>12} {'ideal C/L':>10} {'ratio':>7}")
+    for c in args.concurrency:
+        achieved, ideal = measure(c, args.latency, args.steps, args.rounds)
+        print(f"{c:>5} {achieved:>12.1f} {ideal:>10.1f} {achieved / ideal:>7.1%}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,244 @@
+"""The ``cosplay`` command line: ``bench``, ``report``, ``replay``, ``play`` (and plug-ins).
+
+Each subcommand is one ``configure(parser)`` function plus one handler ``run(args) -> int``,
+registered with :func:`register_subcommand`; other packages add theirs (``skills``,
+``coevolve``) from a module listed in :data:`PLUGIN_MODULES`, which is imported only if it
+exists. Heavy imports happen inside handlers, so ``cosplay --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+__all__ = ["PLUGIN_MODULES", "build_parser", "main", "register_subcommand"]
+
+#: Modules that may register more subcommands (imported if present, at parser build time).
+PLUGIN_MODULES: tuple[str, ...] = ("cosplay_agents.skills.cli", "cosplay_agents.training.cli")
+
+
+@dataclass(frozen=True)
+class _Subcommand:
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+_SUBCOMMANDS: dict[str, _Subcommand] = {}
+
+
+def register_subcommand(
+    name: str,
+    help: str,
+    configure: Callable[[argparse.ArgumentParser], None],
+    run: Callable[[argparse.Namespace], int],
+) -> None:
+    """Add ``cosplay NAME``: ``configure`` adds its arguments, ``run`` executes it."""
+    _SUBCOMMANDS[name] = _Subcommand(help, configure, run)
+
+
+def _csv_list(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
+def _seed_list(text: str) -> list[int]:
+    """``"0,1,2"`` or ``"0-9"`` (inclusive) or a mix: ``"0-3,10"``."""
+    seeds: list[int] = []
+    for part in _csv_list(text):
+        lo, dash, hi = part.partition("-")
+        if dash and lo.isdigit() and hi.isdigit():
+            seeds += list(range(int(lo), int(hi) + 1))
+        else:
+            seeds.append(int(part))
+    return seeds
+
+
+def _configure_bench(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--suite", default="default", help="preset (smoke, default, paper) or TOML path")
+    p.add_argument("--run-dir", help="output folder (default: runs/<suite name>)")
+    p.add_argument("--agents", type=_csv_list, help="comma-separated agents under test")
+    p.add_argument("--games", type=_csv_list, help="comma-separated games (subset of the suite)")
+    p.add_argument("--episodes", type=int, help="episodes per game (per seat in social games)")
+    p.add_argument("--seeds", type=_seed_list, help="explicit seeds, e.g. 0-15 or 3,5,8")
+    p.add_argument("--seed-start", type=int, help="first seed (with --episodes)")
+    p.add_argument("--concurrency", type=int, help="episodes in flight")
+    p.add_argument("--opponents", help="agent filling the other seats of avalon/diplomacy")
+    p.add_argument("--max-steps", type=int, help="override the step cap of every game")
+    p.add_argument("--no-trajectories", action="store_true", help="skip the MCAP files")
+    p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
+    _configure_report_options(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _configure_report_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bootstrap", action="store_true", help="bootstrap CIs instead of Student t")
+    p.add_argument("--no-plots", action="store_true", help="skip the matplotlib figures")
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from cosplay_agents.harness.progress import make_progress
+    from cosplay_agents.harness.report import build_report
+    from cosplay_agents.harness.runner import run_suite
+    from cosplay_agents.harness.suite import SuiteError, load_suite
+
+    try:
+        suite = load_suite(args.suite).override(
+            agents=args.agents,
+            games=args.games,
+            episodes=args.episodes,
+            seeds=args.seeds,
+            seed_start=args.seed_start,
+            concurrency=args.concurrency,
+            opponents=args.opponents,
+            max_steps=args.max_steps,
+            trajectories=False if args.no_trajectories else None,
+        )
+    except SuiteError as exc:
+        print(f"cosplay bench: {exc}", file=sys.stderr)
+        return 2
+    run_dir = args.run_dir or f"runs/{suite.name}"
+    progress = make_progress(quiet=True if args.quiet else None)
+    summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress)
+    report = build_report(
+        run_dir, method="bootstrap" if args.bootstrap else "t", plots=not args.no_plots
+    )
+    print(report.markdown())
+    print(
+        f"{summary.ran} episode(s) run, {summary.resumed} already done, {summary.failed} failed; "
+        f"results in {run_dir}/report",
+        file=sys.stderr,
+    )
+    return 1 if summary.failed else 0
+
+
+def _configure_report(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", help="a folder written by cosplay bench")
+    p.add_argument("--format", choices=("md", "csv", "tex"), default="md", help="what to print")
+    _configure_report_options(p)
+
+
+def _run_report(args: argparse.Namespace) -> int:
+    from cosplay_agents.harness.report import build_report
+    from cosplay_agents.harness.tables import to_csv, to_latex
+
+    try:
+        report = build_report(
+            args.run_dir, method="bootstrap" if args.bootstrap else "t", plots=not args.no_plots
+        )
+    except FileNotFoundError as exc:
+        print(f"cosplay report: {exc}", file=sys.stderr)
+        return 2
+    if args.format == "md":
+        print(report.markdown())
+    else:
+        render = to_csv if args.format == "csv" else to_latex
+        print("\n".join(render(t) for t in report.tables.values() if t.rows))
+    return 0
+
+
+def _configure_replay(p: argparse.ArgumentParser) -> None:
+    p.add_argument("path", help="an episode's .mcap file, or a run folder (with --episode)")
+    p.add_argument("--episode", help="episode id inside a run folder")
+    p.add_argument("--seat", help="show only this seat's decisions")
+    p.add_argument("--no-text", action="store_true", help="actions and rewards only")
+
+
+def _run_replay(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from cosplay_agents.harness.interactive import replay
+    from cosplay_agents.harness.records import trajectory_path
+
+    path = Path(args.path)
+    if path.is_dir():
+        if not args.episode:
+            print("cosplay replay: give --episode ID with a run folder", file=sys.stderr)
+            return 2
+        path = trajectory_path(path, args.episode)
+    if not path.is_file():
+        print(f"cosplay replay: no such trajectory: {path}", file=sys.stderr)
+        return 2
+    return replay(path, sys.stdout, seat=args.seat, text=not args.no_text)
+
+
+def _configure_play(p: argparse.ArgumentParser) -> None:
+    p.add_argument("game", help="2048, tetris, candy, mario, avalon or diplomacy")
+    p.add_argument("--seed", type=int, default=0, help="env seed")
+    p.add_argument("--seat", help="your seat in avalon/diplomacy (default: the first)")
+    p.add_argument("--opponents", default="scripted", help="agent for the other seats")
+
+
+def _run_play(args: argparse.Namespace) -> int:
+    from cosplay_agents.harness.games import availability, game_spec
+    from cosplay_agents.harness.interactive import play
+
+    try:
+        spec = game_spec(args.game)
+    except ValueError as exc:
+        print(f"cosplay play: {exc}", file=sys.stderr)
+        return 2
+    reason = availability(spec)
+    if reason is not None:
+        print(f"cosplay play: {spec.key} cannot run here: {reason}", file=sys.stderr)
+        return 2
+    return play(
+        spec,
+        seed=args.seed,
+        seat=args.seat,
+        opponents=args.opponents,
+        inp=sys.stdin,
+        out=sys.stdout,
+        err=sys.stderr,
+    )
+
+
+register_subcommand(
+    "bench", "run a benchmark suite and print its tables", _configure_bench, _run_bench
+)
+register_subcommand(
+    "report", "rebuild tables and plots from a run folder", _configure_report, _run_report
+)
+register_subcommand("replay", "print an episode from its MCAP file", _configure_replay, _run_replay)
+register_subcommand(
+    "play", "play a game in the terminal, seeing the agent's text", _configure_play, _run_play
+)
+
+
+def _load_plugins() -> None:
+    for module in PLUGIN_MODULES:
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name is None or not module.startswith(exc.name):
+                raise  # the plug-in exists but one of its own imports is missing
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser, with every registered subcommand."""
+    _load_plugins()
+    parser = argparse.ArgumentParser(
+        prog="cosplay", description="Benchmark, report, replay and play the COS-PLAY games."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, command in _SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=command.help, description=command.help)
+        command.configure(p)
+        p.set_defaults(_run=command.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``cosplay`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args))
+    except BrokenPipeError:  # `cosplay replay ... | head`: the reader left, not an error
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,43 @@
+"""The benchmark harness: suites, concurrent episodes, records, statistics, tables, plots.
+
+The one place in the project that runs episodes (training collects rollouts through it)::
+
+    from cosplay_agents.harness import load_suite, run_suite, build_report
+
+    summary = run_suite(load_suite("smoke"), "runs/smoke")
+    print(build_report("runs/smoke").markdown())
+
+Agents are named in suites; register new ones with :func:`register_agent`.
+"""
+
+from cosplay_agents.harness.agents import derive_seed, make_agent, register_agent
+from cosplay_agents.harness.games import GAMES, GameSpec, game_spec
+from cosplay_agents.harness.report import Report, build_report, build_tables
+from cosplay_agents.harness.runner import RunSummary, arun_suite, run_episode, run_suite
+from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci
+from cosplay_agents.harness.suite import EpisodeSpec, Suite, SuiteError, load_suite, parse_suite
+
+__all__ = [
+    "GAMES",
+    "EpisodeSpec",
+    "GameSpec",
+    "Report",
+    "RunSummary",
+    "Suite",
+    "SuiteError",
+    "Summary",
+    "arun_suite",
+    "bootstrap_ci",
+    "build_report",
+    "build_tables",
+    "derive_seed",
+    "game_spec",
+    "load_suite",
+    "make_agent",
+    "parse_suite",
+    "register_agent",
+    "run_episode",
+    "run_suite",
+    "summarize",
+    "t_ci",
+]

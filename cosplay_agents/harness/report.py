@@ -1,0 +1,216 @@
+"""Rebuild the paper's tables (and plots) from a run folder's records.
+
+Layouts, from ``cos-play.tex``: Table 1 (per-game reward for the single-player games, their
+average, Avalon win rate and Diplomacy mean supply centres), the Avalon per-role table (Merlin,
+Servant, Good avg., Assassin, Minion, Evil avg., overall) and the Diplomacy per-power table.
+A ``summary`` table (episodes, failures, return, native score, length) is added for checking.
+Only ``ok`` records of the agent under test count; opponents' seats never do.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, GAMES
+from cosplay_agents.harness.records import iter_records
+from cosplay_agents.harness.stats import summarize
+from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
+
+__all__ = ["Report", "build_report", "build_tables"]
+
+_SINGLE = ("2048", "tetris", "candy", "mario")
+_RENDERERS = {"md": to_markdown, "csv": to_csv, "tex": to_latex}
+
+
+@dataclass
+class Report:
+    """Tables built from a run, and where they were written."""
+
+    tables: dict[str, Table]
+    skipped: dict[str, str] = field(default_factory=dict)
+    failed: int = 0
+    files: list[Path] = field(default_factory=list)
+
+    def markdown(self) -> str:
+        """Every non-empty table as Markdown, with skipped games and failures called out."""
+        parts = [to_markdown(t) for t in self.tables.values() if t.rows]
+        for game, reason in self.skipped.items():
+            parts.append(f"> **SKIPPED {game}**: {reason}\n")
+        if self.failed:
+            parts.append(
+                f"> **{self.failed} failed episode(s)**: see records with status 'failed'\n"
+            )
+        return "\n".join(parts)
+
+
+class _Values:
+    """Values per (agent, key), in agent first-seen order."""
+
+    def __init__(self) -> None:
+        self.data: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+
+    def add(self, agent: str, key: str, value: float) -> None:
+        self.data[agent][key].append(value)
+
+
+def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tuple[dict, int]:
+    """Aggregate records into the tables; returns ``(tables, n_failed)``."""
+    main, avalon, diplomacy, summary = _Values(), _Values(), _Values(), _Values()
+    failed = 0
+    for record in records:
+        agent, game = str(record["agent"]), str(record["game"])
+        if record.get("status") != "ok":
+            failed += 1
+            summary.add(agent, f"{game}:failed", 1.0)
+            continue
+        spec = GAMES[game]
+        main.add(agent, game, spec.metric_value(record))
+        summary.add(agent, f"{game}:return", float(record["return"]))
+        summary.add(agent, f"{game}:length", float(record["length"]))
+        if record.get("score") is not None:
+            summary.add(agent, f"{game}:score", float(record["score"]))
+        outcome = record.get("outcome", {})
+        if game == "avalon":
+            win = spec.metric_value(record)
+            role, side = str(outcome.get("role", "")), str(outcome.get("side", ""))
+            avalon.add(agent, role, win)
+            avalon.add(agent, side, win)
+            avalon.add(agent, "overall", win)
+        elif game == "diplomacy":
+            sc = spec.metric_value(record)
+            diplomacy.add(agent, str(record["seat"]), sc)
+            diplomacy.add(agent, "mean", sc)
+
+    def cell(values: list[float] | None) -> Any:
+        return summarize(values, method) if values else None
+
+    tables = {
+        "main": _main_table(main, cell),
+        "avalon": _keyed_table(
+            "avalon",
+            "Per-role win rates for Avalon (%), 95% CI.",
+            [(r, r.capitalize(), "Win Rate", side.capitalize()) for r, side in AVALON_ROLES.items()]
+            + [("good", "Good Avg.", "Win Rate", "Good"), ("evil", "Evil Avg.", "Win Rate", "Evil")]
+            + [("overall", "Avg.", "Win Rate", "Overall")],
+            avalon,
+            cell,
+            order=["merlin", "servant", "good", "assassin", "minion", "evil", "overall"],
+        ),
+        "diplomacy": _keyed_table(
+            "diplomacy",
+            "Per-power mean supply centers (SC) for Diplomacy, 95% CI.",
+            [(p, p.capitalize(), "Mean SC", "Diplomacy") for p in DIPLOMACY_POWERS]
+            + [("mean", "Mean", "SC", "Overall")],
+            diplomacy,
+            cell,
+            decimals=2,
+        ),
+        "summary": _summary_table(summary, cell),
+    }
+    return tables, failed
+
+
+def _main_table(values: _Values, cell: Any) -> Table:
+    columns = [
+        Column(g, GAMES[g].title, "Reward", "Single-Player") for g in ("2048", "tetris", "candy")
+    ]
+    columns += [
+        Column("mario", "Super Mario Bros", "Reward", "Single-Player"),
+        Column("avg", "Avg.", "Reward", "Single-Player"),
+        Column("avalon", "Avalon", "Win Rate", "Multi-Player"),
+        Column("diplomacy", "Diplomacy", "Mean SC", "Multi-Player", decimals=2),
+    ]
+    table = Table("main", "Performance across game categories (mean ± 95% CI).", columns)
+    for agent, per_game in values.data.items():
+        cells = {key: cell(per_game.get(key)) for key in GAMES}
+        singles = [cells[g].mean for g in _SINGLE if cells.get(g) is not None]
+        cells["avg"] = float(np.mean(singles)) if singles else None
+        table.rows.append((agent, cells))
+    return table
+
+
+def _keyed_table(
+    name: str,
+    caption: str,
+    spec: list[tuple[str, str, str, str]],
+    values: _Values,
+    cell: Any,
+    order: list[str] | None = None,
+    decimals: int = 1,
+) -> Table:
+    by_key = {
+        key: Column(key, title, metric, group, decimals) for key, title, metric, group in spec
+    }
+    keys = order or [key for key, *_ in spec]
+    table = Table(name, caption, [by_key[k] for k in keys])
+    for agent, per_key in values.data.items():
+        table.rows.append((agent, {k: cell(per_key.get(k)) for k in keys}))
+    return table
+
+
+def _summary_table(values: _Values, cell: Any) -> Table:
+    columns = [
+        Column("episodes", "Episodes", "", decimals=0),
+        Column("failed", "Failed", "", decimals=0),
+        Column("return", "Return", ""),
+        Column("score", "Score", ""),
+        Column("length", "Length", ""),
+    ]
+    table = Table(
+        "summary", "Episodes per agent and game (mean ± 95% CI).", columns, highlight=False
+    )
+    for agent, per_key in values.data.items():
+        for game in GAMES:
+            returns = per_key.get(f"{game}:return", [])
+            n_failed = len(per_key.get(f"{game}:failed", []))
+            if not returns and not n_failed:
+                continue
+            cells = {
+                "episodes": float(len(returns)),
+                "failed": float(n_failed),
+                "return": cell(returns),
+                "score": cell(per_key.get(f"{game}:score")),
+                "length": cell(per_key.get(f"{game}:length")),
+            }
+            table.rows.append((f"{agent} / {game}", cells))
+    return table
+
+
+def build_report(
+    run_dir: str | Path,
+    *,
+    method: str = "t",
+    formats: Iterable[str] = ("md", "csv", "tex"),
+    plots: bool = True,
+) -> Report:
+    """Read every record of ``run_dir`` and write ``report/<table>.<fmt>`` (+ plots)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "records").is_dir():
+        raise FileNotFoundError(f"{run_dir} has no records/ folder; is it a cosplay run folder?")
+    tables, failed = build_tables(iter_records(run_dir), method)
+    skipped_path = run_dir / "skipped.json"
+    skipped = json.loads(skipped_path.read_text()) if skipped_path.is_file() else {}
+    report = Report(tables=tables, skipped=skipped, failed=failed)
+    out = run_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    for name, table in tables.items():
+        if not table.rows:
+            continue
+        for fmt in formats:
+            if fmt not in _RENDERERS:
+                raise ValueError(f"unknown table format {fmt!r}; accepted: {', '.join(_RENDERERS)}")
+            path = out / f"{name}.{fmt}"
+            path.write_text(_RENDERERS[fmt](table), encoding="utf-8")
+            report.files.append(path)
+    if plots:
+        from cosplay_agents.harness.plots import plot_tables
+
+        report.files += plot_tables(tables, out)
+    return report

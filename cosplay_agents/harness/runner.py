@@ -1,0 +1,202 @@
+"""Run a suite: episodes in flight concurrently, each written to disk the moment it ends.
+
+Resume is by file: an episode whose record exists with the same fingerprint is skipped, so
+rerunning the same command finishes what is missing and never duplicates an episode. A record
+with another fingerprint (the suite changed under the same episode id) is rerun and
+overwritten. An episode whose policy or env raises gets a ``failed`` record with the error and
+the run goes on.
+
+Memory stays flat in the number of episodes: specs are generated lazily, results go straight
+to disk, and only per-(agent, game) running sums are kept.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosplay_agents.harness.agents import derive_seed, make_agent
+from cosplay_agents.harness.episode import make_env, play_aec, play_gym
+from cosplay_agents.harness.games import availability, game_spec
+from cosplay_agents.harness.progress import NullProgress, Progress
+from cosplay_agents.harness.records import (
+    RECORD_VERSION,
+    read_record,
+    record_path,
+    trajectory_path,
+    write_json_atomic,
+)
+from cosplay_agents.harness.suite import EpisodeSpec, Suite
+from cosplay_agents.trajectory import Trajectory, write_mcap
+
+__all__ = ["RunSummary", "arun_suite", "run_episode", "run_suite"]
+
+
+@dataclass
+class RunSummary:
+    """Counts of one invocation (the results themselves are on disk)."""
+
+    total: int = 0
+    resumed: int = 0
+    ran: int = 0
+    failed: int = 0
+    stale: int = 0
+    skipped_games: dict[str, str] = field(default_factory=dict)
+
+
+def _spec_header(spec: EpisodeSpec) -> dict[str, Any]:
+    return {
+        "version": RECORD_VERSION,
+        "episode_id": spec.episode_id,
+        "fingerprint": spec.fingerprint(),
+        "suite": spec.suite,
+        "agent": spec.agent,
+        "agent_name": spec.agent_name,
+        "agent_options": spec.agent_options,
+        "game": spec.game,
+        "seat": spec.seat,
+        "seed": spec.seed,
+        "policy_seed": spec.policy_seed,
+        "opponents": spec.opponents,
+        "max_steps": spec.max_steps,
+    }
+
+
+async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool = True) -> dict:
+    """Play one episode, write its trajectory then its record, and return the record."""
+    game = game_spec(spec.game)
+    record = _spec_header(spec)
+    started = time.perf_counter()
+    result = None
+    try:
+        seat_policy = make_agent(spec.agent_name, spec.game, spec.policy_seed, spec.agent_options)
+        policies = {spec.seat: seat_policy}
+        for seat, name in spec.opponents.items():
+            policies[seat] = make_agent(name, spec.game, derive_seed(spec.seed, seat))
+        for seat, policy in policies.items():  # the seat under test: derive_seed == policy_seed
+            policy.reset(seed=derive_seed(spec.seed, seat))
+        env = make_env(game, spec.max_steps if game.kind == "gym" else None, spec.env_kwargs)
+        try:
+            if game.kind == "gym":
+                result = await play_gym(env, seat_policy, spec.seed, spec.seat)
+            else:
+                result = await play_aec(env, policies, spec.seed, spec.max_steps)
+        finally:
+            env.close()
+    except Exception as exc:  # a failing policy or env must not stop the run
+        record.update(
+            status="failed",
+            error=f"{type(exc).__name__}: {exc}",
+            traceback="".join(traceback.format_exception(exc))[-4000:],
+        )
+    else:
+        seat_return = result.returns[spec.seat]
+        final = result.final_info.get(spec.seat, {})
+        record.update(
+            status="ok",
+            error=None,
+            **{"return": seat_return},
+            returns=result.returns,
+            length=result.decisions[spec.seat],
+            total_steps=len(result.steps),
+            score=final.get("score"),
+            rewards=result.rewards[spec.seat],
+            terminated=result.terminated,
+            truncated=result.truncated,
+            illegal_actions=result.illegal.get(spec.seat, 0),
+            outcome=game.outcome(final, seat_return),
+        )
+        if game.multiplayer:
+            record["seat_outcomes"] = {
+                s: game.outcome(result.final_info.get(s, {}), r) for s, r in result.returns.items()
+            }
+    record["wall_seconds"] = round(time.perf_counter() - started, 6)
+    if trajectories and result is not None:
+        agents = {spec.seat: spec.agent, **spec.opponents}
+        meta = {k: record[k] for k in ("suite", "seat", "status", "return", "outcome")}
+        trajectory = Trajectory(spec.episode_id, spec.game, spec.seed, agents, result.steps, meta)
+        path = write_mcap(trajectory_path(run_dir, spec.episode_id), trajectory)
+        record["trajectory"] = str(path.relative_to(run_dir))
+    write_json_atomic(record_path(run_dir, spec.episode_id), record)
+    return record
+
+
+def _announce_skips(skipped: dict[str, str], notify: Callable[[str], None]) -> None:
+    for game, reason in skipped.items():
+        notify(f"SKIPPED {game}: {reason}")
+
+
+async def arun_suite(
+    suite: Suite,
+    run_dir: str | Path,
+    *,
+    retry_failed: bool = False,
+    progress: Progress | None = None,
+    notify: Callable[[str], None] | None = None,
+) -> RunSummary:
+    """Run every missing episode of ``suite`` into ``run_dir`` with bounded concurrency.
+
+    Args:
+        suite: the suite (already overridden by any command-line flags).
+        run_dir: the run folder; created if needed.
+        retry_failed: rerun episodes whose record says ``failed`` (default: keep them).
+        progress: where to report finished episodes (default: nothing).
+        notify: where loud messages go (skipped games); default stderr.
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    progress = progress or NullProgress()
+    notify = notify or (lambda message: print(message, file=sys.stderr))
+    summary = RunSummary()
+    for entry in suite.games:
+        reason = availability(game_spec(entry.game))
+        if reason is not None:
+            summary.skipped_games[entry.game] = reason
+    write_json_atomic(run_dir / "skipped.json", summary.skipped_games)
+    _announce_skips(summary.skipped_games, notify)
+
+    def runnable() -> Iterator[EpisodeSpec]:
+        return (s for s in suite.episodes() if s.game not in summary.skipped_games)
+
+    def pending() -> Iterator[EpisodeSpec]:
+        for spec in runnable():
+            existing = read_record(record_path(run_dir, spec.episode_id))
+            if existing is not None and existing.get("fingerprint") == spec.fingerprint():
+                if not (retry_failed and existing.get("status") == "failed"):
+                    continue
+            elif existing is not None:
+                summary.stale += 1
+            yield spec
+
+    summary.total = sum(1 for _ in runnable())
+    todo = sum(1 for _ in pending())
+    summary.stale = 0  # counted again by the real pass below
+    summary.resumed = summary.total - todo
+    queue = pending()
+    progress.start(summary.total, summary.resumed)
+
+    async def worker() -> None:
+        for spec in queue:  # a shared generator: each spec goes to exactly one worker
+            record = await run_episode(spec, run_dir, suite.trajectories)
+            summary.ran += 1
+            summary.failed += record["status"] == "failed"
+            progress.advance(record)
+
+    try:
+        await asyncio.gather(*(worker() for _ in range(min(suite.concurrency, max(todo, 1)))))
+    finally:
+        progress.close()
+    if summary.stale:
+        notify(f"re-ran {summary.stale} episode(s) whose suite settings changed")
+    return summary
+
+
+def run_suite(suite: Suite, run_dir: str | Path, **kwargs: Any) -> RunSummary:
+    """Blocking wrapper around :func:`arun_suite`."""
+    return asyncio.run(arun_suite(suite, run_dir, **kwargs))

@@ -1,0 +1,73 @@
+import io
+import subprocess
+import sys
+
+import gymnasium as gym
+
+import cosplay_envs  # noqa: F401
+from cosplay_agents.cli import _seed_list, main
+from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.interactive import play
+from cosplay_agents.harness.records import iter_records
+
+
+def test_play_2048_prints_exactly_the_agent_text():
+    moves = ["left", "up", "3", "right", "nonsense", "down"]
+    # What an agent would see: the same seed and the accepted moves (nonsense is re-asked).
+    env = gym.make("cosplay/2048-v0")
+    obs, info = env.reset(seed=4)
+    expected = [obs["text"]]
+    for move in ["left", "up", 3, "right", "down"]:
+        if isinstance(move, str):
+            legal = [i for i, m in enumerate(obs["action_mask"]) if m]
+            move = legal[[v.lower() for v in info["valid_actions"]].index(move)]
+        obs, _, term, trunc, info = env.step(move)
+        expected.append(obs["text"])
+    out, err = io.StringIO(), io.StringIO()
+    rc = play(game_spec("2048"), seed=4, inp=io.StringIO("\n".join(moves) + "\n"), out=out, err=err)
+    assert rc == 0
+    assert out.getvalue() == "".join(t + "\n" for t in expected)
+    assert "not an action id or legal action name: 'nonsense'" in err.getvalue()
+
+
+def test_play_avalon_via_console_script():
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosplay_agents.cli", "play", "avalon", "--seed", "1"],
+        input="pass\nquit\n", capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert proc.stdout.startswith("Avalon, 5 players. You are player_0.")
+    assert "bye" in proc.stderr
+
+
+def test_bench_report_replay(tmp_path, capsys):
+    run = tmp_path / "run"
+    rc = main(["bench", "--suite", "smoke", "--games", "2048,candy", "--agents", "random",
+               "--run-dir", str(run), "--quiet"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "| random | " in out and "2048 Reward" in out
+    assert {p.name for p in (run / "report").iterdir()} >= {
+        "main.md",
+        "main.csv",
+        "main.tex",
+        "main.png",
+    }
+    assert len(list(iter_records(run))) == 4
+    assert main(["report", str(run), "--format", "csv", "--no-plots"]) == 0
+    assert capsys.readouterr().out.startswith("model,2048 Reward mean")
+    episode = "smoke--random--2048--player--s0"
+    assert main(["replay", str(run), "--episode", episode]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"episode {episode}  game 2048  seed 0")
+    assert text.count(">>> action: ") == 20 and "status ok" in text
+
+
+def test_bench_bad_suite_exits_2_naming_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('agents = ["random"]\n[games.tetris]\nepisodez = 1\n')
+    assert main(["bench", "--suite", str(bad), "--run-dir", str(tmp_path / "r")]) == 2
+    assert "games.tetris.episodez: unknown key" in capsys.readouterr().err
+
+
+def test_seed_list_syntax():
+    assert _seed_list("0-3,10") == [0, 1, 2, 3, 10]

@@ -1,0 +1,108 @@
+import math
+
+from cosplay_agents.harness.report import build_tables
+from cosplay_agents.harness.stats import Summary
+from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
+
+
+def _table():
+    columns = [
+        Column("a", "2048", "Reward", "Single-Player"),
+        Column("avg", "Avg.", "Reward", "Single-Player"),
+        Column("sc", "Diplomacy", "Mean SC", "Multi-Player", decimals=2),
+    ]
+    table = Table("main", "Caption.", columns)
+    table.rows.append(("x_1", {"a": Summary(10.0, 2.5, 7.5, 12.5, 4), "avg": 10.0, "sc": None}))
+    nan = math.nan
+    table.rows.append(
+        (
+            "y",
+            {
+                "a": Summary(4.0, nan, nan, nan, 1),
+                "avg": 4.0,
+                "sc": Summary(3.5, 0.25, 3.25, 3.75, 8),
+            },
+        )
+    )
+    return table
+
+
+def test_markdown_exact():
+    assert to_markdown(_table()) == (
+        "**Caption.**\n"
+        "\n"
+        "| Model | 2048 Reward | Avg. Reward | Diplomacy Mean SC |\n"
+        "|:---|:---:|:---:|:---:|\n"
+        "| x_1 | **10.0 ± 2.5** | **10.0** | - |\n"
+        "| y | 4.0 | 4.0 | 3.50 ± 0.25 |\n"
+    )
+
+
+def test_csv_exact():
+    assert to_csv(_table()) == (
+        "model,2048 Reward mean,2048 Reward ci95,2048 Reward n,Avg. Reward mean,Avg. Reward ci95,"
+        "Avg. Reward n,Diplomacy Mean SC mean,Diplomacy Mean SC ci95,Diplomacy Mean SC n\n"
+        "x_1,10,2.5,4,10,,,,,\n"
+        "y,4,,1,4,,,3.5,0.25,8\n"
+    )
+
+
+def test_latex_exact():
+    assert to_latex(_table()) == (
+        "\\begin{tabular}{lcc|c}\n"
+        "\\toprule\n"
+        " & \\multicolumn{2}{c|}{\\textbf{Single-Player}} & "
+        "\\multicolumn{1}{c}{\\textbf{Multi-Player}} \\\\\n"
+        "\\cmidrule(lr){2-3}\\cmidrule(lr){4-4}\n"
+        "\\textbf{Model} & \\makecell{\\textbf{2048}\\\\ \\textbf{Reward} $\\uparrow$} & "
+        "\\makecell{\\textbf{Avg.}\\\\ \\textbf{Reward} $\\uparrow$} & "
+        "\\makecell{\\textbf{Diplomacy}\\\\ \\textbf{Mean SC} $\\uparrow$} \\\\\n"
+        "\\midrule\n"
+        "x\\_1 & $\\bm{10.0 \\pm 2.5}$ & $\\bm{10.0}$ & -- \\\\\n"
+        "y & $4.0$ & $4.0$ & $3.50 \\pm 0.25$ \\\\\n"
+        "\\bottomrule\n"
+        "\\end{tabular}\n"
+    )
+
+
+def _rec(agent, game, seat, value, **outcome):
+    return {
+        "agent": agent,
+        "game": game,
+        "seat": seat,
+        "status": "ok",
+        "return": value,
+        "length": 10,
+        "score": value,
+        "outcome": outcome,
+    }
+
+
+def test_build_tables_paper_layouts():
+    records = [
+        _rec("a", "2048", "player", 100.0),
+        _rec("a", "2048", "player", 200.0),
+        _rec("a", "tetris", "player", 50.0),
+        _rec("a", "avalon", "player_0", 1.0, role="merlin", side="good", won=True),
+        _rec("a", "avalon", "player_1", 0.0, role="assassin", side="evil", won=False),
+        _rec("a", "diplomacy", "france", 0.3, supply_centers=5),
+        _rec("a", "diplomacy", "france", 0.2, supply_centers=3),
+        {"agent": "a", "game": "2048", "seat": "player", "status": "failed"},
+    ]
+    tables, failed = build_tables(records)
+    assert failed == 1
+    ((label, main),) = tables["main"].rows
+    assert label == "a"
+    assert main["2048"].mean == 150.0 and main["2048"].n == 2
+    assert main["avg"] == 100.0  # mean of the per-game means (150, 50)
+    assert main["avalon"].mean == 50.0
+    assert main["diplomacy"].mean == 4.0
+    avalon = tables["avalon"].rows[0][1]
+    assert avalon["merlin"].mean == 100.0 and avalon["assassin"].mean == 0.0
+    assert avalon["good"].mean == 100.0 and avalon["evil"].mean == 0.0
+    assert avalon["servant"] is None
+    diplomacy = tables["diplomacy"].rows[0][1]
+    assert diplomacy["france"].mean == 4.0 and diplomacy["austria"] is None
+    assert [c.key for c in tables["avalon"].columns] == [
+        "merlin", "servant", "good", "assassin", "minion", "evil", "overall",
+    ]  # fmt: skip
