@@ -1,0 +1,90 @@
+"""``cosplay skills BANK``: inspect (and optionally update) a skill bank from the command line.
+
+Prints the bank's reusability row (the paper's Table 3 columns) and its growth over updates;
+``--plot PATH`` also writes the growth plot; ``--update RUN_DIR`` first runs the skill-bank
+agent over every trajectory under ``RUN_DIR`` and saves the bank (created if missing).
+
+The main CLI (:mod:`cosplay_agents.cli`) imports this module as a plug-in; importing it
+registers the subcommand there. :func:`add_skills_parser` and :func:`skills_command` also let
+any other argparse program mount it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_skills_parser", "configure_skills_parser", "skills_command"]
+
+_HELP = "show a skill bank's reusability table and growth (optionally update it first)"
+
+
+def configure_skills_parser(parser: argparse.ArgumentParser) -> None:
+    """Add the ``skills`` arguments to ``parser``."""
+    parser.add_argument("bank", type=Path, help="skill bank JSON file")
+    parser.add_argument("--plot", type=Path, default=None, help="write the growth plot here")
+    parser.add_argument(
+        "--update",
+        type=Path,
+        default=None,
+        metavar="RUN_DIR",
+        help="first update the bank from every .mcap trajectory under RUN_DIR, then save it",
+    )
+    parser.add_argument("--skills", action="store_true", help="also list the active skills")
+
+
+def add_skills_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Mount ``skills`` on an ``add_subparsers()`` object; returns the new parser."""
+    parser = subparsers.add_parser("skills", help=_HELP, description=_HELP)
+    configure_skills_parser(parser)
+    parser.set_defaults(_run=skills_command)
+    return parser
+
+
+def skills_command(args: argparse.Namespace) -> int:
+    """Run ``cosplay skills``; returns the exit status (2 for an unreadable bank)."""
+    from cosplay_agents.skills.bank import BankFormatError, SkillBank
+    from cosplay_agents.skills.stats import growth_table, plot_growth, reusability_table
+
+    path: Path = args.bank
+    try:
+        if args.update is not None:
+            from cosplay_agents.skills.pipeline import SkillBankAgent
+            from cosplay_agents.trajectory import iter_trajectories
+
+            bank = SkillBank.load(path) if path.exists() else SkillBank()
+            report = SkillBankAgent(bank).update(iter_trajectories(args.update))
+            bank.save(path)
+            print(f"updated {path}: {report.summary()}")
+        else:
+            bank = SkillBank.load(path)
+    except (BankFormatError, FileNotFoundError) as err:
+        print(f"cosplay skills: {err}", file=sys.stderr)
+        return 2
+    print(reusability_table([bank]))
+    print()
+    print(growth_table(bank) if bank.growth else "(no updates recorded)")
+    if args.skills:
+        print()
+        for skill in bank.active_skills():
+            print(
+                f"{skill.skill_id} v{skill.version} [{skill.category}] {skill.name}: "
+                f"{len(skill.instances)} instances, pass {skill.contract.pass_rate:.2f}; "
+                f"{skill.protocol.summary}"
+            )
+    if args.plot is not None:
+        print(f"growth plot: {plot_growth(bank, args.plot)}")
+    return 0
+
+
+def _register() -> None:
+    """Register with the main CLI when it is the one importing this plug-in."""
+    cli = sys.modules.get("cosplay_agents.cli")
+    register = getattr(cli, "register_subcommand", None)
+    if register is not None:
+        register("skills", _HELP, configure_skills_parser, skills_command)
+
+
+_register()
