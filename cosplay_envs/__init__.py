@@ -15,8 +15,9 @@ registration, so ``gym.make(..., max_episode_steps=N)`` overrides them.
 from __future__ import annotations
 
 from gymnasium.envs.registration import register
+from pettingzoo import register as register_aec
 
-__all__ = ["SINGLE_PLAYER_IDS", "__version__"]
+__all__ = ["MULTI_PLAYER_IDS", "SINGLE_PLAYER_IDS", "__version__"]
 
 __version__ = "0.1.0"
 
@@ -27,6 +28,9 @@ SINGLE_PLAYER_IDS: tuple[str, ...] = (
     "cosplay/Tetris-v0",
     "cosplay/SuperMario-v0",
 )
+
+#: The multi-player games in PettingZoo's registry: ``pettingzoo.make("aec", id, **kwargs)``.
+MULTI_PLAYER_IDS: tuple[str, ...] = ("cosplay/Avalon-v0", "cosplay/Diplomacy-v0")
 
 register(
     id="cosplay/2048-v0",
@@ -48,3 +52,5 @@ register(
     entry_point="cosplay_envs.mario_env:SuperMarioEnv",
     max_episode_steps=200,
 )
+register_aec("aec", "cosplay/Avalon-v0", entry_point="cosplay_envs.avalon_v0:env")
+register_aec("aec", "cosplay/Diplomacy-v0", entry_point="cosplay_envs.diplomacy_v0:env")
