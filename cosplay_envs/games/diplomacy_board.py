@@ -1,0 +1,241 @@
+"""Pure board helpers for the Diplomacy environment: predicates, numeric encoding, scenarios.
+
+Split from :mod:`cosplay_envs.games.diplomacy_text` to keep both modules short. Like it, this
+module never imports the engine: the adapter passes in plain sorted dicts and, where a map
+fact is needed (is ``F PAR`` a valid unit?), a callable, so these helpers are testable alone.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from cosplay_envs.core import ScenarioError, require_field
+from cosplay_envs.games.diplomacy_text import POWERS, VICTORY_CENTRES, unit_location
+
+__all__ = [
+    "CHANNELS",
+    "common_board",
+    "distances",
+    "phase_parts",
+    "player_board",
+    "power_predicates",
+    "province_graph",
+    "threatened_homes",
+    "validate_scenario",
+]
+
+#: Channels of the numeric board: one row per location (coasts included) plus a meta row.
+CHANNELS = 8
+_PHASE = re.compile(r"^([SFW])([0-9]{4})([MRA])$")
+_SCENARIO_PHASE = re.compile(r"^[SF][0-9]{4}M$|^W[0-9]{4}A$")
+
+
+def phase_parts(phase: str) -> tuple[str, int, str]:
+    """``"F1901R"`` -> ``("F", 1901, "R")``; ``("", 0, "")`` once the game is ``COMPLETED``."""
+    match = _PHASE.match(phase)
+    return (match.group(1), int(match.group(2)), match.group(3)) if match else ("", 0, "")
+
+
+def threatened_homes(
+    power: str,
+    units: Mapping[str, Sequence[str]],
+    centres: Mapping[str, Sequence[str]],
+    homes: Sequence[str],
+    neighbours: Mapping[str, Sequence[str]],
+) -> list[str]:
+    """Home centres ``power`` holds, has no unit in, and that a foreign unit is adjacent to."""
+    mine = {unit_location(u) for u in units.get(power, ())}
+    enemy = {unit_location(u) for p in POWERS if p != power for u in units.get(p, ())}
+    held = set(centres.get(power, ()))
+    return [
+        h
+        for h in homes
+        if h in held and h not in mine and any(n in enemy for n in neighbours.get(h, ()))
+    ]
+
+
+def power_predicates(
+    power: str,
+    phase: str,
+    units: Mapping[str, Sequence[str]],
+    centres: Mapping[str, Sequence[str]],
+    homes: Sequence[str],
+    previous_centres: int,
+    neighbours: Mapping[str, Sequence[str]],
+    threatened: Sequence[str] | None = None,
+) -> dict[str, bool | int | str]:
+    """Symbolic facts about one power, for the skill bank's contracts.
+
+    Args:
+        power: the power described.
+        phase: the engine's short phase name (``"S1901M"``, or ``"COMPLETED"``).
+        units: every power's units (``"A PAR"``, ``"F STP/SC"``), dislodged ones excluded.
+        centres: every power's supply centres.
+        homes: ``power``'s home centres.
+        previous_centres: ``power``'s centre count before the last processed phase.
+        neighbours: province -> adjacent provinces (coasts folded into the province).
+        threatened: :func:`threatened_homes` of ``power`` if the caller has it already.
+    """
+    if threatened is None:
+        threatened = threatened_homes(power, units, centres, homes, neighbours)
+    season, year, kind = phase_parts(phase)
+    mine = set(centres.get(power, ()))
+    my_units = list(units.get(power, ()))
+    frontier = {unit_location(u) for u in my_units} | mine
+    enemy_at = {unit_location(u): p for p in POWERS if p != power for u in units.get(p, ())}
+    adjacent = {n for p in frontier for n in neighbours.get(p, ()) if n in enemy_at}
+    touching = {enemy_at[n] for n in adjacent}
+    strengths = {p: len(centres.get(p, ())) for p in touching}
+    strongest = max(sorted(strengths), key=lambda p: strengths[p]) if strengths else ""
+    counts = [len(centres.get(p, ())) for p in POWERS]
+    held_homes = [h for h in homes if h in mine]
+    builds = len(mine) - len(my_units) if kind == "A" else 0
+    return {
+        "phase_type": kind,
+        "season": season,
+        "year": year,
+        "centres": len(mine),
+        "centre_change": len(mine) - previous_centres,
+        "units": len(my_units),
+        "fleets": sum(1 for u in my_units if u.startswith("F")),
+        "armies": sum(1 for u in my_units if u.startswith("A")),
+        "home_centres_held": len(held_homes),
+        "home_centres_lost": len(homes) - len(held_homes),
+        "threatened_home_centres": len(threatened),
+        "enemy_units_adjacent": len(adjacent),
+        "neighbour_powers": len(touching),
+        "strongest_neighbour": strongest.lower(),
+        "strongest_neighbour_centres": strengths.get(strongest, 0),
+        "builds_pending": max(builds, 0),
+        "disbands_pending": max(-builds, 0),
+        "is_leader": len(mine) == max(counts) and counts.count(len(mine)) == 1,
+        "eliminated": not mine and not my_units,
+        "solo_win": len(mine) >= VICTORY_CENTRES,
+    }
+
+
+def common_board(
+    rows: Mapping[str, int],
+    phase: str,
+    units: Mapping[str, Sequence[str]],
+    retreats: Mapping[str, Sequence[str]],
+    centres: Mapping[str, Sequence[str]],
+    supply_centres: Sequence[str],
+) -> np.ndarray:
+    """The numeric board every power shares; :func:`player_board` adds the observer's part.
+
+    One row per location (``rows``: location -> row, coasts included) plus a meta row.
+    Channels: unit owner (0 none, 1..7 = AUSTRIA..TURKEY), unit type (1 army, 2 fleet),
+    dislodged owner, dislodged type, supply-centre owner, is a supply centre, is the
+    observer's home centre, is the observer's unit. Meta row: season (0 S, 1 F, 2 W), phase
+    type (0 M, 1 R, 2 A), year - 1901, then (filled per observer) stage, observer, round,
+    phases processed.
+    """
+    board = np.zeros((len(rows) + 1, CHANNELS), np.int8)
+    for index, power in enumerate(POWERS, start=1):
+        for unit in units.get(power, ()):
+            board[rows[unit[2:]], 0:2] = (index, 1 if unit[0] == "A" else 2)
+        for unit in retreats.get(power, ()):
+            board[rows[unit[2:]], 2:4] = (index, 1 if unit[0] == "A" else 2)
+        for centre in centres.get(power, ()):
+            board[rows[centre], 4] = index
+    board[[rows[c] for c in supply_centres], 5] = 1
+    season, year, kind = phase_parts(phase)
+    if kind:
+        board[-1, 0:3] = ("SFW".index(season), "MRA".index(kind), min(max(year - 1901, 0), 127))
+    return board
+
+
+def player_board(
+    common: np.ndarray,
+    power: str,
+    home_rows: Sequence[int],
+    stage: int,
+    round_index: int,
+    processed: int,
+) -> np.ndarray:
+    """``power``'s numeric observation: the common board plus its own channels and meta."""
+    board = common.copy()
+    index = POWERS.index(power) + 1
+    board[:-1, 7] = board[:-1, 0] == index
+    board[list(home_rows), 6] = 1
+    board[-1, 3:7] = (stage, index, min(round_index, 127), min(processed, 127))
+    return board
+
+
+def validate_scenario(
+    state: Any,
+    is_valid_unit: Callable[[str], Any],
+    supply_centres: Sequence[str],
+    max_phases: int,
+) -> tuple[str, dict[str, dict[str, list[str]]], int]:
+    """Check a hand-written scenario; return ``(phase, {"units", "centers"}, processed)``.
+
+    Powers may be named in any case; those not listed get no units or centres. Raises
+    :class:`~cosplay_envs.core.ScenarioError` naming the field that is wrong.
+    """
+    phase = require_field(state, "phase", "a phase such as 'S1901M', 'F1905M' or 'W1901A'")
+    if not isinstance(phase, str) or not _SCENARIO_PHASE.match(phase.upper()):
+        raise ScenarioError(
+            f"field 'phase' must be a movement or adjustment phase like 'S1901M', 'F1901M' "
+            f"or 'W1901A', got {phase!r}"
+        )
+    tables: dict[str, dict[str, list[str]]] = {}
+    fields = (("units", "power -> ['A PAR', 'F STP/SC', ...]"), ("centers", "power -> ['PAR']"))
+    for field, accepted in fields:
+        raw = require_field(state, field, f"a dict {accepted}")
+        if not isinstance(raw, Mapping):
+            raise ScenarioError(f"field {field!r} must be a dict {accepted}")
+        table: dict[str, list[str]] = {p: [] for p in POWERS}
+        for power, items in raw.items():
+            if str(power).upper() not in table or not isinstance(items, list | tuple):
+                raise ScenarioError(f"field {field!r} has a bad entry {power!r}: {accepted}")
+            table[str(power).upper()] = sorted(str(x).upper() for x in items)
+        tables[field] = table
+    seen: set[str] = set()
+    for unit in (u for us in tables["units"].values() for u in us):
+        if not is_valid_unit(unit) or unit_location(unit) in seen:
+            raise ScenarioError(f"field 'units' has an invalid or doubled unit {unit!r}")
+        seen.add(unit_location(unit))
+    owned = [c for cs in tables["centers"].values() for c in cs]
+    bad = sorted({c for c in owned if c not in supply_centres or owned.count(c) > 1})
+    if bad:
+        raise ScenarioError(f"field 'centers' has unknown or doubled supply centres {bad}")
+    processed = state.get("phases_processed", 0)
+    if isinstance(processed, bool) or not isinstance(processed, int):
+        raise ScenarioError("field 'phases_processed' must be an int")
+    if not 0 <= processed < max_phases:
+        raise ScenarioError(f"field 'phases_processed' must be in [0, {max_phases})")
+    return phase.upper(), tables, processed
+
+
+def province_graph(loc_abut: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:
+    """Province -> sorted adjacent provinces, with coasts folded into their province.
+
+    The engine keys multi-coast provinces in lower case (``spa``) beside ``SPA/NC``; all of
+    them fold into ``SPA``, so army and fleet adjacencies merge into one province graph.
+    """
+    graph: dict[str, set[str]] = {}
+    for loc, abuts in loc_abut.items():
+        province = loc.upper()[:3]
+        graph.setdefault(province, set()).update(n.upper()[:3] for n in abuts)
+    return {p: sorted(ns - {p}) for p, ns in sorted(graph.items())}
+
+
+def distances(graph: Mapping[str, Sequence[str]], sources: Sequence[str]) -> dict[str, int]:
+    """Breadth-first steps from the nearest of ``sources`` to every reachable province."""
+    dist = {s: 0 for s in sources}
+    frontier = sorted(dist)
+    while frontier:
+        nxt = []
+        for p in frontier:
+            for n in graph.get(p, ()):
+                if n not in dist:
+                    dist[n] = dist[p] + 1
+                    nxt.append(n)
+        frontier = nxt
+    return dist
