@@ -73,6 +73,9 @@ def main() -> None:
     parser.add_argument("--concurrency", type=int, nargs="+", default=[1, 8, 32, 128])
     args = parser.parse_args()
     register_agent("latency", lambda game, seed=None, **kw: LatencyPolicy(seed, **kw))
+    # Warm-up: first-use costs (imports, env registration, codec setup) are paid once per
+    # process, not per decision, so they are kept out of the measured runs.
+    measure(1, 0.001, 2, 1)
     print(f"latency L = {args.latency * 1000:.0f} ms, {args.steps} steps/episode, 2048 env")
     print(f"{'C':>5} {'achieved/s':>12} {'ideal C/L':>10} {'ratio':>7}")
     for c in args.concurrency:

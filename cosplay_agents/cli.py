@@ -76,6 +76,12 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
 def _configure_report_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bootstrap", action="store_true", help="bootstrap CIs instead of Student t")
     p.add_argument("--no-plots", action="store_true", help="skip the matplotlib figures")
+    p.add_argument(
+        "--bank",
+        action="append",
+        metavar="PATH",
+        help="skill bank to add to the reusability table (repeatable; default RUN_DIR/skills/*)",
+    )
 
 
 def _run_bench(args: argparse.Namespace) -> int:
@@ -103,7 +109,10 @@ def _run_bench(args: argparse.Namespace) -> int:
     progress = make_progress(quiet=True if args.quiet else None)
     summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress)
     report = build_report(
-        run_dir, method="bootstrap" if args.bootstrap else "t", plots=not args.no_plots
+        run_dir,
+        method="bootstrap" if args.bootstrap else "t",
+        plots=not args.no_plots,
+        banks=args.bank,
     )
     print(report.markdown())
     print(
@@ -126,7 +135,10 @@ def _run_report(args: argparse.Namespace) -> int:
 
     try:
         report = build_report(
-            args.run_dir, method="bootstrap" if args.bootstrap else "t", plots=not args.no_plots
+            args.run_dir,
+            method="bootstrap" if args.bootstrap else "t",
+            plots=not args.no_plots,
+            banks=args.bank,
         )
     except FileNotFoundError as exc:
         print(f"cosplay report: {exc}", file=sys.stderr)

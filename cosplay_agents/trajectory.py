@@ -75,6 +75,21 @@ def topic_for(agent: str) -> str:
     return f"{_TOPIC_PREFIX}{agent}"
 
 
+_PLAIN = (bool, int, float, str, type(None))
+
+
+def _flat_json(data: Mapping[str, Any]) -> dict[str, Any]:
+    """``json_safe(dict(data))`` with a fast path for flat dicts of plain values.
+
+    Predicates are flat ``str -> bool | int | str`` by contract; skipping the recursive
+    conversion for them is most of the cost of writing a trajectory, which runs on the event
+    loop once per finished episode.
+    """
+    if all(type(k) is str and type(v) in _PLAIN for k, v in data.items()):
+        return dict(data)
+    return json_safe(dict(data))
+
+
 @dataclass(frozen=True)
 class Step:
     """One decision of one seat.
@@ -116,10 +131,10 @@ class Step:
             "action": json_safe(self.action),
             "action_name": str(self.action_name),
             "reward": float(self.reward),
-            "predicates": json_safe(dict(self.predicates)),
+            "predicates": _flat_json(self.predicates),
             "terminated": bool(self.terminated),
             "truncated": bool(self.truncated),
-            "extras": json_safe(dict(self.extras)),
+            "extras": _flat_json(self.extras),
         }
 
     @classmethod

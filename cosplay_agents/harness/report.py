@@ -3,7 +3,9 @@
 Layouts, from ``cos-play.tex``: Table 1 (per-game reward for the single-player games, their
 average, Avalon win rate and Diplomacy mean supply centres), the Avalon per-role table (Merlin,
 Servant, Good avg., Assassin, Minion, Evil avg., overall) and the Diplomacy per-power table.
-A ``summary`` table (episodes, failures, return, native score, length) is added for checking.
+A ``summary`` table (episodes, failures, return, native score, length) is added for checking,
+and, when the run has skill banks, the skill-reusability table (the paper's Table 3) and each
+bank's growth (:mod:`cosplay_agents.harness.skills_report`).
 Only ``ok`` records of the agent under test count; opponents' seats never do.
 """
 
@@ -37,12 +39,15 @@ class Report:
     skipped: dict[str, str] = field(default_factory=dict)
     failed: int = 0
     files: list[Path] = field(default_factory=list)
+    bank_errors: dict[str, str] = field(default_factory=dict)
 
     def markdown(self) -> str:
         """Every non-empty table as Markdown, with skipped games and failures called out."""
         parts = [to_markdown(t) for t in self.tables.values() if t.rows]
         for game, reason in self.skipped.items():
             parts.append(f"> **SKIPPED {game}**: {reason}\n")
+        for path, error in self.bank_errors.items():
+            parts.append(f"> **skill bank {path} not loaded**: {error}\n")
         if self.failed:
             parts.append(
                 f"> **{self.failed} failed episode(s)**: see records with status 'failed'\n"
@@ -102,6 +107,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             avalon,
             cell,
             order=["merlin", "servant", "good", "assassin", "minion", "evil", "overall"],
+            supergroups=(("Avalon", 6), ("Overall", 1)),
         ),
         "diplomacy": _keyed_table(
             "diplomacy",
@@ -144,12 +150,13 @@ def _keyed_table(
     cell: Any,
     order: list[str] | None = None,
     decimals: int = 1,
+    supergroups: tuple[tuple[str, int], ...] = (),
 ) -> Table:
     by_key = {
         key: Column(key, title, metric, group, decimals) for key, title, metric, group in spec
     }
     keys = order or [key for key, *_ in spec]
-    table = Table(name, caption, [by_key[k] for k in keys])
+    table = Table(name, caption, [by_key[k] for k in keys], supergroups=supergroups)
     for agent, per_key in values.data.items():
         table.rows.append((agent, {k: cell(per_key.get(k)) for k in keys}))
     return table
@@ -189,17 +196,28 @@ def build_report(
     method: str = "t",
     formats: Iterable[str] = ("md", "csv", "tex"),
     plots: bool = True,
+    banks: Iterable[str | Path] | None = None,
 ) -> Report:
-    """Read every record of ``run_dir`` and write ``report/<table>.<fmt>`` (+ plots)."""
+    """Read every record of ``run_dir`` and write ``report/<table>.<fmt>`` (+ plots).
+
+    ``banks`` are skill-bank files whose reusability and growth tables join the report
+    (default: every ``RUN_DIR/skills/*.json``; see :mod:`cosplay_agents.harness.skills_report`).
+    """
+    from cosplay_agents.harness.skills_report import find_banks, skill_tables
+
     run_dir = Path(run_dir)
     if not (run_dir / "records").is_dir():
         raise FileNotFoundError(f"{run_dir} has no records/ folder; is it a cosplay run folder?")
     tables, failed = build_tables(iter_records(run_dir), method)
     skipped_path = run_dir / "skipped.json"
     skipped = json.loads(skipped_path.read_text()) if skipped_path.is_file() else {}
-    report = Report(tables=tables, skipped=skipped, failed=failed)
     out = run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
+    bank_paths = find_banks(run_dir) if banks is None else [Path(b) for b in banks]
+    bank_tables, bank_plots, bank_errors = skill_tables(bank_paths, out if plots else None)
+    tables.update(bank_tables)
+    report = Report(tables=tables, skipped=skipped, failed=failed, bank_errors=bank_errors)
+    report.files += bank_plots
     for name, table in tables.items():
         if not table.rows:
             continue

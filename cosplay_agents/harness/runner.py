@@ -16,7 +16,7 @@ import asyncio
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,6 +120,13 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
     if trajectories and result is not None:
         agents = {spec.seat: spec.agent, **spec.opponents}
         meta = {k: record[k] for k in ("suite", "seat", "status", "return", "outcome")}
+        # The state after each seat's last action (a step stores the state *before* its
+        # action), so the skill bank also sees what the final action changed.
+        meta["final_predicates"] = {
+            seat: dict(info.get("predicates", {}))
+            for seat, info in result.final_info.items()
+            if isinstance(info, Mapping)
+        }
         trajectory = Trajectory(spec.episode_id, spec.game, spec.seed, agents, result.steps, meta)
         path = write_mcap(trajectory_path(run_dir, spec.episode_id), trajectory)
         record["trajectory"] = str(path.relative_to(run_dir))

@@ -34,13 +34,21 @@ class Column:
 
 @dataclass
 class Table:
-    """A titled grid: one row per agent, one cell per column."""
+    """A titled grid: one row per agent, one cell per column.
+
+    ``row_header`` titles the label column (``"Model"``, or ``"Game"`` for the skill table).
+    ``supergroups`` (LaTeX only) adds a header row above the column groups, as the paper's
+    Avalon table puts "Avalon" over "Good" and "Evil": ``(title, number of columns)`` pairs
+    that must cover every column.
+    """
 
     name: str
     caption: str
     columns: list[Column]
     rows: list[tuple[str, dict[str, Cell]]] = field(default_factory=list)
     highlight: bool = True
+    row_header: str = "Model"
+    supergroups: tuple[tuple[str, int], ...] = ()
 
     def best(self, key: str) -> float | None:
         """Largest mean in column ``key``, or ``None`` when fewer than two rows compete.
@@ -76,7 +84,7 @@ def _is_best(table: Table, column: Column, cell: Cell) -> bool:
 
 def to_markdown(table: Table) -> str:
     """GitHub-flavoured Markdown: caption line, header, one row per agent."""
-    header = ["Model"] + [f"{c.title} {c.metric}".strip() for c in table.columns]
+    header = [table.row_header] + [f"{c.title} {c.metric}".strip() for c in table.columns]
     lines = [f"**{table.caption}**", "", "| " + " | ".join(header) + " |"]
     lines.append("|" + "|".join([":---"] + [":---:"] * len(table.columns)) + "|")
     for label, cells in table.rows:
@@ -92,7 +100,7 @@ def to_csv(table: Table) -> str:
     """Machine-readable CSV: per column a mean, a 95% half-width and an episode count."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    header = ["model"]
+    header = [table.row_header.lower()]
     for c in table.columns:
         name = f"{c.title} {c.metric}".strip()
         header += [f"{name} mean", f"{name} ci95", f"{name} n"]
@@ -140,6 +148,17 @@ def _groups(columns: list[Column]) -> list[tuple[str, int]]:
     return groups
 
 
+def _header_rows(groups: list[tuple[str, int]]) -> list[str]:
+    r"""One grouped header row (``\multicolumn`` per group) and its ``\cmidrule`` line."""
+    heads, rules, start = [""], [], 2
+    for i, (name, n) in enumerate(groups):
+        bar = "|" if i < len(groups) - 1 else ""
+        heads.append(f"\\multicolumn{{{n}}}{{c{bar}}}{{\\textbf{{{_latex_escape(name)}}}}}")
+        rules.append(f"\\cmidrule(lr){{{start}-{start + n - 1}}}")
+        start += n
+    return [" & ".join(heads) + " \\\\", "".join(rules)]
+
+
 def to_latex(table: Table) -> str:
     r"""A booktabs ``tabular`` like the paper's: grouped headers, ``$m \pm h$`` cells, bold best.
 
@@ -148,17 +167,16 @@ def to_latex(table: Table) -> str:
     groups = _groups(table.columns)
     spec = "l" + "|".join("c" * n for _, n in groups)
     lines = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule"]
+    if table.supergroups:
+        if sum(n for _, n in table.supergroups) != len(table.columns):
+            raise ValueError(f"table {table.name}: supergroups must span every column")
+        lines += _header_rows(list(table.supergroups))
     if any(name for name, _ in groups):
-        heads, rules, start = [""], [], 2
-        for i, (name, n) in enumerate(groups):
-            bar = "|" if i < len(groups) - 1 else ""
-            heads.append(f"\\multicolumn{{{n}}}{{c{bar}}}{{\\textbf{{{_latex_escape(name)}}}}}")
-            rules.append(f"\\cmidrule(lr){{{start}-{start + n - 1}}}")
-            start += n
-        lines += [" & ".join(heads) + " \\\\", "".join(rules)]
-    titles = ["\\textbf{Model}"] + [
+        lines += _header_rows(groups)
+    arrow = " $\\uparrow$" if table.highlight else ""  # only where higher is better
+    titles = [f"\\textbf{{{_latex_escape(table.row_header)}}}"] + [
         f"\\makecell{{\\textbf{{{_latex_escape(c.title)}}}\\\\ "
-        f"\\textbf{{{_latex_escape(c.metric)}}} $\\uparrow$}}"
+        f"\\textbf{{{_latex_escape(c.metric)}}}{arrow}}}"
         for c in table.columns
     ]
     lines += [" & ".join(titles) + " \\\\", "\\midrule"]

@@ -37,7 +37,9 @@ class BoundaryConfig:
         w_flip: weight of predicate flips (saturates at ``flip_saturation`` flipped keys). The
             largest weight, because a changed fact is the most direct evidence that one piece of
             behaviour finished.
-        flip_saturation: flipped keys that count as full evidence (2: one flip may be noise).
+        flip_saturation: flipped keys that count as full evidence (1: flickering keys are
+            already excluded, so one flip of a stable key is a real event; with 2, games whose
+            stable predicates change one at a time, like Candy Crush, got almost no cuts).
         w_intention: weight of an intention-tag change; the agent saying its subgoal changed.
         w_reward: weight of a reward spike; rewards often mark a completed subgoal.
         reward_z: z-score that counts as a spike (2: the usual outlier bar).
@@ -46,14 +48,14 @@ class BoundaryConfig:
         w_switch: weight of a skill / primitive-action switch recorded by the decision agent.
         flicker_rate: keys changing on more than this fraction of transitions are ignored (the
             reference implementation's 0.4).
-        threshold: minimum score of a candidate; low (0.2) for high recall: one flipped key
-            (0.25) is enough.
+        threshold: minimum score of a candidate; low (0.2) for high recall: any single
+            signal (a lone reward spike scores 0.25) is enough.
         merge_radius: candidates within this many steps of a stronger one are dropped (1:
             boundaries one step apart are the same event seen twice).
     """
 
     w_flip: float = 0.5
-    flip_saturation: int = 2
+    flip_saturation: int = 1
     w_intention: float = 0.4
     w_reward: float = 0.25
     reward_z: float = 2.0

@@ -32,7 +32,32 @@ def configure_skills_parser(parser: argparse.ArgumentParser) -> None:
         metavar="RUN_DIR",
         help="first update the bank from every .mcap trajectory under RUN_DIR, then save it",
     )
+    parser.add_argument(
+        "--game",
+        default=None,
+        help="with --update: use only this game's trajectories (default: the bank's game; "
+        "required when RUN_DIR holds several games and the bank is new)",
+    )
     parser.add_argument("--skills", action="store_true", help="also list the active skills")
+
+
+def _game_trajectories(run_dir: Path, game: str) -> list[Any]:
+    """The trajectories of ``game`` under ``run_dir``; a bank is per game, never mixed.
+
+    With ``game`` empty, the run must hold exactly one game.
+
+    Raises:
+        ValueError: ``game`` is empty and the run holds several games, or none match.
+    """
+    from cosplay_agents.trajectory import iter_trajectories
+
+    found = [t for t in iter_trajectories(run_dir) if not game or t.game == game]
+    games = sorted({t.game for t in found})
+    if not found:
+        raise ValueError(f"no trajectories{f' of game {game!r}' if game else ''} under {run_dir}")
+    if len(games) > 1:
+        raise ValueError(f"{run_dir} holds several games ({', '.join(games)}); pass --game")
+    return found
 
 
 def add_skills_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -52,15 +77,17 @@ def skills_command(args: argparse.Namespace) -> int:
     try:
         if args.update is not None:
             from cosplay_agents.skills.pipeline import SkillBankAgent
-            from cosplay_agents.trajectory import iter_trajectories
 
             bank = SkillBank.load(path) if path.exists() else SkillBank()
-            report = SkillBankAgent(bank).update(iter_trajectories(args.update))
+            if args.game and bank.game and args.game != bank.game:
+                raise ValueError(f"{path} is the bank of {bank.game!r}, not {args.game!r}")
+            trajectories = _game_trajectories(args.update, args.game or bank.game)
+            report = SkillBankAgent(bank).update(trajectories)
             bank.save(path)
             print(f"updated {path}: {report.summary()}")
         else:
             bank = SkillBank.load(path)
-    except (BankFormatError, FileNotFoundError) as err:
+    except (BankFormatError, FileNotFoundError, ValueError) as err:
         print(f"cosplay skills: {err}", file=sys.stderr)
         return 2
     print(reusability_table([bank]))

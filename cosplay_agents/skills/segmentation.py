@@ -71,7 +71,9 @@ class SegmentationConfig:
         new_fit: per-step fit credited to :data:`NEW`; an existing skill must explain a segment
             with F1 above this (0.5: it must match more than it misses) to beat "new".
         new_penalty: one-off cost of a :data:`NEW` segment, so unexplained behaviour is not cut
-            into pieces without boundary evidence (0.8: a candidate needs score > 0.4).
+            into pieces without boundary evidence (0.6: with ``w_boundary`` 2 a cut needs a
+            candidate score > 0.3, so a flip (0.5), an intention change or a skill switch
+            (0.4) each suffices on its own, a lone reward spike (0.25) does not).
         w_duration: weight of the duration prior (the reference's 0.3).
         w_support: bonus for a well-supported skill, scaled to [0, w_support] by log support
             relative to the best-supported skill (small: a tie-breaker, as in the paper).
@@ -87,7 +89,7 @@ class SegmentationConfig:
 
     w_fit: float = 1.0
     new_fit: float = 0.5
-    new_penalty: float = 0.8
+    new_penalty: float = 0.6
     w_duration: float = 0.3
     w_support: float = 0.3
     w_boundary: float = 2.0

@@ -3,11 +3,13 @@ import subprocess
 import sys
 
 import gymnasium as gym
+import pytest
 
 import cosplay_envs  # noqa: F401
 from cosplay_agents.cli import _seed_list, main
-from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import play
+from cosplay_agents.harness.progress import NullProgress, RichProgress, make_progress
 from cosplay_agents.harness.records import iter_records
 
 
@@ -71,3 +73,40 @@ def test_bench_bad_suite_exits_2_naming_key(tmp_path, capsys):
 
 def test_seed_list_syntax():
     assert _seed_list("0-3,10") == [0, 1, 2, 3, 10]
+
+
+@pytest.mark.parametrize(
+    ("game", "env_id"),
+    [("tetris", "cosplay/Tetris-v0"), ("candy", "cosplay/Candy-v0"),
+     ("mario", "cosplay/SuperMario-v0")],
+)  # fmt: skip
+def test_play_single_player_games_show_the_agent_text(game, env_id):
+    spec = game_spec(game)
+    if availability(spec) is not None:
+        pytest.skip(availability(spec))  # mario needs the optional extra
+    env = gym.make(env_id)
+    first = env.reset(seed=2)[0]["text"]
+    env.close()
+    out, err = io.StringIO(), io.StringIO()
+    assert play(spec, seed=2, inp=io.StringIO("bogus\nquit\n"), out=out, err=err) == 0
+    assert out.getvalue() == first + "\n"
+    assert "not an action id or legal action name: 'bogus'" in err.getvalue()
+
+
+def test_play_diplomacy_with_bots_in_the_other_seats():
+    spec = game_spec("diplomacy")
+    if availability(spec) is not None:
+        pytest.skip(availability(spec))
+    out, err = io.StringIO(), io.StringIO()
+    rc = play(spec, seed=0, seat="france", inp=io.StringIO("PASS\nquit\n"), out=out, err=err)
+    assert rc == 0
+    views = out.getvalue()
+    assert views.count("NOW: ") == 2  # the talks, then (after PASS) the orders
+    assert "F BRE" in views and err.getvalue().endswith("bye\n")
+
+
+def test_progress_bar_quiet_when_not_a_tty(monkeypatch):
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert isinstance(make_progress(), NullProgress)
+    assert isinstance(make_progress(quiet=True), NullProgress)
+    assert isinstance(make_progress(quiet=False), RichProgress)

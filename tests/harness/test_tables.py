@@ -106,3 +106,19 @@ def test_build_tables_paper_layouts():
     assert [c.key for c in tables["avalon"].columns] == [
         "merlin", "servant", "good", "assassin", "minion", "evil", "overall",
     ]  # fmt: skip
+
+
+def test_avalon_latex_has_the_papers_three_header_rows():
+    records = [_rec("a", "avalon", "player_0", 1.0, role="merlin", side="good", won=True)]
+    tex = to_latex(build_tables(records)[0]["avalon"]).splitlines()
+    assert tex[0] == "\\begin{tabular}{lccc|ccc|c}"
+    assert tex[2] == (
+        " & \\multicolumn{6}{c|}{\\textbf{Avalon}} & \\multicolumn{1}{c}{\\textbf{Overall}} \\\\"
+    )
+    assert tex[3] == "\\cmidrule(lr){2-7}\\cmidrule(lr){8-8}"
+    assert tex[4] == (
+        " & \\multicolumn{3}{c|}{\\textbf{Good}} & \\multicolumn{3}{c|}{\\textbf{Evil}} & "
+        "\\multicolumn{1}{c}{\\textbf{Overall}} \\\\"
+    )
+    assert tex[5] == "\\cmidrule(lr){2-4}\\cmidrule(lr){5-7}\\cmidrule(lr){8-8}"
+    assert tex[-3] == "a & $100.0$ & -- & $100.0$ & -- & -- & -- & $100.0$ \\\\"

@@ -164,3 +164,38 @@ def test_deterministic_across_processes(tmp_path: Path):
     assert outs[0] == outs[1]
     bank = SkillBank.from_dict(json.loads(outs[0]))
     assert bank.updates == 2 and bank.active_skills()
+
+
+class _Answer:
+    """A ChatBackend that always gives the same reply and records the requests."""
+
+    def __init__(self, reply: str) -> None:
+        self.reply, self.requests = reply, []
+
+    def chat(self, messages, *, adapter=None, choices=None) -> str:
+        self.requests.append((adapter, list(choices or [])))
+        return self.reply
+
+
+def test_llm_reranker_decides_low_margin_segments():
+    from cosplay_agents.skills import EffectContract, Instance, SegmentationConfig, Skill
+    from cosplay_agents.skills.segmentation import SkillIndex, segment_sequence
+
+    steps = [Step(t, "p", "", 0, "a", 0.0, {"a": False, "b": False}) for t in range(4)]
+    traj = Trajectory("e", "g", 0, {"p": "x"}, steps, {"final_predicates": {"a": True, "b": True}})
+    seq = sequences([traj])[0]
+    skills = [
+        Skill(sid, sid, "c", contract=EffectContract((lit,), (), 3, 1.0),
+              instances=[Instance(f"o{k}", 0, 4, 0.0, (lit,)) for k in range(3)])
+        for sid, lit in (("S1", "a"), ("S2", "b"))
+    ]  # fmt: skip
+    cfg = SegmentationConfig()
+    index = SkillIndex(skills, cfg)
+    (plain,) = segment_sequence(seq, [], index, config=cfg)
+    assert (plain.label, plain.margin, plain.reranked) == ("S1", 0.0, False)  # a tie: S1 by id
+    backend = _Answer("S2")
+    (seg,) = segment_sequence(seq, [], index, config=cfg, reranker=backend)
+    assert (seg.label, seg.reranked) == ("S2", True)
+    assert backend.requests == [("segment", ["S1", "S2", NEW])]
+    (kept,) = segment_sequence(seq, [], index, config=cfg, reranker=_Answer("nonsense"))
+    assert (kept.label, kept.reranked) == ("S1", False)  # unusable answer: the decode stands

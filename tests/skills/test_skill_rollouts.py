@@ -60,7 +60,7 @@ def test_bank_from_baseline_rollouts_spans_episodes(game):
     row = reusability(bank)
     print("\n" + reusability_table([bank]))
     active = bank.active_skills()
-    assert active, "no skill discovered"
+    assert len(active) >= 3, "too few skills discovered"
     assert max(len(s.episodes()) for s in active) >= 5
     assert all(len(s.episodes()) >= 2 for s in active)  # materialisation requires reuse
     # contracts were verified at >= 0.7 when written; unsupported skills (< 0.5 now) retire
