@@ -73,7 +73,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     ## Text format
     The board with row and column indices, score, moves left, the last move, and every
     matching swap with its id and how many candies it clears at once. Example
-    (`reset(seed=0)`):
+    (`reset(seed=0)`)::
 
         Candy Crush 8x8, 4 colours. Score: 0  Moves left: 50  Moves used: 0
         Colours: R=red G=green B=blue Y=yellow
@@ -91,6 +91,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     `reset(options={"state": {"board": 8x8 list of colour indices 0-3, "moves_left": int >= 1,
     "score": int >= 0 (optional, default 0)}})`. The board must have no line (ScenarioError
     otherwise); a deadlocked scenario board is reshuffled at reset (`info["reshuffles"] == 1`).
+    A malformed field, a missing required one or an unknown one (a misspelt `score` would
+    otherwise be silently dropped) raises `cosplay_envs.core.ScenarioError` naming it.
 
     ## Arguments
     `gym.make("cosplay/Candy-v0", moves=50, scoring="eliminated", text=True,
@@ -199,6 +201,11 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
             allowed=range(candy.N_COLOURS),
             accepted="colour indices 0-3",
         )
+        unknown = sorted(str(k) for k in set(state) - {"board", "moves_left", "score"})
+        if unknown:  # a misspelt optional field would otherwise be dropped without a word
+            raise core.ScenarioError(
+                f"unknown scenario field(s) {unknown}; accepted: 'board', 'moves_left', 'score'"
+            )
         lines = np.argwhere(candy.matched_mask(board))
         if lines.size:
             r, c = (int(v) for v in lines[0])

@@ -16,6 +16,8 @@ from cosplay_envs.games import tetris as rules
 __all__ = ["TetrisEnv"]
 
 SCORINGS = ("lmgame", "nes")
+#: The fields ``reset(options={"state": ...})`` reads; any other key is a ScenarioError.
+_SCENARIO_FIELDS = ("board", "current", "queue", "lines", "score")
 
 
 class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
@@ -92,7 +94,9 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
 
     ## Text format
     The board with row and column indices, the current piece with its distinct rotations, the
-    queue, the stack statistics and one line per legal placement::
+    queue, the stack statistics and one line per legal placement with the lines it clears, the
+    holes it adds and the stack height after it. For the scenario
+    ``{"board": <20 empty rows>, "current": "T", "queue": ["I", "O", "S", "Z"]}`` it begins::
 
         Tetris | score 0 (lmgame) | lines 0 | level 0 | pieces 0
         Board (row 0 at the top; '#' filled, '.' empty):
@@ -118,8 +122,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     full row), ``current`` (piece letter), ``queue`` (list of exactly ``preview`` letters) and
     optionally ``lines`` (int, sets the level) and ``score`` (int, the starting cumulative score
     under the chosen scoring). Pieces after the queue come from fresh 7-bags. The current piece
-    must be able to spawn and have a legal placement. A malformed state raises
-    ``cosplay_envs.core.ScenarioError`` naming the field.
+    must be able to spawn and have a legal placement. A malformed state, or one with any other
+    field, raises ``cosplay_envs.core.ScenarioError`` naming the field.
 
     ## Arguments
     ``gym.make("cosplay/Tetris-v0", scoring="lmgame", text=True, preview=4, render_mode=None)``
@@ -233,6 +237,11 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             allowed=(0, 1),
             accepted="0 (empty) or 1 (filled)",
         )
+        unknown = sorted(str(k) for k in set(state) - set(_SCENARIO_FIELDS))
+        if unknown:  # a misspelt optional field would otherwise be dropped without a word
+            raise core.ScenarioError(
+                f"unknown scenario field(s) {unknown}; accepted: {', '.join(_SCENARIO_FIELDS)}"
+            )
         full = np.flatnonzero(board.all(axis=1))
         if full.size:
             raise core.ScenarioError(

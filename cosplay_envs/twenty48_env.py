@@ -33,15 +33,8 @@ _VALID = [
 _N_LEGAL = [len(v) for v in _VALID]
 _LEGAL_TEXT = [", ".join(v) if v else "none (game over)" for v in _VALID]
 
-_MOVE_TEXT = [f"  {name}: legal, +%d, %d empty" for name in rules.DIRECTIONS]
 _ILLEGAL_TEXT = [f"  {name}: illegal (the board would not change)" for name in rules.DIRECTIONS]
 _ILLEGAL_REASON = [f"moving {name} would not change the board" for name in rules.DIRECTIONS]
-_TEXT_TEMPLATE = (
-    "2048 board (tile values, . = empty):\n%s\n%s\n%s\n%s\n"
-    "Score: %d\nMax tile: %d\nEmpty cells: %d\n"
-    "Moves (merge score, empty cells after the slide):\n%s\n%s\n%s\n%s\n"
-    "Legal moves: %s"
-)
 
 
 def _empty_bucket(n: int) -> str:
@@ -134,7 +127,8 @@ class TwentyFortyEightEnv(gym.Env):
     ``reset(options={"state": {"board": [[...] * 4] * 4, "score": 0}})``: ``board`` is a 4x4
     list of tile values (0 or powers of two from 2 to 131072), loaded as-is with no spawn;
     ``score`` (optional, default 0) is a non-negative integer starting score. A malformed
-    state raises :class:`~cosplay_envs.core.ScenarioError` naming the field.
+    state, or one with any other field (a misspelt ``score`` is not silently dropped), raises
+    :class:`~cosplay_envs.core.ScenarioError` naming the field.
 
     ## Arguments
     ``gym.make("cosplay/2048-v0", text=True, render_mode=None)``; ``text=False`` leaves the
@@ -177,7 +171,9 @@ class TwentyFortyEightEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[dict[str, Any], int, bool, bool, dict[str, Any]]:
         """Slide, score the merges and spawn a tile; an illegal move is a counted no-op."""
-        direction = action_index(action, 4)
+        # Plain ints skip the general validation: they are the common case and the check
+        # costs as much as a tenth of a step. Anything else goes through action_index.
+        direction = action if type(action) is int and 0 <= action < 4 else action_index(action, 4)
         changed, reward, _, lines = self._outcomes[direction]
         if changed:
             board, _, _ = rules.spawn(rules.result_board(direction, lines), self.np_random)
@@ -200,17 +196,17 @@ class TwentyFortyEightEnv(gym.Env):
     def _set_board(self, board: rules.Board) -> None:
         """Install a new board and derive, once, what obs, text and info all read from it."""
         self._board = board
-        o = self._outcomes = rules.outcomes(board)
+        top = self._top = max(board)
+        o = self._outcomes = rules.outcomes_small(board) if top < 16 else rules.outcomes(board)
         #: Legal moves as a 4-bit index (bit 3 = up ... bit 0 = left) into the caches below.
         self._legal = (o[0][0] << 3) | (o[1][0] << 2) | (o[2][0] << 1) | o[3][0]
-        self._top = max(board)
         self._empty = board.count(0)
         self._text_cache: str | None = None
 
     def _observation(self) -> dict[str, Any]:
         return {
             # bytearray, not bytes: the array must be writable like any numpy observation.
-            "observation": np.frombuffer(bytearray(self._board), np.uint8).reshape(4, 4),
+            "observation": np.ndarray((4, 4), np.uint8, bytearray(self._board)),
             "text": self._render_text() if self.text else "",
             "action_mask": _MASKS[self._legal].copy(),
         }
@@ -224,23 +220,24 @@ class TwentyFortyEightEnv(gym.Env):
             return self._text_cache
         b = self._board
         cell = _CELL_TEXT
-        lines = [
-            _MOVE_TEXT[d] % (score, empty) if changed else _ILLEGAL_TEXT[d]
-            for d, (changed, score, empty, _) in enumerate(self._outcomes)
-        ]
-        text = _TEXT_TEMPLATE % (
-            cell[b[0]] + cell[b[1]] + cell[b[2]] + cell[b[3]],
-            cell[b[4]] + cell[b[5]] + cell[b[6]] + cell[b[7]],
-            cell[b[8]] + cell[b[9]] + cell[b[10]] + cell[b[11]],
-            cell[b[12]] + cell[b[13]] + cell[b[14]] + cell[b[15]],
-            self._score,
-            _TILE_VALUES[self._top],
-            self._empty,
-            lines[0],
-            lines[1],
-            lines[2],
-            lines[3],
-            _LEGAL_TEXT[self._legal],
+        o0, o1, o2, o3 = self._outcomes
+        illegal = _ILLEGAL_TEXT
+        # One f-string (a single BUILD_STRING) is about a third cheaper than %-formatting the
+        # same text from a template, and this is most of a text-on step.
+        text = (
+            "2048 board (tile values, . = empty):\n"
+            f"{cell[b[0]]}{cell[b[1]]}{cell[b[2]]}{cell[b[3]]}\n"
+            f"{cell[b[4]]}{cell[b[5]]}{cell[b[6]]}{cell[b[7]]}\n"
+            f"{cell[b[8]]}{cell[b[9]]}{cell[b[10]]}{cell[b[11]]}\n"
+            f"{cell[b[12]]}{cell[b[13]]}{cell[b[14]]}{cell[b[15]]}\n"
+            f"Score: {self._score}\nMax tile: {_TILE_VALUES[self._top]}\n"
+            f"Empty cells: {self._empty}\n"
+            "Moves (merge score, empty cells after the slide):\n"
+            f"{f'  up: legal, +{o0[1]}, {o0[2]} empty' if o0[0] else illegal[0]}\n"
+            f"{f'  right: legal, +{o1[1]}, {o1[2]} empty' if o1[0] else illegal[1]}\n"
+            f"{f'  down: legal, +{o2[1]}, {o2[2]} empty' if o2[0] else illegal[2]}\n"
+            f"{f'  left: legal, +{o3[1]}, {o3[2]} empty' if o3[0] else illegal[3]}\n"
+            f"Legal moves: {_LEGAL_TEXT[self._legal]}"
         )
         self._text_cache = text
         return text
@@ -280,6 +277,9 @@ class TwentyFortyEightEnv(gym.Env):
 def _load_scenario(state: Any) -> tuple[rules.Board, int]:
     """Validate a scenario dict and return (board of exponents, starting score)."""
     grid = require_field(state, "board", "a 4x4 list of tile values, 0 = empty")
+    unknown = sorted(str(k) for k in set(state) - {"board", "score"})
+    if unknown:  # a misspelt optional field would otherwise be dropped without a word
+        raise ScenarioError(f"unknown scenario field(s) {unknown}; accepted: 'board', 'score'")
     values = require_grid(
         grid,
         "board",

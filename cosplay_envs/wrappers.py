@@ -22,14 +22,21 @@ class NumericMaskedObservation(gym.Wrapper):
     Text rendering is switched off in the wrapped env where it supports ``text=False`` at
     construction (pass ``gym.make(id, text=False)``): a numeric learner never reads it.
 
+    Args:
+        env: a cosplay Discrete-action env (``Dict(observation, text, action_mask)``).
+        flatten: return the numeric observation as a 1-D vector (a ``Box`` of the same dtype
+            and bounds, row-major). The 2048 (4x4) and Candy (8x8) boards are 2-D, which
+            stable-baselines3's ``MlpPolicy`` flattens anyway but its env checker warns
+            about; ``flatten=True`` gives it the 1-D vector it recommends.
+
     Example:
-        >>> env = NumericMaskedObservation(gym.make("cosplay/2048-v0", text=False))
+        >>> env = NumericMaskedObservation(gym.make("cosplay/2048-v0", text=False), flatten=True)
         >>> obs, info = env.reset(seed=0)
-        >>> env.action_masks().dtype
-        dtype('bool')
+        >>> obs.shape, env.action_masks().dtype
+        ((16,), dtype('bool'))
     """
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, flatten: bool = False) -> None:
         super().__init__(env)
         space = env.observation_space
         if not isinstance(space, gym.spaces.Dict) or not {"observation", "action_mask"} <= set(
@@ -39,7 +46,15 @@ class NumericMaskedObservation(gym.Wrapper):
                 "NumericMaskedObservation needs a cosplay Discrete-action env whose observation "
                 f"is Dict(observation, text, action_mask); got {space}"
             )
-        self.observation_space = space["observation"]
+        numeric = space["observation"]
+        if not isinstance(numeric, gym.spaces.Box):
+            raise ValueError(f"the numeric observation must be a Box, got {numeric}")
+        self.flatten = bool(flatten)
+        if self.flatten:
+            numeric = gym.spaces.Box(
+                numeric.low.reshape(-1), numeric.high.reshape(-1), dtype=numeric.dtype
+            )
+        self.observation_space = numeric
         self._mask = np.ones(space["action_mask"].shape, dtype=bool)
 
     def reset(
@@ -48,16 +63,21 @@ class NumericMaskedObservation(gym.Wrapper):
         """Reset the game and keep its action mask for :meth:`action_masks`."""
         obs, info = self.env.reset(seed=seed, options=options)
         self._mask = np.asarray(obs["action_mask"], dtype=bool)
-        return obs["observation"], info
+        return self._numeric(obs), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the game and keep its action mask for :meth:`action_masks`."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._mask = np.asarray(obs["action_mask"], dtype=bool)
-        return obs["observation"], reward, terminated, truncated, info
+        return self._numeric(obs), reward, terminated, truncated, info
 
     def action_masks(self) -> np.ndarray:
         """Legal actions now, as the boolean vector MaskablePPO expects."""
         if not self._mask.any():  # a terminal state masks everything; learners need one action
             return np.ones_like(self._mask)
         return self._mask.copy()
+
+    def _numeric(self, obs: dict[str, Any]) -> np.ndarray:
+        """The numeric part of a cosplay observation, flattened when asked."""
+        numeric = obs["observation"]
+        return numeric.reshape(-1) if self.flatten else numeric

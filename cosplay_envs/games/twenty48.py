@@ -41,6 +41,7 @@ __all__ = [
     "move",
     "new_game",
     "outcomes",
+    "outcomes_small",
     "place",
     "result_board",
     "slide_line",
@@ -170,6 +171,15 @@ def outcomes(board: Board) -> tuple[Outcome, Outcome, Outcome, Outcome]:
     """
     if max(board) > 15:
         return tuple(_outcome_slow(board, lines) for lines in LINES)  # type: ignore[return-value]
+    return outcomes_small(board)
+
+
+def outcomes_small(board: Board) -> tuple[Outcome, Outcome, Outcome, Outcome]:
+    """:func:`outcomes` for a board whose exponents are all below 16 (tiles below 65536).
+
+    The table path on its own, for a caller that already knows the largest exponent (the
+    env keeps it for the text and predicates) and so need not scan the board twice.
+    """
     b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14, b15 = board
     r0 = (b0 << 12) | (b1 << 8) | (b2 << 4) | b3
     r1 = (b4 << 12) | (b5 << 8) | (b6 << 4) | b7

@@ -166,6 +166,7 @@ def test_deadlocked_scenario_is_reshuffled_unscored() -> None:
         ({"board": THREE, "moves_left": 0}, "moves_left"),
         ({"board": THREE, "moves_left": True}, "moves_left"),
         ({"board": THREE, "moves_left": 5, "score": -1}, "score"),
+        ({"board": THREE, "moves_left": 5, "moves": 9}, "'moves'"),  # unknown, not ignored
     ],
 )
 def test_malformed_scenario_names_the_field(state: dict, field: str) -> None:

@@ -41,6 +41,21 @@ def test_check_env_without_warnings(env_id: str) -> None:
 
 
 @pytest.mark.parametrize("env_id", IDS)
+def test_check_env_through_make_warns_only_that_it_is_wrapped(env_id: str) -> None:
+    """``check_env(gym.make(id))`` runs every check; its one warning is about the wrappers."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for render_mode in (None, "ansi"):
+            env = _make(env_id, render_mode=render_mode)
+            check_env(env, skip_render_check=render_mode is None)
+            env.close()
+    messages = [str(w.message) for w in caught]
+    assert messages, "check_env always notes that a made env is wrapped"
+    unexpected = [m for m in messages if "different from the unwrapped version" not in m]
+    assert not unexpected, unexpected
+
+
+@pytest.mark.parametrize("env_id", IDS)
 def test_observation_and_info_follow_the_contract(env_id: str) -> None:
     env = _make(env_id, render_mode="ansi")
     obs, info = env.reset(seed=3)
@@ -124,3 +139,57 @@ def test_same_seed_same_episode_across_processes(env_id: str) -> None:
         return out.stdout.strip()
 
     assert run("1") == run("2")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "limit"),
+    [("cosplay/2048-v0", 200), ("cosplay/Candy-v0", 50), ("cosplay/Tetris-v0", 200)],
+)
+def test_masked_action_is_a_noop_that_uses_a_step(env_id: str, limit: int) -> None:
+    """A masked id never crashes: nothing changes, reward 0, a reason, and the step counts.
+
+    Repeating it exhausts the step cap (2048, Tetris: truncated at 200) or the move budget
+    (Candy: terminated after 50 moves) exactly on schedule.
+    """
+    env = gym.make(env_id)
+    for seed in range(20):  # a 2048 start may allow all four moves; take the first that does not
+        obs, info = env.reset(seed=seed)
+        masked = np.flatnonzero(obs["action_mask"] == 0)
+        if masked.size:
+            break
+    assert masked.size, "some start position masks an action"
+    board = obs["observation"].copy()
+    for step in range(1, limit + 1):
+        obs, reward, terminated, truncated, info = env.step(int(masked[0]))
+        assert reward == 0 and isinstance(info["illegal_reason"], str)
+        assert np.array_equal(obs["observation"], board)
+        assert (terminated or truncated) == (step == limit), step
+    env.close()
+
+
+CARD_HEADINGS = (
+    "Description",
+    "Observation",
+    "Actions",
+    "Rewards",
+    "Episode end",
+    "Info",
+    "Predicates",
+    "Text format",
+    "Scenario format",
+    "Arguments",
+    "Version history",
+)
+
+
+@pytest.mark.parametrize("env_id", cosplay_envs.SINGLE_PLAYER_IDS)
+def test_env_card_has_every_heading_in_order(env_id: str) -> None:
+    """The class docstring is the env card (DESIGN.md): every heading, in the standard order."""
+    from gymnasium.envs.registration import load_env_creator
+
+    card = load_env_creator(gym.spec(env_id).entry_point).__doc__ or ""
+    positions = [card.find(f"## {heading}\n") for heading in CARD_HEADINGS]
+    assert -1 not in positions, [h for h, p in zip(CARD_HEADINGS, positions, strict=True) if p < 0]
+    assert positions == sorted(positions)
+    text_format = card[positions[CARD_HEADINGS.index("Text format")] :]
+    assert "::" in text_format.split("## Scenario format")[0], "the text format has an example"

@@ -176,6 +176,7 @@ def test_game_over_terminates() -> None:
         ({"board": EMPTY, "current": "I", "queue": ["I", "O", "T", "Q"]}, "'queue'"),
         ({"board": EMPTY, "current": "I", "queue": list("IOTS"), "lines": -1}, "'lines'"),
         ({"board": EMPTY, "current": "I", "queue": list("IOTS"), "score": "0"}, "'score'"),
+        ({"board": EMPTY, "current": "I", "queue": list("IOTS"), "level": 2}, "'level'"),
         ({"board": [[1] * 9 + [0]] + EMPTY[1:], "current": "I", "queue": list("IOTS")}, "'board'"),
     ],
 )
@@ -234,3 +235,34 @@ def _episode_digest(seed: int, steps: int = 60) -> str:
         if terminated or truncated:
             obs, info = env.reset()
     return digest.hexdigest()
+
+
+def test_env_card_example_is_real_output() -> None:
+    obs, _ = TetrisEnv().reset(seed=0, options=scenario(EMPTY, "T", "IOSZ"))
+    text = [line.strip() for line in obs["text"].splitlines()]
+    card = (TetrisEnv.__doc__ or "").split("it begins::", 1)[1].split("See ``docs", 1)[0]
+    shown = [line.strip() for line in card.splitlines() if line.strip()]
+    assert len(shown) > 10
+    position = 0
+    for line in shown:  # every line the card shows is real output, in order ("..." elides)
+        if line != "...":
+            position = text.index(line, position) + 1
+    assert text[-1] == "rot3_col8: lines 0, new holes 1, height 3"
+    assert len(text) == 31 + 34  # 31 lines of board and piece, then the 34 T placements
+
+
+def test_docs_text_example_is_real_output() -> None:
+    from cosplay_agents.baselines.tetris import DellacheriePolicy
+
+    env = gym.make("cosplay/Tetris-v0")
+    obs, info = env.reset(seed=42)
+    policy = DellacheriePolicy()
+    for _ in range(9):
+        obs, _, _, _, info = env.step(policy.act(obs, info))
+    page = (Path(__file__).parents[2] / "docs" / "envs" / "tetris.md").read_text()
+    block = page.split("```text\n", 1)[1].split("```", 1)[0]
+    shown, rest = block.split("  ... (", 1)
+    assert obs["text"].startswith(shown)
+    hidden = obs["text"][len(shown) :].splitlines()
+    assert rest.startswith(f"{len(hidden)} more lines")
+    assert info["predicates"]["clean_placements"] == 4 and info["score"] == 29

@@ -103,7 +103,7 @@ def test_fast_and_slow_paths_agree_on_random_boards() -> None:
         board = tuple(int(e) for e in rng.integers(0, 16, 16))
         fast = rules.outcomes(board)
         slow = tuple(rules._outcome_slow(board, lines) for lines in rules.LINES)
-        assert fast == slow
+        assert fast == slow == rules.outcomes_small(board)
 
 
 def test_huge_tiles_take_the_direct_path() -> None:

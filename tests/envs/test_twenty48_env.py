@@ -187,6 +187,7 @@ def test_observations_stay_in_space_over_long_play() -> None:
         ({"board": [[0] * 4] * 4, "score": -1}, "score"),
         ({"board": [[0] * 4] * 4, "score": True}, "score"),
         ({"board": [[0] * 4] * 4, "score": "5"}, "score"),
+        ({"board": [[0] * 4] * 4, "scor": 5}, "scor"),  # a misspelt field is not ignored
     ],
 )
 def test_malformed_scenarios_name_the_field(state: dict[str, object], field: str) -> None:
