@@ -147,7 +147,7 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
 
     ## Scenario format
     ``reset(options={"state": {"roles": [5 role names], "leader": seat}})``, optionally with
-    ``"fails"`` (Fail counts of quests already played, e.g. ``[0, 1]``) and ``"rejections"``
+    ``"fails"`` (Fail counts, 0-2, of quests already played, e.g. ``[0, 1]``) and ``"rejections"``
     (0-4) to start mid-game. Without a state, roles and the first leader come from the seed.
 
     ## Arguments
@@ -333,11 +333,15 @@ def _scenario(state: Any, rounds: int) -> rules.AvalonGame:
         raise ScenarioError(f"field 'leader' must be a seat 0-4, got {leader!r}")
     fails = state.get("fails", [])
     if not isinstance(fails, list | tuple) or not all(
-        isinstance(count, int) and not isinstance(count, bool) and 0 <= count <= size
+        # At most one Fail card per evil player on the team: 0..min(team size, 2).
+        isinstance(count, int)
+        and not isinstance(count, bool)
+        and 0 <= count <= min(size, len(rules.EVIL_ROLES))
         for count, size in zip(fails, rules.TEAM_SIZES, strict=False)
     ):
         raise ScenarioError(
-            f"field 'fails' must list Fail counts (0..team size) of played quests, got {fails!r}"
+            "field 'fails' must list Fail counts (0..2, at most the team size) of played "
+            f"quests, got {fails!r}"
         )
     decided = sum(c == 0 for c in fails) >= 3 or sum(c > 0 for c in fails) >= 3
     if len(fails) > 4 or decided:

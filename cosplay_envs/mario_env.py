@@ -41,9 +41,6 @@ _PACKAGE_TRACKERS = (
     "_completion_rewarded",
 )
 _PACKAGE_PARTS = ("progress", "time", "score", "coins", "powerup", "completion", "death")
-COIN_REWARD = 5.0  #: reward per coin collected
-FLAG_REWARD = 50.0  #: reward for reaching the flag, once
-MAX_PROGRESS_PER_FRAME = 8  #: larger x jumps (pipes, area changes) earn no progress reward
 
 
 def _load_backend() -> type:
@@ -125,8 +122,9 @@ class SuperMarioEnv(gym.Env):
     (x // 256, the level screen), ``time_low`` (clock < 100).
 
     ## Text format
-    Header, Mario (level x, screen y, power, ground/rising/falling, speed), status, every
-    object on screen with dx/dy from Mario, the terrain ahead (gaps and pits with distance and
+    Header, Mario (level x, screen y, size/power, on ground or airborne (rising/falling),
+    horizontal speed), status (score, coins, time, lives), every object on screen with its type
+    name and dx/dy from Mario, the terrain ahead (gaps and pits with distance and
     width, pipes with height, walls/stairs, bricks, question blocks, coins, flagpole), an ASCII
     map of the numeric grid, progress and the actions. Example (1-1 after 30 ``right`` steps)::
 
@@ -268,15 +266,9 @@ class SuperMarioEnv(gym.Env):
 
     def _account(self, view: mario_ram.RamView, flag_now: bool) -> dict[str, float]:
         """Update the episode counters after a step and return this step's reward parts."""
-        counters = self._counters
-        gain = view.mario.x - int(counters["x_max"])
-        progress = float(gain) if 0 < gain <= MAX_PROGRESS_PER_FRAME * self.frame_skip else 0.0
-        counters["x_max"] = max(int(counters["x_max"]), view.mario.x)
-        coins = COIN_REWARD * ((view.coins - int(counters["coins"])) % 100)
-        clock = float(min(view.time - int(counters["time"]), 0))
-        flag = FLAG_REWARD if flag_now and not counters["flag"] else 0.0
-        counters.update(coins=view.coins, time=view.time, flag=bool(counters["flag"] or flag_now))
-        return {"progress": progress, "coins": coins, "time": clock, "flag": flag}
+        return mario_features.reward_parts(
+            self._counters, view.mario.x, view.coins, view.time, flag_now, self.frame_skip
+        )
 
     def _advance(self, action: int) -> tuple[dict[str, Any], bool]:
         """Emulate one agent step; return the package's summed reward parts and termination."""

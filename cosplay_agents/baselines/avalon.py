@@ -20,13 +20,21 @@ Every good player approves the fifth proposal on a quest: a fifth rejection lose
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import argparse
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
 from itertools import combinations
 from typing import Any
 
 import numpy as np
 
-__all__ = ["ScriptedAvalonPolicy", "merlin_scores", "suspicion"]
+from cosplay_agents.policy import Policy, RandomPolicy
+
+__all__ = ["ScriptedAvalonPolicy", "merlin_scores", "play_game", "suspicion", "win_rates"]
+
+#: Builds the policy of one seat from its seed (a policy class such as ``RandomPolicy`` works).
+PolicyFactory = Callable[..., Policy]
+_GOOD = frozenset({"Merlin", "Servant"})
 
 N_PLAYERS = 5
 #: Relative likelihood of an evil player sitting on a quest that showed no Fail card.
@@ -176,3 +184,71 @@ class ScriptedAvalonPolicy:
             if probability[target] > 0.5:
                 return f"say I suspect player {target}."
         return "say I am on the good side."
+
+
+def play_game(seed: int, good: PolicyFactory, evil: PolicyFactory, rounds: int = 1) -> dict:
+    """Play one seeded game, ``good(seed=...)`` on the good seats and ``evil`` on the evil ones.
+
+    Roles and the first leader come from ``seed``; each seat's policy is seeded with
+    ``seed * 10 + seat``, so a game is a pure function of its arguments. Returns the final
+    ``info`` of seat 0 (``winner``, ``reason``, ``roles`` ...).
+    """
+    from cosplay_envs import avalon_v0
+
+    env = avalon_v0.env(rounds=rounds)
+    env.reset(seed=seed)
+    roles = env.unwrapped.game.roles
+    policies = {
+        f"player_{seat}": (good if roles[seat] in _GOOD else evil)(seed=seed * 10 + seat)
+        for seat in range(N_PLAYERS)
+    }
+    final: dict = {}
+    for agent in env.agent_iter():
+        observation, _, terminated, truncated, info = env.last()
+        if terminated or truncated:
+            if agent == "player_0":
+                final = dict(info)
+            env.step(None)
+        else:
+            env.step(policies[agent].act(observation, info))
+    return final
+
+
+def win_rates(
+    good: PolicyFactory, evil: PolicyFactory, games: int, rounds: int = 1, first_seed: int = 0
+) -> dict[str, Any]:
+    """Good-side win rate over seeds ``first_seed ..``, with how the games ended.
+
+    This is what the Avalon baseline table in the docs reports: ``{"games", "good_wins",
+    "good_win_rate", "reasons"}`` (``reasons`` counts each end reason).
+    """
+    finals = [play_game(first_seed + k, good, evil, rounds) for k in range(games)]
+    wins = sum(final["winner"] == "good" for final in finals)
+    reasons = Counter(str(final["reason"]) for final in finals)
+    return {
+        "games": games,
+        "good_wins": wins,
+        "good_win_rate": wins / games if games else 0.0,
+        "reasons": dict(sorted(reasons.items())),
+    }
+
+
+def main() -> None:
+    """Print the good side's win rate for every scripted/random pairing of the two sides."""
+    parser = argparse.ArgumentParser(description="Avalon baseline win rates (good side).")
+    parser.add_argument("--games", type=int, default=500, help="seeded games per pairing")
+    parser.add_argument("--rounds", type=int, default=1, help="discussion rounds")
+    args = parser.parse_args()
+    kinds: dict[str, PolicyFactory] = {"scripted": ScriptedAvalonPolicy, "random": RandomPolicy}
+    for good_name, good in kinds.items():
+        for evil_name, evil in kinds.items():
+            result = win_rates(good, evil, args.games, args.rounds)
+            print(
+                f"good {good_name:8s} vs evil {evil_name:8s}: good wins "
+                f"{100 * result['good_win_rate']:5.1f}% ({result['good_wins']}/{args.games}) "
+                f"{result['reasons']}"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -167,6 +167,11 @@ class AvalonGame:
         self.roles: tuple[str, ...] = tuple(str(role) for role in roles)
         self.leader = int(leader)
         self.rounds = int(rounds)
+        if len(fails) >= len(TEAM_SIZES) or any(
+            not 0 <= count <= min(size, len(EVIL_ROLES))
+            for count, size in zip(fails, TEAM_SIZES, strict=False)
+        ):
+            raise ValueError(f"fails: one Fail count (0..2) per played quest, got {list(fails)}")
         self.quests: list[QuestRecord] = [QuestRecord((), int(count)) for count in fails]
         if self.successes >= QUESTS_TO_WIN or self.failures >= QUESTS_TO_WIN:
             raise ValueError("fails: the game would already be decided")

@@ -3,7 +3,8 @@
 :mod:`cosplay_envs.games.mario_ram` turns RAM into symbols (Mario, enemies, the loaded
 block-buffer columns); this module reads those symbols the way a player would: the gaps, pipes,
 walls, blocks and coins ahead of Mario with their distances and sizes, a flat dict of
-predicates for the skill bank, and the text an LLM plays from. It is pure and deterministic.
+predicates for the skill bank, the text an LLM plays from, and the reward terms of a step. It
+is pure and deterministic.
 
 Distances are given two ways: ``distance`` in tile columns from Mario's column, and ``gap_px``,
 the pixels between Mario's right edge and the feature's left edge (what a jump is timed on).
@@ -21,12 +22,27 @@ import numpy as np
 from cosplay_envs.games import mario_ram as ram_map
 from cosplay_envs.games.mario_ram import RamView
 
-__all__ = ["ENEMY_CLOSE_PX", "NEAR_TILES", "Feature", "describe", "map_lines", "predicates", "scan"]
+__all__ = [
+    "COIN_REWARD",
+    "ENEMY_CLOSE_PX",
+    "FLAG_REWARD",
+    "MAX_PROGRESS_PER_FRAME",
+    "NEAR_TILES",
+    "Feature",
+    "describe",
+    "map_lines",
+    "predicates",
+    "reward_parts",
+    "scan",
+]
 
 #: A hostile enemy at most this many pixels ahead (and within a tile of height) is "close".
 ENEMY_CLOSE_PX = 48
 #: Terrain predicates (gap/pipe/wall ahead) look this many tile columns ahead.
 NEAR_TILES = 4
+COIN_REWARD = 5.0  #: reward per coin collected
+FLAG_REWARD = 50.0  #: reward for reaching the flag, once
+MAX_PROGRESS_PER_FRAME = 8  #: larger x jumps (pipes, area changes) earn no progress reward
 
 _MAP_CHARS = {
     ram_map.EMPTY: ".",
@@ -93,10 +109,11 @@ def scan(view: RamView) -> tuple[Feature, ...]:
     start = max(mario.column - 1, first)
     if start >= last:
         return ()
-    feet = min(max(mario.feet_row, 1), ram_map.ROWS - 1)
-    body_rows = [feet - 1] if mario.power == "small" else [feet - 1, feet - 2]
-    body_rows = [r for r in body_rows if r >= 0]
     surface = surface_row(view)
+    # A wall or stair is what stands on the surface Mario runs on (or will land on), so the
+    # row checked is the one just above it: blocks floating at head height, or terrain below
+    # a jumping Mario, are not walls (the blocks are still reported, with their height).
+    body_row = max(surface - 1, 0)
     left_edge = mario.x + 16
 
     def feature(kind: str, col: int, width: int, height: int, open_end: bool = False) -> Feature:
@@ -126,14 +143,14 @@ def scan(view: RamView) -> tuple[Feature, ...]:
                 length += 1
             found.append(feature("pipe", col, 2, length))
             continue
-        if col <= mario.column or not any(blocking[r, index] for r in body_rows):
+        if col <= mario.column or not blocking[body_row, index]:
             continue
-        if int(classes[body_rows[0], index]) == ram_map.PIPE:
+        if int(classes[body_row, index]) == ram_map.PIPE:
             continue  # the right half of a pipe already reported
-        top = body_rows[0]
+        top = body_row
         while top > 0 and ram_map.is_blocking(int(classes[top - 1, index])):
             top -= 1
-        kind = "stairs" if int(tiles[body_rows[0], index]) == 0x61 else "wall"
+        kind = "stairs" if int(tiles[body_row, index]) == 0x61 else "wall"
         height = 0
         while (
             top + height < ram_map.ROWS
@@ -227,7 +244,8 @@ def _describe_feature(f: Feature) -> str:
     if f.kind == "pipe":
         return f"pipe {where}, {f.height} tiles tall"
     if f.kind in ("wall", "stairs"):
-        return f"{f.kind} {where}, {f.width} columns, up to {f.height} tiles tall"
+        columns = f"{f.width} column" + ("s" if f.width > 1 else "")
+        return f"{f.kind} {where}, {columns}, up to {f.height} tiles tall"
     if f.kind == "flagpole":
         return f"flagpole {where}"
     span = f"x{f.width} " if f.width > 1 else ""
@@ -237,7 +255,8 @@ def _describe_feature(f: Feature) -> str:
 def describe(view: RamView, features: tuple[Feature, ...], grid_codes: list[list[int]]) -> str:
     """The text observation: what an LLM needs to play (format in the env card)."""
     mario = view.mario
-    motion = "on ground" if mario.on_ground else ("rising" if mario.y_speed < 0 else "falling")
+    rising = "rising" if mario.y_speed < 0 else "falling"
+    motion = "on ground" if mario.on_ground else f"airborne ({rising})"
     lines = [
         f"Super Mario Bros {view.world}-{view.stage}",
         f"Mario: x={mario.x} (level px), y={mario.y} (screen px), {mario.power}, {motion},"
@@ -259,3 +278,27 @@ def describe(view: RamView, features: tuple[Feature, ...], grid_codes: list[list
     lines.append("Map (M Mario, E enemy, # solid, B brick, ? question, P pipe, o coin, | pole):")
     lines.extend(f"  {row}" for row in map_lines(grid_codes))
     return "\n".join(lines)
+
+
+def reward_parts(
+    counters: dict[str, int | bool], x: int, coins: int, clock: int, flag_now: bool, frames: int
+) -> dict[str, float]:
+    """Reward parts of one step; updates ``counters`` (``x_max``, ``coins``, ``time``, ``flag``).
+
+    Kept pure (no emulator) so every term can be unit-tested with exact values. ``progress``
+    counts only a *new* maximum x, so walking back and forth earns nothing twice; a gain above
+    ``MAX_PROGRESS_PER_FRAME * frames`` is a teleport (pipe, area change), not running. The coin
+    counter wraps at 100 (the game trades 100 coins for a life), hence the modulo.
+    """
+    gain = x - int(counters["x_max"])
+    progress = float(gain) if 0 < gain <= MAX_PROGRESS_PER_FRAME * frames else 0.0
+    coin_reward = COIN_REWARD * ((coins - int(counters["coins"])) % 100)
+    time_reward = float(min(clock - int(counters["time"]), 0))
+    flag = FLAG_REWARD if flag_now and not counters["flag"] else 0.0
+    counters.update(
+        x_max=max(int(counters["x_max"]), x),
+        coins=coins,
+        time=clock,
+        flag=bool(counters["flag"] or flag_now),
+    )
+    return {"progress": progress, "coins": coin_reward, "time": time_reward, "flag": flag}

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from cosplay_agents.baselines.avalon import ScriptedAvalonPolicy, merlin_scores, suspicion
+from cosplay_agents.baselines.avalon import (
+    ScriptedAvalonPolicy,
+    merlin_scores,
+    play_game,
+    suspicion,
+    win_rates,
+)
 from cosplay_agents.policy import Policy, RandomPolicy
 from cosplay_envs import avalon_v0
 
@@ -32,10 +38,6 @@ def play(seed: int, good: type, evil: type, rounds: int = 1) -> dict:
             assert action in info["valid_actions"]
         env.step(action)
     return final
-
-
-def good_win_rate(good: type, evil: type, games: int) -> float:
-    return sum(play(seed, good, evil)["winner"] == "good" for seed in range(games)) / games
 
 
 def test_is_a_policy_with_the_scripted_name():
@@ -90,10 +92,30 @@ def test_roles_play_their_scripts():
     assert env.infos["player_0"]["quests"] == [{"team": [3, 4], "fails": 1}]
 
 
+def test_scripted_players_only_send_valid_actions_and_games_replay():
+    ends = [play(seed, ScriptedAvalonPolicy, ScriptedAvalonPolicy) for seed in range(4)]
+    finals = [play_game(seed, ScriptedAvalonPolicy, ScriptedAvalonPolicy) for seed in range(4)]
+    assert [(f["winner"], f["reason"], f["roles"]) for f in finals] == [
+        (f["winner"], f["reason"], f["roles"]) for f in ends
+    ]
+    assert all(final["seat"] == 0 for final in finals)
+    report = win_rates(ScriptedAvalonPolicy, ScriptedAvalonPolicy, 4)
+    assert report["good_wins"] == sum(final["winner"] == "good" for final in finals)
+    assert sum(report["reasons"].values()) == 4 == report["games"]
+
+
 @pytest.mark.slow
-def test_scripted_good_side_beats_random_good_side():
+def test_scripted_good_side_beats_random_good_side(capsys):
     games = 150
-    scripted = good_win_rate(ScriptedAvalonPolicy, ScriptedAvalonPolicy, games)
-    random = good_win_rate(RandomPolicy, ScriptedAvalonPolicy, games)
-    assert scripted > random + 0.05, (scripted, random)
-    assert good_win_rate(ScriptedAvalonPolicy, RandomPolicy, 60) > 0.5
+    scripted = win_rates(ScriptedAvalonPolicy, ScriptedAvalonPolicy, games)
+    random = win_rates(RandomPolicy, ScriptedAvalonPolicy, games)
+    against_random = win_rates(ScriptedAvalonPolicy, RandomPolicy, 60)
+    with capsys.disabled():  # the figures the docs' table reports, visible in the test log
+        for name, report in (
+            ("scripted vs scripted evil", scripted),
+            ("random vs scripted evil", random),
+            ("scripted vs random evil", against_random),
+        ):
+            print(f"\nAvalon good side {name}: {report['good_win_rate']:.3f} {report['reasons']}")
+    assert scripted["good_win_rate"] > random["good_win_rate"] + 0.05, (scripted, random)
+    assert against_random["good_win_rate"] > 0.5

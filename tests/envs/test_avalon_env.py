@@ -91,6 +91,7 @@ def test_scenario_loads_roles_and_leader():
         ({"roles": ROLES}, "leader"),
         ({"roles": ROLES, "leader": 7}, "leader"),
         ({"roles": ROLES, "leader": 0, "fails": [0, 9]}, "fails"),
+        ({"roles": ROLES, "leader": 0, "fails": [0, 3]}, "fails"),  # only two evil players
         ({"roles": ROLES, "leader": 0, "fails": [1, 1, 1]}, "fails"),
         ({"roles": ROLES, "leader": 0, "rejections": 5}, "rejections"),
     ],

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosplay_envs.games import avalon_text as views
-from cosplay_envs.games.avalon import DEFAULT_ROLES, OBS_HIGH, AvalonGame
+from cosplay_envs.games.avalon import DEFAULT_ROLES, OBS_HIGH, OBS_LAYOUT, AvalonGame
 
 # Seat 0 Merlin, 1-2 Servants, 3 Minion, 4 Assassin.
 ROLES = ["Merlin", "Servant", "Servant", "Minion", "Assassin"]
@@ -326,3 +326,83 @@ def test_invalid_construction_is_rejected():
         AvalonGame(ROLES, 5)
     with pytest.raises(ValueError, match="decided"):
         AvalonGame(ROLES, 0, fails=[0, 0, 0])
+    with pytest.raises(ValueError, match="fails"):
+        AvalonGame(ROLES, 0, fails=[3])
+
+
+def blocks(vector: np.ndarray) -> dict[str, list[int]]:
+    """Split a numeric observation into its named ``OBS_LAYOUT`` blocks."""
+    out, start = {}, 0
+    for name, size, _ in OBS_LAYOUT:
+        out[name] = vector[start : start + size].tolist()
+        start += size
+    assert start == vector.shape[0]
+    return out
+
+
+def test_numeric_observation_blocks_hold_public_and_private_state():
+    g = game(leader=1)
+    play_quest(g, "propose 2,3", {3: "fail"})  # quest 1 fails; the leader passes to seat 2
+    g.act(2, "propose 0,1,4")
+    g.act(2, "approve")
+    g.act(3, "reject")
+    servant, minion = blocks(views.encode(g, 2)), blocks(views.encode(g, 3))
+    public = {
+        "quest_result": [2, 0, 0, 0, 0],
+        "quest_teams": [0, 0, 1, 1, 0] + [0] * 20,
+        "quest": [0, 1, 0, 0, 0],
+        "leader": [0, 0, 1, 0, 0],
+        "rejections": [0],
+        "phase": [0, 0, 1, 0, 0, 0, 0],
+        "proposal": [1, 1, 0, 0, 1],
+        "last_vote": [1, 1, 1, 1, 1],  # the revealed unanimous vote on quest 1
+        "turn": [0, 0, 0, 0, 1],
+        "winner": [0],
+        "assassination_target": [0] * 5,
+    }
+    assert {k: servant[k] for k in public} == public == {k: minion[k] for k in public}
+    # Private state: seat, role, knowledge and one's own still-secret vote.
+    assert (servant["seat"], servant["role"], servant["known_evil"], servant["own_vote"]) == (
+        [0, 0, 1, 0, 0],
+        [0, 1, 0, 0],
+        [0, 0, 0, 0, 0],
+        [1],
+    )
+    assert (minion["seat"], minion["role"], minion["known_evil"], minion["own_vote"]) == (
+        [0, 0, 0, 1, 0],
+        [0, 0, 1, 0],
+        [0, 0, 0, 1, 1],
+        [2],
+    )
+
+
+def test_predicates_per_player_exact():
+    g = game(rejections=2, fails=[1])
+    g.act(0, "propose 0,3,4")
+    assert views.predicates(g, 0) == {
+        "phase": "vote",
+        "role": "Merlin",
+        "side": "good",
+        "quest": 2,
+        "team_size": 3,
+        "quests_won": 0,
+        "quests_lost": 1,
+        "rejections_in_a_row": 2,
+        "is_leader": True,
+        "my_turn": True,
+        "team_proposed": True,
+        "on_team": True,
+        "team_known_evil": 2,
+        "known_evil_count": 2,
+        "last_quest_failed": True,
+        "game_over": False,
+        "won": False,
+    }
+    servant = views.predicates(g, 1)
+    assert (servant["is_leader"], servant["my_turn"], servant["on_team"]) == (False, False, False)
+    assert (servant["team_known_evil"], servant["known_evil_count"], servant["side"]) == (
+        0,
+        0,
+        "good",
+    )
+    assert views.predicates(g, 4)["team_known_evil"] == 2 and views.predicates(g, 4)["on_team"]

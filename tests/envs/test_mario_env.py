@@ -6,16 +6,20 @@ import hashlib
 import json
 import subprocess
 import sys
+import textwrap
 import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip(
-    "gym_super_mario_bros",
-    reason="the mario extra needs Python >= 3.13: pip install 'cosplay[mario]'",
-)
+# The extra cannot be installed before Python 3.13; there (only) these tests are skipped. On
+# 3.13+ a missing extra is a failure, not a skip: CI installs it and must run them.
+if sys.version_info < (3, 13):
+    pytest.skip(
+        "the mario extra needs Python >= 3.13: pip install 'cosplay[mario]'",
+        allow_module_level=True,
+    )
 
 import cosplay_envs  # noqa: E402,F401
 from cosplay_envs.core import ScenarioError  # noqa: E402
@@ -229,3 +233,31 @@ def test_grid_is_int8_and_within_codes(env):
     assert grid.dtype == np.int8 and grid.shape == (13, 16)
     assert int(grid.min()) >= 0 and int(grid.max()) <= 8
     assert hashlib.sha256(grid.tobytes()).hexdigest()  # stable bytes (used by recorders)
+
+
+def test_first_question_block_pays_the_coin_term(env):
+    env.reset(options={"state": {"start_noops": 0, "actions": [1] * 31}})
+    parts = []
+    for _ in range(3):  # jump straight up under 1-1's first question block (x=256)
+        _, reward, terminated, _, info = env.step(3)
+        parts.append(info["reward_parts"]["coins"])
+    assert parts == [0.0, 0.0, 5.0] and not terminated
+    assert info["coins"] == 1 and info["package_reward_parts"]["coins"] == 5.0
+    assert reward == sum(info["reward_parts"].values())
+
+
+def test_truncates_at_the_step_cap_not_before():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        made = gym.make("cosplay/SuperMario-v0", max_episode_steps=12)
+    made.reset(seed=0)
+    ends = [made.step(1)[2:4] for _ in range(12)]
+    made.close()
+    assert ends == [(False, False)] * 11 + [(False, True)]
+
+
+def test_env_card_example_is_the_real_text(env):
+    obs, _ = env.reset(options={"state": {"start_noops": 0, "actions": [1] * 30}})
+    card = SuperMarioEnv.__doc__
+    example = card[card.index("Example (1-1") : card.index("## Scenario format")].split("::")[1]
+    assert textwrap.dedent(example).strip("\n") == obs["text"]

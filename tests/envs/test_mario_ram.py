@@ -225,3 +225,88 @@ def test_old_python_names_what_to_install(monkeypatch):
     monkeypatch.setattr(mario_env, "sys", fake)
     with pytest.raises(DependencyNotInstalled, match=r"Python >= 3\.13\); this is Python 3\.12"):
         mario_env.SuperMarioEnv()
+
+
+def airborne_level() -> np.ndarray:
+    """The crafted level with a wall, a coin, two enemies and a big Mario rising mid-jump."""
+    ram = crafted_level()
+    set_tile(ram, 18, 10, 0x62)  # a two-tile wall on the ground
+    set_tile(ram, 18, 9, 0x62)
+    set_tile(ram, 13, 4, 0xC2)  # a coin above the bricks
+    ram[0x0F], ram[0x16], ram[0x87], ram[0xCF], ram[0xB6] = 1, 0x06, 200, 184, 1  # goomba
+    ram[0x10], ram[0x17], ram[0x88], ram[0xD0], ram[0xB7] = 1, 0x00, 130, 176, 1  # koopa
+    ram[0x1D], ram[0x9F], ram[0xCE], ram[0x57], ram[0x756] = 1, 0xFC, 150, 20, 1
+    ram[0x7DE:0x7E4] = [0, 0, 1, 2, 0, 0]
+    ram[0x7ED:0x7EF] = [0, 3]
+    ram[0x7F8:0x7FB] = [3, 5, 1]
+    ram[0x75A] = 2
+    return ram
+
+
+def test_text_names_every_element_of_the_view():
+    view = mr.decode(airborne_level())
+    text = mf.describe(view, mf.scan(view), view.grid().tolist())
+    assert text.splitlines()[:15] == [
+        "Super Mario Bros 1-1",
+        "Mario: x=160 (level px), y=150 (screen px), big, airborne (rising), speed +20, "
+        "facing right",
+        "Status: score 1200, coins 3, time 351, lives 2",
+        "Enemies on screen (dx ahead, dy above Mario, in px):",
+        "  green koopa: dx=-30 (-1.9 tiles), dy=-26",
+        "  goomba: dx=+40 (2.5 tiles), dy=-34",
+        "Terrain ahead:",
+        "  question blocks 2 tiles ahead (16 px), 4 tiles up",
+        "  bricks x2 3 tiles ahead (32 px), 4 tiles up",
+        "  coins 3 tiles ahead (32 px), 7 tiles up",
+        "  pipe 5 tiles ahead (64 px), 2 tiles tall",
+        "  wall 8 tiles ahead (112 px), 1 column, up to 2 tiles tall",
+        "  gap/pit 10 tiles ahead (144 px), 3 tiles wide",
+        "  stairs 15 tiles ahead (224 px), 2 columns, up to 2 tiles tall",
+        "Map (M Mario, E enemy, # solid, B brick, ? question, P pipe, o coin, | pole):",
+    ]
+    assert text.splitlines()[15 + 7 : 15 + 11] == [
+        "  ....M.?BB.......",  # big Mario spans two rows; blocks at his head are not a wall
+        "  ....M...........",
+        "  .........PP.#...",
+        "  ..E....E.PP.#...",
+    ]
+
+
+def test_airborne_predicates_measure_from_the_landing_surface():
+    view = mr.decode(airborne_level())
+    predicates = mf.predicates(view, mf.scan(view))
+    assert (predicates["on_ground"], predicates["airborne"], predicates["powered_up"]) == (
+        False,
+        True,
+        True,
+    )
+    assert (predicates["wall_distance_px"], predicates["wall_height"]) == (112, 2)
+    assert predicates["enemy_close_behind"] and not predicates["enemy_close_ahead"]
+
+
+def test_reward_parts_every_term_exact():
+    counters = {"x_max": 100, "coins": 98, "time": 300, "flag": False}
+    assert mf.reward_parts(counters, 112, 98, 300, False, 4) == {
+        "progress": 12.0,
+        "coins": 0.0,
+        "time": 0.0,
+        "flag": 0.0,
+    }
+    # Walking back earns nothing; two coins across the 99 -> 0 wrap; the clock ticks once.
+    assert mf.reward_parts(counters, 90, 0, 299, False, 4) == {
+        "progress": 0.0,
+        "coins": 10.0,
+        "time": -1.0,
+        "flag": 0.0,
+    }
+    # A jump of more than 8 px per frame is a warp: no progress, but the new maximum is kept.
+    assert mf.reward_parts(counters, 200, 0, 299, True, 4)["progress"] == 0.0
+    assert counters == {"x_max": 200, "coins": 0, "time": 299, "flag": True}
+    # The flag pays once; later steps still at the flag earn nothing more.
+    assert mf.reward_parts({**counters, "flag": False}, 200, 0, 299, True, 4)["flag"] == 50.0
+    assert mf.reward_parts(counters, 201, 0, 299, True, 4) == {
+        "progress": 1.0,
+        "coins": 0.0,
+        "time": 0.0,
+        "flag": 0.0,
+    }
