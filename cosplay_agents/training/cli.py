@@ -1,0 +1,113 @@
+"""``cosplay coevolve --game G ...``: run or resume a co-evolution training run.
+
+The main CLI (:mod:`cosplay_agents.cli`) imports this module as a plug-in; importing it
+registers the subcommand there. :func:`add_coevolve_parser` and :func:`coevolve_command` also
+let any other argparse program mount it. torch is imported only when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_coevolve_parser", "coevolve_command", "configure_coevolve_parser"]
+
+_HELP = "co-evolve the decision agent's adapter and the skill bank on one game (GRPO + LoRA)"
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    out: list[int] = []
+    for part in text.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        out += list(range(int(lo), int(hi) + 1)) if dash else [int(lo)]
+    return tuple(out)
+
+
+def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
+    """Add the ``coevolve`` arguments to ``p``."""
+    p.add_argument("--game", required=True, help="2048, tetris, candy or mario")
+    p.add_argument(
+        "--run-dir", type=Path, default=None, help="output folder (default runs/coevolve-GAME)"
+    )
+    p.add_argument("--model", default="tiny", help="local Hugging Face model folder, or 'tiny'")
+    p.add_argument("--iterations", type=int, help="co-evolution iterations (default: Table 4)")
+    p.add_argument("--seeds-per-iteration", type=int, default=2, help="training seeds (groups)")
+    p.add_argument("--group-size", type=int, default=4, help="rollouts per training seed")
+    p.add_argument("--max-steps", type=int, default=20, help="episode horizon")
+    p.add_argument("--validation-seeds", type=_seeds, default=(100000, 100001))
+    p.add_argument("--eval-seeds", type=_seeds, default=(200000, 200001, 200002, 200003))
+    p.add_argument(
+        "--sft-episodes", type=int, default=2, help="scripted-teacher episodes (0: none)"
+    )
+    p.add_argument("--sft-epochs", type=int, default=2)
+    p.add_argument("--lora-r", type=int, default=16)
+    p.add_argument("--lora-alpha", type=int, default=32)
+    p.add_argument("--lr", type=float, help="GRPO learning rate (default: Table 4)")
+    p.add_argument("--kl-coef", type=float, help="KL coefficient (default: Table 4)")
+    p.add_argument("--epochs", type=int, help="GRPO epochs (default: Table 4)")
+    p.add_argument("--max-new-tokens", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+
+
+def add_coevolve_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Mount ``coevolve`` on an ``add_subparsers()`` object; returns the new parser."""
+    parser = subparsers.add_parser("coevolve", help=_HELP, description=_HELP)
+    configure_coevolve_parser(parser)
+    parser.set_defaults(_run=coevolve_command)
+    return parser
+
+
+def coevolve_command(args: argparse.Namespace) -> int:
+    """Run ``cosplay coevolve``; returns the exit status (2 for a bad game or model)."""
+    try:
+        import torch
+    except ImportError:
+        print(
+            "cosplay coevolve: needs the 'train' extra (pip install 'cosplay[train]')",
+            file=sys.stderr,
+        )
+        return 2
+    from cosplay_agents.training.adapters import LoraSettings
+    from cosplay_agents.training.loop import CoevolveConfig, coevolve
+
+    torch.set_num_threads(args.threads)
+    grpo = {"lr": args.lr, "kl_coef": args.kl_coef, "epochs": args.epochs}
+    cfg = CoevolveConfig(
+        game=args.game,
+        run_dir=args.run_dir or Path(f"runs/coevolve-{args.game}"),
+        model=args.model,
+        iterations=args.iterations,
+        seeds_per_iteration=args.seeds_per_iteration,
+        group_size=args.group_size,
+        max_steps=args.max_steps,
+        validation_seeds=args.validation_seeds,
+        eval_seeds=args.eval_seeds,
+        sft_episodes=args.sft_episodes,
+        sft_epochs=args.sft_epochs,
+        seed=args.seed,
+        lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha),
+        grpo={k: v for k, v in grpo.items() if v is not None},
+        max_new_tokens=args.max_new_tokens,
+    )
+    try:
+        summary = coevolve(cfg, log=lambda line: print(line, file=sys.stderr))
+    except (KeyError, ValueError, FileNotFoundError) as exc:
+        print(f"cosplay coevolve: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=1, default=float))
+    return 0
+
+
+def _register() -> None:
+    """Register with the main CLI when it is the one importing this plug-in."""
+    cli = sys.modules.get("cosplay_agents.cli")
+    register = getattr(cli, "register_subcommand", None)
+    if register is not None:
+        register("coevolve", _HELP, configure_coevolve_parser, coevolve_command)
+
+
+_register()

@@ -1,0 +1,131 @@
+"""Cold-start supervised fine-tuning of the adapters from teacher (prompt, reply) pairs.
+
+The teacher is any policy rendered into the agent's prompt/reply format
+(:class:`~cosplay_agents.training.rollout.TeacherRecorder` around a scripted baseline, or a
+strong OpenAI-compatible model where a user has one). Unlike the reference code, the loss
+covers only the reply tokens: the prompt is given, not something to imitate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cosplay_agents.training.adapters import AdapterModel
+from cosplay_agents.training.rollout import SYSTEM
+from cosplay_agents.trajectory import Trajectory
+
+__all__ = ["SFTConfig", "SFTExample", "encode", "examples_from_trajectories", "train_sft"]
+
+
+@dataclass(frozen=True)
+class SFTExample:
+    """One teacher decision: which adapter learns it, the user prompt and the reply."""
+
+    adapter: str
+    prompt: str
+    reply: str
+    system: str = SYSTEM
+
+
+@dataclass(frozen=True)
+class SFTConfig:
+    """Cold-start settings (the paper's: lr 2e-4, 3 epochs, batch 4, sequences up to 2048).
+
+    Attributes:
+        lr: AdamW learning rate.
+        epochs: passes over the examples.
+        batch_size: examples per optimiser step.
+        max_length: prompt + reply tokens kept (the prompt is cut from the left).
+        seed: shuffling seed.
+    """
+
+    lr: float = 2e-4
+    epochs: int = 3
+    batch_size: int = 4
+    max_length: int = 2048
+    seed: int = 0
+
+
+def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[int], int]:
+    """Token ids of prompt + reply + end-of-turn, and how many of them are prompt."""
+    messages = [
+        {"role": "system", "content": example.system},
+        {"role": "user", "content": example.prompt},
+    ]
+    prompt = tokenizer.apply_chat_template(messages, add_generation_prompt=True, tokenize=True)
+    if not isinstance(prompt, list):
+        prompt = list(prompt["input_ids"])
+    reply = tokenizer(example.reply, add_special_tokens=False).input_ids + [tokenizer.eos_token_id]
+    room = max(1, max_length - len(reply))
+    prompt = list(prompt)[-room:]
+    return prompt + reply, len(prompt)
+
+
+def examples_from_trajectories(
+    trajectories: Iterable[Trajectory], adapter: str = "action_taking"
+) -> list[SFTExample]:
+    """Every recorded (prompt, completion) step of the trajectories, as SFT examples."""
+    out = []
+    for traj in trajectories:
+        for step in traj.steps:
+            prompt, reply = step.extras.get("prompt"), step.extras.get("completion")
+            if isinstance(prompt, str) and isinstance(reply, str) and reply:
+                out.append(SFTExample(adapter, prompt, reply))
+    return out
+
+
+def train_sft(
+    model: AdapterModel,
+    examples: Sequence[SFTExample],
+    config: SFTConfig = SFTConfig(),  # noqa: B008 (frozen)
+) -> dict[str, list[float]]:
+    """Fine-tune each adapter on its examples; returns adapter -> mean loss per epoch.
+
+    Each adapter has its own fresh AdamW and only it is trainable while its examples run, so
+    cold start obeys the same one-adapter-per-update rule as GRPO. Shuffling uses a local
+    ``numpy`` generator; torch's global stream is forked, so callers' randomness is untouched.
+    """
+    import torch
+
+    rng = np.random.default_rng(config.seed)
+    by_adapter: dict[str, list[SFTExample]] = {}
+    for ex in examples:
+        by_adapter.setdefault(ex.adapter, []).append(ex)
+    history: dict[str, list[float]] = {}
+    pad = model.tokenizer.pad_token_id or 0
+    for name in sorted(by_adapter):
+        model.activate(name)
+        encoded = [encode(model.tokenizer, ex, config.max_length) for ex in by_adapter[name]]
+        opt = torch.optim.AdamW(model.trainable(), lr=config.lr, weight_decay=0.0)
+        history[name] = []
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            model.peft.train()
+            for _ in range(config.epochs):
+                losses = []
+                order = rng.permutation(len(encoded))
+                for lo in range(0, len(order), config.batch_size):
+                    chunk = [encoded[i] for i in order[lo : lo + config.batch_size]]
+                    width = max(len(ids) for ids, _ in chunk)
+                    ids = torch.full((len(chunk), width), pad, dtype=torch.long)
+                    labels = torch.full((len(chunk), width), -100, dtype=torch.long)
+                    attn = torch.zeros((len(chunk), width), dtype=torch.long)
+                    for i, (seq, n_prompt) in enumerate(chunk):
+                        ids[i, : len(seq)] = torch.tensor(seq)
+                        attn[i, : len(seq)] = 1
+                        labels[i, n_prompt : len(seq)] = torch.tensor(seq[n_prompt:])
+                    dev = model.device
+                    out = model.peft(
+                        input_ids=ids.to(dev), attention_mask=attn.to(dev), labels=labels.to(dev)
+                    )
+                    opt.zero_grad(set_to_none=True)
+                    out.loss.backward()
+                    torch.nn.utils.clip_grad_norm_(model.trainable(), 1.0)
+                    opt.step()
+                    losses.append(float(out.loss.item()))
+                history[name].append(float(np.mean(losses)))
+    return history

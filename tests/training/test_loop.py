@@ -1,0 +1,71 @@
+"""The co-evolution loop end to end on 2048 with the tiny model, and its resume by checkpoint."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cosplay_agents.trajectory import Step
+
+
+def test_episode_reward_shapes_contract_progress_and_switches() -> None:
+    from cosplay_agents.training.loop import episode_reward
+    from cosplay_agents.training.rewards import ActionTakingWeights
+
+    def step(t: int, reward: float, score: int, skill: str | None) -> Step:
+        extras = {"skill": skill} if skill else {}
+        return Step(t, "player", "", 0, "up", reward, {"score": score}, extras=extras)
+
+    steps = [
+        step(0, 0.0, 0, "S1"),
+        step(1, 4.0, 0, "S1"),
+        step(2, 0.0, 4, "S2"),
+        step(3, 0, 4, None),
+    ]
+    contracts = {"S1": frozenset({"+score:up"}), "S2": frozenset({"+score:up"})}
+    got = episode_reward(steps, contracts, ActionTakingWeights())
+    # t0: no progress (-0.02); t1: +4 env, contract done (0.1 * (1 + 3)); t2: switch (-0.05)
+    # and no progress (-0.02); t3: no skill, no shaping
+    assert got == pytest.approx(-0.02 + 4.0 + 0.4 - 0.05 - 0.02)
+
+
+@pytest.mark.local
+@pytest.mark.slow
+def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    from cosplay_agents.training.adapters import LoraSettings
+    from cosplay_agents.training.loop import CoevolveConfig, coevolve
+
+    def config(iterations: int) -> CoevolveConfig:
+        return CoevolveConfig(
+            game="2048",
+            run_dir=tmp_path,
+            iterations=iterations,
+            seeds_per_iteration=1,
+            group_size=2,
+            max_steps=3,
+            validation_seeds=(100_000,),
+            eval_seeds=(200_000,),
+            sft_episodes=1,
+            sft_epochs=1,
+            lora=LoraSettings(r=4, alpha=8),
+            max_new_tokens=4,
+        )
+
+    lines: list[str] = []
+    coevolve(config(1), log=lines.append)
+    ck = tmp_path / "checkpoints"
+    assert (ck / "latest").read_text().strip() == "iter-0001"
+    assert {p.name for p in ck.iterdir()} >= {"iter-0000", "iter-0001"}
+    assert (tmp_path / "plots" / "curves.png").stat().st_size > 0
+    assert (tmp_path / "plots" / "bank_growth.png").stat().st_size > 0
+    assert len(list((tmp_path / "rollouts" / "iter-0001").glob("*.mcap"))) == 2
+    summary = coevolve(config(2), log=lines.append)
+    assert "resumed from iter-0001" in lines
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert [m["iteration"] for m in metrics] == [0, 1, 2]
+    assert summary["best"]["iteration"] in (0, 1, 2)
+    assert summary["eval_seeds"] == [200_000]
+    assert metrics[1]["grpo"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions, all kept
