@@ -1,13 +1,22 @@
 """Seconds per phase: the cosplay Diplomacy env against the raw ``diplomacy`` engine.
 
 Both sides play the same number of seeded games of ``--phases`` processed phases with
-uniformly random legal orders for all seven powers. The raw side does only the engine work
-(``get_all_possible_orders``, ``get_orderable_locations``, ``set_orders``, ``process``); the
-env side runs the full AEC loop with press off (``negotiation_rounds=0``): observations,
-text views, infos, predicates and order validation included. Games alternate between the two
-sides so that machine noise hits both alike. Target: the env adds at most 20%.
+uniformly random legal orders for all seven powers, picked the same way on both sides: one
+``rng.choice`` per orderable unit (``--agent random`` uses ``RandomPolicy`` on the env side
+instead, which re-sorts the already sorted lists it is given). The raw side does only the
+engine work (``get_all_possible_orders``, ``get_orderable_locations``, ``set_orders``,
+``process``); the env side runs the full AEC loop with press off (``negotiation_rounds=0``):
+observations, text views, infos, predicates and order validation included. The run is a
+series of rounds, each ``--burst`` env games then the same seeds on the raw engine (ours,
+raw, ours, raw, ...), so that machine noise hits both sides alike; the figure reported is the
+median over rounds of the per-round ratio of seconds per phase, which a burst of noise in a
+few rounds cannot move. The two sides draw their orders from different generators, so their
+games differ; a burst of several games per round evens out how busy a game's board is. Both
+wall-clock and CPU (``process_time``) seconds are reported; on a shared machine the CPU
+figure is the one other processes disturb least. Target: the env adds at most 20% (median
+ratio <= 1.20).
 
-Run: ``python benchmarks/diplomacy_speed.py --games 20 --phases 20``.
+Run: ``python benchmarks/diplomacy_speed.py --games 20 --burst 3 --phases 20``.
 """
 
 from __future__ import annotations
@@ -23,10 +32,10 @@ from cosplay_agents.policy import RandomPolicy
 from cosplay_envs import diplomacy_v0
 
 
-def raw_game(engine: object, seed: int, phases: int) -> tuple[float, int]:
-    """One raw-engine game; returns (seconds, phases processed)."""
+def raw_game(engine: object, seed: int, phases: int) -> tuple[float, float, int]:
+    """One raw-engine game; returns (wall seconds, CPU seconds, phases processed)."""
     rng = np.random.default_rng(seed)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     game = engine.Game()
     done = 0
     while not game.is_game_done and done < phases:
@@ -40,45 +49,88 @@ def raw_game(engine: object, seed: int, phases: int) -> tuple[float, int]:
             game.set_orders(power, orders)
         game.process()
         done += 1
-    return time.perf_counter() - start, done
+    return time.perf_counter() - start, time.process_time() - cpu, done
 
 
-def env_game(env: object, seed: int) -> tuple[float, int]:
-    """One env game with random policies; returns (seconds, phases processed)."""
+def same_work_orders(rng: np.random.Generator, info: dict) -> str:
+    """The raw side's agent on the env's interface: one uniform pick per unit, no re-sorting.
+
+    The env already hands over each unit's legal orders sorted, so this does exactly the
+    raw loop's ``rng.choice`` per orderable location, plus joining the picks into the text
+    action the env takes.
+    """
+    return "\n".join(str(rng.choice(orders)) for orders in info["legal_orders"].values())
+
+
+def env_game(env: object, seed: int, agent_kind: str = "same") -> tuple[float, float, int]:
+    """One env game with random agents; returns (wall seconds, CPU seconds, phases).
+
+    ``agent_kind="same"`` uses :func:`same_work_orders`; ``"random"`` the project's
+    :class:`~cosplay_agents.policy.RandomPolicy` (which re-sorts what it is given).
+    """
     policies = {a: RandomPolicy(seed * 7 + i) for i, a in enumerate(env.possible_agents)}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     env.reset(seed=seed)
     for agent in env.agent_iter():
         obs, _, term, trunc, info = env.last()
-        env.step(None if term or trunc else policies[agent].act(obs, info))
-    return time.perf_counter() - start, env.unwrapped.phases_processed
+        if term or trunc:
+            action = None
+        elif agent_kind == "same":
+            action = same_work_orders(policies[agent].rng, info)
+        else:
+            action = policies[agent].act(obs, info)
+        env.step(action)
+    return time.perf_counter() - start, time.process_time() - cpu, env.unwrapped.phases_processed
 
 
 def main() -> None:
-    """Run both sides and print per-phase times and their ratio."""
+    """Run alternating rounds and print per-phase times and the median per-round ratio."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--games", type=int, default=20)
+    parser.add_argument("--games", type=int, default=20, help="rounds")
+    parser.add_argument("--burst", type=int, default=3, help="games per side in a round")
     parser.add_argument("--phases", type=int, default=20)
+    parser.add_argument(
+        "--agent",
+        choices=("same", "random"),
+        default="same",
+        help="env-side agent: the raw loop's picks ('same') or RandomPolicy ('random')",
+    )
     args = parser.parse_args()
     env = diplomacy_v0.env(max_phases=args.phases, negotiation_rounds=0)
     engine = env.unwrapped._engine
     raw_game(engine, 0, 2)  # warm both: map load, convoy cache
-    env_game(env, 0)
-    raw_times, env_times, raw_phases, env_phases = [], [], 0, 0
+    env_game(env, 0, args.agent)
+    # side -> (wall, cpu) -> seconds per phase of each round
+    times: dict[str, tuple[list[float], list[float]]] = {"env": ([], []), "raw": ([], [])}
+    phases = {"env": 0, "raw": 0}
     gc.collect()
-    for seed in range(args.games):
-        seconds, phases = raw_game(engine, seed, args.phases)
-        raw_times.append(seconds / phases)
-        raw_phases += phases
-        seconds, phases = env_game(env, seed)
-        env_times.append(seconds / phases)
-        env_phases += phases
-    raw_mean, env_mean = statistics.fmean(raw_times), statistics.fmean(env_times)
-    print(f"games {args.games} x up to {args.phases} phases (raw {raw_phases}, env {env_phases})")
-    for name, times in (("raw engine ", raw_times), ("cosplay env", env_times)):
-        mean, median = statistics.fmean(times) * 1e3, statistics.median(times) * 1e3
-        print(f"{name}  : {mean:7.3f} ms/phase (median {median:.3f})")
-    print(f"ratio env/raw: {env_mean / raw_mean:.3f} (target <= 1.20)")
+    for round_index in range(args.games):
+        seeds = range(round_index * args.burst, (round_index + 1) * args.burst)
+        for side in ("env", "raw"):  # ours, raw, ours, raw, ...
+            if side == "env":
+                runs = [env_game(env, seed, args.agent) for seed in seeds]
+            else:
+                runs = [raw_game(engine, seed, args.phases) for seed in seeds]
+            count = sum(n for _, _, n in runs)
+            phases[side] += count
+            times[side][0].append(sum(w for w, _, _ in runs) / count)
+            times[side][1].append(sum(c for _, c, _ in runs) / count)
+    print(f"env-side agent: {args.agent}")
+    print(
+        f"{args.games} rounds x {args.burst} games per side x up to {args.phases} phases "
+        f"(env {phases['env']}, raw {phases['raw']} phases)"
+    )
+    for name, side in (("cosplay env", "env"), ("raw engine ", "raw")):
+        wall, cpu = (statistics.median(t) * 1e3 for t in times[side])
+        print(f"{name}: median {wall:7.3f} ms/phase wall, {cpu:7.3f} ms/phase CPU")
+    for clock, k in (("wall", 0), ("CPU ", 1)):
+        ratios = [e / r for e, r in zip(times["env"][k], times["raw"][k], strict=True)]
+        quartiles = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else ratios * 3
+        print(
+            f"ratio env/raw ({clock}): median {statistics.median(ratios):.3f} over "
+            f"{len(ratios)} rounds (quartiles {quartiles[0]:.3f}..{quartiles[2]:.3f}); "
+            "target <= 1.20"
+        )
 
 
 if __name__ == "__main__":

@@ -1,55 +1,36 @@
 """Diplomacy: a seven-power PettingZoo AEC environment with negotiation.
 
 Adjudication is the ``diplomacy`` engine's (DATC-compliant, AGPLv3, the optional extra
-``cosplay[diplomacy]``); this adapter runs the turn structure, validates text actions against
-the engine's legal orders, keeps the press, and renders each power's view. Text parsing,
-predicates and rendering live in :mod:`cosplay_envs.games.diplomacy_text`; the full env card
-is :class:`raw_env`'s docstring and ``docs/envs/diplomacy.md``.
+``cosplay[diplomacy]``); this adapter runs the turn structure, keeps the press and renders
+each power's view. Engine reading and order checking: :mod:`cosplay_envs.diplomacy_engine`;
+text: :mod:`~cosplay_envs.games.diplomacy_text`; predicates and the numeric board:
+:mod:`~cosplay_envs.games.diplomacy_board`. The env card is :class:`raw_env`'s docstring.
 """
 
 from __future__ import annotations
 
-import importlib
 import warnings
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import DependencyNotInstalled
 from gymnasium.utils import seeding
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
+from cosplay_envs import diplomacy_engine as de
 from cosplay_envs.core import text_space
+from cosplay_envs.diplomacy_engine import load_engine
 from cosplay_envs.games import diplomacy_board as board
 from cosplay_envs.games import diplomacy_text as dt
 
 __all__ = ["env", "load_engine", "raw_env"]
 
-_INSTALL_HINT = (
-    'the Diplomacy env needs the optional engine: pip install "cosplay[diplomacy]" '
-    "(the `diplomacy` package, licensed AGPLv3)"
-)
 #: Longest text observation: a full view is about 6,000 characters, press can add more.
 TEXT_LENGTH = 65536
 #: Longest text action: a power's orders fit in a few hundred characters.
 ACTION_LENGTH = 4096
-
-
-def load_engine() -> Any:
-    """Import the engine, hiding the warnings its import raises on new Pythons.
-
-    ``diplomacy.utils.common`` calls the deprecated ``datetime.utcfromtimestamp`` at import
-    and the convoy-path cache is opened without being closed; neither is ours to fix, and
-    users asked for warnings-as-errors should not fail on them.
-    """
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            warnings.simplefilter("ignore", ResourceWarning)
-            return importlib.import_module("diplomacy")
-    except ImportError as exc:  # pragma: no cover - exercised only without the extra
-        raise DependencyNotInstalled(_INSTALL_HINT) from exc
+_STAGE_CODE = {"negotiation": 0, "orders": 1}
 
 
 def env(**kwargs: Any) -> AECEnv:
@@ -147,11 +128,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self._engine = load_engine()
-        self.max_phases, self.negotiation_rounds, self.render_mode = (
-            max_phases,
-            negotiation_rounds,
-            render_mode,
-        )
+        self.max_phases, self.negotiation_rounds = max_phases, negotiation_rounds
+        self.render_mode = render_mode
         self.possible_agents = list(dt.AGENTS)
         self._game = self._engine.Game()
         board_map = self._game.map
@@ -192,7 +170,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self.truncations = {a: False for a in self.agents}
         self._feedback: dict[str, dict[str, Any]] = {p: {} for p in dt.POWERS}
         self._previous: dict[str, Any] | None = None
-        self._centre_history = {p: len(self._game.get_centers(p)) for p in dt.POWERS}
+        powers = self._game.powers
+        self._centre_history = {p: len(powers[p].centers) for p in dt.POWERS}
         self._begin_phase()
         self._refresh_infos()
         self.agent_selection = (self._queue[0] if self._queue else dt.POWERS[0]).lower()
@@ -210,45 +189,30 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         """Read the new phase from the engine (every list sorted) and pick who acts first.
 
         ``finished`` (the phase cap was reached) skips the legal-order computation, the
-        engine's most expensive call, since nobody will order again.
+        engine's most expensive call, since nobody will order again. Everything an observer
+        needs that is fixed for the phase is computed here once, or on first use and kept
+        until the next phase (the ``_cache`` dict), so stepping through seven powers does
+        not repeat it.
         """
-        game = self._game
-        self._phase = game.get_current_phase()
+        self._snapshot = snap = de.read_phase(self._game, with_orders=not finished)
+        self._phase, self._units, self._centres = snap.phase, snap.units, snap.centres
+        self._retreats, self._alive, self._builds = snap.retreats, snap.alive, snap.builds
+        self._legal, self._order_key = snap.legal, snap.order_key
         self._messages: list[dict[str, Any]] = []
         self._pending: list[dict[str, Any]] = []
         self._orders: dict[str, list[str]] = {}
-        # get_units lists dislodged units as "*F NTH"; those live in ``_retreats``.
-        self._units = {p: sorted(u for u in game.get_units(p) if u[0] != "*") for p in dt.POWERS}
-        self._centres = {p: sorted(game.get_centers(p)) for p in dt.POWERS}
-        self._retreats = {p: sorted(game.get_power(p).retreats) for p in dt.POWERS}
-        self._alive = [p for p in dt.POWERS if not game.get_power(p).is_eliminated()]
-        self._builds = {p: len(self._centres[p]) - len(self._units[p]) for p in dt.POWERS}
-        self._legal: dict[str, dict[str, list[str]]] = {p: {} for p in dt.POWERS}
-        self._order_key: dict[str, dict[str, str]] = {p: {} for p in dt.POWERS}
         self._round, self._stage, self._queue = 0, "done", []
-        self._threatened = {
-            p: board.threatened_homes(
-                p, self._units, self._centres, self._homes[p], self._neighbours
-            )
-            for p in dt.POWERS
-        }
-        self._facts = {p: self._predicates(p) for p in dt.POWERS}
-        self._board_text: str | None = None  # rendered on first use, shared by all powers
-        self._orders_text: dict[str, str] = {}
+        self._counts = {p: len(self._centres[p]) for p in dt.POWERS}
+        self._facts, self._threatened = board.phase_facts(
+            self._phase, self._units, self._centres, self._homes, self._centre_history,
+            self._neighbours,
+        )  # fmt: skip
+        self._cache: dict[Any, Any] = {}
         self._base_board = board.common_board(
             self._row, self._phase, self._units, self._retreats, self._centres, self._scs
         )
-        if finished or game.is_game_done:
+        if finished or self._game.is_game_done:
             return
-        possible = game.get_all_possible_orders()
-        for power in self._alive:
-            at = {dt.unit_location(u): u for u in [*self._units[power], *self._retreats[power]]}
-            for loc in sorted(game.get_orderable_locations(power)):
-                orders = sorted(possible.get(loc) or [])
-                if orders:
-                    key = at.get(loc[:3], loc)
-                    self._legal[power][key] = orders
-                    self._order_key[power].update(dict.fromkeys(orders, key))
         if self._phase.endswith("M") and self.negotiation_rounds and len(self._alive) > 1:
             self._stage, self._round, self._queue = "negotiation", 1, list(self._alive)
         else:
@@ -266,23 +230,17 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         game = self._game
         for power in sorted(self._orders):
             game.set_orders(power, self._orders[power])
-        before = {p: len(self._centres[p]) for p in dt.POWERS}
+        before = dict(self._counts)
         game.process()
         self.phases_processed += 1
-        # The latest entries directly: get_phase_history() rebuilds the whole history.
-        orders, results = game.order_history.last_value(), game.result_history.last_value()
-        self._previous = {
-            "phase": self._phase,
-            "orders": {p: sorted(orders.get(p) or []) for p in dt.POWERS},
-            "results": {u: sorted(str(r) for r in rs) for u, rs in sorted(results.items())},
-        }
+        self._previous = de.previous_phase(game, self._phase)
         self._centre_history = before
         finished = game.is_game_done or self.phases_processed >= self.max_phases
         for agent in self.agents:
-            centres = len(game.get_centers(agent.upper()))
+            power = game.powers[agent.upper()]
             # "+=": a phase where nobody has an order is resolved within the same step.
-            self.rewards[agent] += centres / dt.VICTORY_CENTRES
-            if game.get_power(agent.upper()).is_eliminated() or game.is_game_done:
+            self.rewards[agent] += len(power.centers) / dt.VICTORY_CENTRES
+            if power.is_eliminated() or game.is_game_done:
                 self.terminations[agent] = True
             elif finished:
                 self.truncations[agent] = True
@@ -307,7 +265,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             delivered = [f"to {m['recipient']}: {m['text']}" for m in sent]
             self._feedback[power] = {"accepted": delivered, "rejected": rejected}
         else:
-            accepted, rejected = self._validate_orders(power, action)
+            accepted, rejected = de.validate_orders(self._game, self._snapshot, power, action)
             self._orders[power] = accepted
             self._feedback[power] = {"accepted": accepted, "rejected": rejected}
         self._queue.pop(0)
@@ -334,64 +292,17 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         else:
             self._resolve()
 
-    def _validate_orders(self, power: str, action: str) -> tuple[list[str], list[dict[str, str]]]:
-        """Keep the legal orders of ``action`` (one per unit), with a reason for every drop."""
-        keys = self._order_key[power]
-        accepted: dict[str, str] = {}
-        rejected: list[dict[str, str]] = []
-        builds = max(self._builds[power], 0) if self._phase.endswith("A") else None
-        for line in dt.order_lines(action):
-            if line.upper() == dt.PASS:
-                continue
-            order = dt.normalise_order(line)
-            if order not in keys and dt.plausible_order(order):
-                order = self._engine_spelling(power, order)
-            key = keys.get(order)
-            if key is None:
-                rejected.append({"line": line[:80], "reason": self._why_illegal(power, order)})
-            elif key in accepted:
-                rejected.append({"line": line[:80], "reason": f"{key} already has an order"})
-            elif (
-                builds is not None
-                and order.endswith(" B")
-                and builds <= sum(o.endswith(" B") for o in accepted.values())
-            ):
-                rejected.append({"line": line[:80], "reason": f"only {builds} builds allowed"})
-            else:
-                accepted[key] = order
-        return [accepted[k] for k in sorted(accepted)], rejected
-
-    def _engine_spelling(self, power: str, order: str) -> str:
-        """Ask the engine how it would spell ``order`` (aliases such as ``MID`` -> ``MAO``)."""
-        game = self._game
-        try:
-            game.set_orders(power, [order])
-            spelled = game.get_orders(power)
-        except (IndexError, KeyError, ValueError, AttributeError):
-            spelled = []  # the engine's parser chokes on some fragments; those are illegal
-        game.clear_orders(power)
-        game.error = []
-        if isinstance(spelled, dict):
-            spelled = list(spelled.values())
-        return str(spelled[0]) if len(spelled) == 1 else order
-
-    def _why_illegal(self, power: str, order: str) -> str:
-        """A reason a user can act on, naming the unit when the order has one."""
-        unit = " ".join(order.split()[:2])
-        if not dt.plausible_order(order):
-            return "not an order: write e.g. 'A PAR - BUR'"
-        for other in dt.POWERS:
-            if other != power and unit in self._units[other]:
-                return f"{unit} belongs to {other}"
-        if unit in self._legal[power]:
-            return f"not a legal order for {unit}"
-        return f"{power} has no unit or build site {unit} to order"
-
     # ------------------------------------------------------------------ views
+    def _phase_cached(self, key: Any, make: Any, *args: Any) -> Any:
+        """``make(*args)``, computed once per phase under ``key``."""
+        if key not in self._cache:
+            self._cache[key] = make(*args)
+        return self._cache[key]
+
     def _refresh_infos(self, only: list[str] | None = None) -> None:
         """Rebuild the infos of ``only`` (default: every agent) from sorted engine data."""
         acting = self._queue[0] if self._queue else None
-        counts = {p: len(self._centres[p]) for p in dt.POWERS}
+        counts = self._counts
         if only is None:
             self.infos = {}
         for agent in self.agents if only is None else only:
@@ -400,8 +311,10 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             legal = self._legal[power] if mine and self._stage == "orders" else {}
             if mine and self._stage == "negotiation":
                 valid = dt.message_templates(power, self._alive)
+            elif legal:
+                valid = list(self._phase_cached(("valid", power), de.flat_orders, legal))
             else:
-                valid = sorted(o for orders in legal.values() for o in orders)
+                valid = []
             facts, feedback = self._facts[power], self._feedback[power]
             info: dict[str, Any] = {
                 "power": power,
@@ -428,64 +341,43 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
                 )
             self.infos[agent] = info
 
-    def _predicates(self, power: str) -> dict[str, bool | int | str]:
-        """The power's predicates (see Predicates), from this phase's sorted board."""
-        return board.power_predicates(
-            power,
-            self._phase,
-            self._units,
-            self._centres,
-            self._homes[power],
-            self._centre_history.get(power, 0),
-            self._neighbours,
-            self._threatened[power],
-        )
-
-    def _view(self, power: str) -> dict[str, Any]:
-        """The plain-dict view the text renderer needs."""
-        info = self.infos.get(power.lower(), {})
+    def _board_text(self) -> str:
+        """The text every power shares this phase: centres, units, the previous phase."""
         owned = {c for cs in self._centres.values() for c in cs}
-        done = self._stage == "done" or not self._facts[power]["phase_type"]
-        return {
-            "power": power,
-            "phase": self._phase,
-            "phase_long": self._phase if done else self._game.map.phase_long(self._phase),
-            "phase_index": min(self.phases_processed, self.max_phases - 1),
-            "max_phases": self.max_phases,
-            "stage": info.get("stage", "done"),
-            "round": self._round,
-            "rounds": self.negotiation_rounds,
-            "centres": self._centres,
-            "units": self._units,
-            "neutral_centres": [c for c in self._scs if c not in owned],
-            "legal_orders": self._legal[power],
-            "builds": self._builds[power],
-            "messages": dt.visible_messages(self._messages, power),
-            "previous": self._previous,
-            "predicates": self._facts[power],
-        }
-
-    def _board(self, power: str) -> np.ndarray:
-        """The numeric observation of ``power`` (see Observation)."""
-        stage = self.infos.get(power.lower(), {}).get("stage")
-        return board.player_board(
-            self._base_board,
-            power,
-            self._home_rows[power],
-            {"negotiation": 0, "orders": 1}.get(stage, 2),
-            self._round,
-            self.phases_processed,
-        )
+        neutral = [c for c in self._scs if c not in owned]
+        view = {"centres": self._centres, "units": self._units, "neutral_centres": neutral}
+        text = dt.render_board({**view, "previous": self._previous})
+        return dt.clean_text(text, TEXT_LENGTH)
 
     def _text(self, power: str) -> str:
-        """``power``'s text view; the shared board part is rendered once per phase."""
-        view = self._view(power)
-        if self._board_text is None:
-            self._board_text = dt.render_board(view)
-        if power not in self._orders_text:
-            self._orders_text[power] = dt.render_orders(self._legal[power])
-        text = dt.render_view(view, self._board_text, self._orders_text[power])
-        return dt.clean_text(text, TEXT_LENGTH)
+        """``power``'s text view, assembled from parts rendered (and cleaned) once per phase.
+
+        Every part is printable already: the per-phase parts are cleaned when rendered and
+        message bodies when parsed, so only the length cap is applied here.
+        """
+        cached = self._phase_cached
+        view = {
+            "power": power,
+            "phase": self._phase,
+            "phase_long": cached("phase_long", de.phase_long, self._game, self._stage == "done"),
+            "phase_index": min(self.phases_processed, self.max_phases - 1),
+            "max_phases": self.max_phases,
+            "stage": self.infos.get(power.lower(), {}).get("stage", "done"),
+            "round": self._round,
+            "rounds": self.negotiation_rounds,
+            "builds": self._builds[power],
+            "messages": dt.visible_messages(self._messages, power),
+            "predicates": self._facts[power],
+        }
+        orders = cached(("orders", power), dt.render_orders, self._legal[power])
+        return dt.render_view(view, cached("board_text", self._board_text), orders)[:TEXT_LENGTH]
+
+    def _board(self, power: str) -> np.ndarray:
+        """The numeric observation of ``power`` (see Observation), a fresh copy each call."""
+        stage = _STAGE_CODE.get(self.infos.get(power.lower(), {}).get("stage"), 2)
+        key, rows = ("board", power, stage, self._round), self._home_rows[power]
+        args = (self._base_board, power, rows, stage, self._round, self.phases_processed)
+        return self._phase_cached(key, board.player_board, *args).copy()
 
     def observe(self, agent: str) -> dict[str, Any]:
         """``agent``'s numeric board and text view."""

@@ -28,7 +28,7 @@ _MAP: dict[str, Any] = {}  # the standard map's graph and centres, loaded once
 def _graph() -> dict[str, list[str]]:
     """The standard map's province graph, from the engine (an optional extra)."""
     if not _MAP:
-        from cosplay_envs.diplomacy_v0 import load_engine
+        from cosplay_envs.diplomacy_engine import load_engine
 
         standard = load_engine().Map()
         _MAP["graph"] = board.province_graph(standard.loc_abut)

@@ -20,11 +20,13 @@ __all__ = [
     "CHANNELS",
     "common_board",
     "distances",
+    "phase_facts",
     "phase_parts",
     "player_board",
     "power_predicates",
     "province_graph",
     "threatened_homes",
+    "unit_owners",
     "validate_scenario",
 ]
 
@@ -40,22 +42,67 @@ def phase_parts(phase: str) -> tuple[str, int, str]:
     return (match.group(1), int(match.group(2)), match.group(3)) if match else ("", 0, "")
 
 
+def unit_owners(units: Mapping[str, Sequence[str]]) -> dict[str, str]:
+    """Province -> the power whose unit stands there (coasts folded), for every unit."""
+    return {unit_location(u): p for p in POWERS for u in units.get(p, ())}
+
+
 def threatened_homes(
     power: str,
     units: Mapping[str, Sequence[str]],
     centres: Mapping[str, Sequence[str]],
     homes: Sequence[str],
     neighbours: Mapping[str, Sequence[str]],
+    owners: Mapping[str, str] | None = None,
 ) -> list[str]:
-    """Home centres ``power`` holds, has no unit in, and that a foreign unit is adjacent to."""
-    mine = {unit_location(u) for u in units.get(power, ())}
-    enemy = {unit_location(u) for p in POWERS if p != power for u in units.get(p, ())}
+    """Home centres ``power`` holds, has no unit in, and that a foreign unit is adjacent to.
+
+    ``owners`` is :func:`unit_owners` of ``units`` when the caller has it already.
+    """
+    if owners is None:
+        owners = unit_owners(units)
     held = set(centres.get(power, ()))
     return [
         h
         for h in homes
-        if h in held and h not in mine and any(n in enemy for n in neighbours.get(h, ()))
+        if h in held
+        and owners.get(h) != power
+        and any(owners.get(n, power) != power for n in neighbours.get(h, ()))
     ]
+
+
+def phase_facts(
+    phase: str,
+    units: Mapping[str, Sequence[str]],
+    centres: Mapping[str, Sequence[str]],
+    homes: Mapping[str, Sequence[str]],
+    previous_centres: Mapping[str, int],
+    neighbours: Mapping[str, Sequence[str]],
+) -> tuple[dict[str, dict[str, bool | int | str]], dict[str, list[str]]]:
+    """:func:`power_predicates` and :func:`threatened_homes` of every power at once.
+
+    The unit map is built once for the seven powers instead of twice per power.
+    Returns ``(predicates, threatened)``, each keyed by power.
+    """
+    owners = unit_owners(units)
+    threatened = {
+        p: threatened_homes(p, units, centres, homes[p], neighbours, owners) for p in POWERS
+    }
+    facts = {
+        p: power_predicates(
+            p,
+            phase,
+            units,
+            centres,
+            homes[p],
+            previous_centres.get(p, 0),
+            neighbours,
+            threatened[p],
+            owners,
+        )
+        for p in POWERS
+    }
+    return facts, threatened
 
 
 def power_predicates(
@@ -67,6 +114,7 @@ def power_predicates(
     previous_centres: int,
     neighbours: Mapping[str, Sequence[str]],
     threatened: Sequence[str] | None = None,
+    owners: Mapping[str, str] | None = None,
 ) -> dict[str, bool | int | str]:
     """Symbolic facts about one power, for the skill bank's contracts.
 
@@ -79,16 +127,18 @@ def power_predicates(
         previous_centres: ``power``'s centre count before the last processed phase.
         neighbours: province -> adjacent provinces (coasts folded into the province).
         threatened: :func:`threatened_homes` of ``power`` if the caller has it already.
+        owners: :func:`unit_owners` of ``units`` if the caller has it already.
     """
+    if owners is None:
+        owners = unit_owners(units)
     if threatened is None:
-        threatened = threatened_homes(power, units, centres, homes, neighbours)
+        threatened = threatened_homes(power, units, centres, homes, neighbours, owners)
     season, year, kind = phase_parts(phase)
     mine = set(centres.get(power, ()))
     my_units = list(units.get(power, ()))
     frontier = {unit_location(u) for u in my_units} | mine
-    enemy_at = {unit_location(u): p for p in POWERS if p != power for u in units.get(p, ())}
-    adjacent = {n for p in frontier for n in neighbours.get(p, ()) if n in enemy_at}
-    touching = {enemy_at[n] for n in adjacent}
+    adjacent = {n for p in frontier for n in neighbours.get(p, ()) if owners.get(n, power) != power}
+    touching = {owners[n] for n in adjacent}
     strengths = {p: len(centres.get(p, ())) for p in touching}
     strongest = max(sorted(strengths), key=lambda p: strengths[p]) if strengths else ""
     counts = [len(centres.get(p, ())) for p in POWERS]
@@ -135,18 +185,28 @@ def common_board(
     type (0 M, 1 R, 2 A), year - 1901, then (filled per observer) stage, observer, round,
     phases processed.
     """
+    # One fancy-indexed write per channel pair: a numpy write per unit costs more than the
+    # list work that gathers them.
     board = np.zeros((len(rows) + 1, CHANNELS), np.int8)
-    for index, power in enumerate(POWERS, start=1):
-        for unit in units.get(power, ()):
-            board[rows[unit[2:]], 0:2] = (index, 1 if unit[0] == "A" else 2)
-        for unit in retreats.get(power, ()):
-            board[rows[unit[2:]], 2:4] = (index, 1 if unit[0] == "A" else 2)
-        for centre in centres.get(power, ()):
-            board[rows[centre], 4] = index
+    for column, table in ((0, units), (2, retreats)):
+        placed = [
+            (rows[u[2:]], index, 1 if u[0] == "A" else 2)
+            for index, power in enumerate(POWERS, start=1)
+            for u in table.get(power, ())
+        ]
+        if placed:
+            at, owner, kind = zip(*placed, strict=True)
+            board[list(at), column] = owner
+            board[list(at), column + 1] = kind
+    owned = [(rows[c], i) for i, p in enumerate(POWERS, start=1) for c in centres.get(p, ())]
+    if owned:
+        at, owner = zip(*owned, strict=True)
+        board[list(at), 4] = owner
     board[[rows[c] for c in supply_centres], 5] = 1
-    season, year, kind = phase_parts(phase)
-    if kind:
-        board[-1, 0:3] = ("SFW".index(season), "MRA".index(kind), min(max(year - 1901, 0), 127))
+    season, year, phase_type = phase_parts(phase)
+    if phase_type:
+        meta = ("SFW".index(season), "MRA".index(phase_type), min(max(year - 1901, 0), 127))
+        board[-1, 0:3] = meta
     return board
 
 

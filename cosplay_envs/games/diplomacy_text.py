@@ -80,7 +80,7 @@ _WORDS = {
 }
 _ARROW = re.compile(r"\s*(?:->|=>|-->|\u2192|\u2013|\u2014|-)\s*")
 _BULLET = re.compile(r"^\s*(?:[-*\u2022]|\d+[.)]|\[\d+\])\s+")
-_COAST = re.compile(r"\b([A-Z]{3})\s*[(/]\s*([NESW]C)\s*\)?")
+_COAST = re.compile(r"\b([A-Z]{3})\s*[(/]\s*([NESW]C)(?:\s*\))?")
 _PLAUSIBLE = re.compile(r"^(?:[AF] [A-Z]{3}(?:/[NESW]C)?(?: [A-Z0-9/-]+)*|WAIVE)$")
 _UNPRINTABLE = re.compile(f"[^{re.escape(string.printable)}]")
 _MESSAGE = re.compile(r"^\s*to\s+([A-Za-z]+)\s*:\s*(.*)$", re.IGNORECASE)

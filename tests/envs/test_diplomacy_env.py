@@ -76,6 +76,17 @@ def test_orders_are_normalised_validated_and_reported() -> None:
     assert env.infos["france"]["phase"] == "F1901M"
 
 
+def test_orders_from_a_coast_are_accepted_in_any_case() -> None:
+    state = scenario("S1901M", {"TURKEY": ["F BUL/EC", "F ANK"]}, {"TURKEY": ["ANK"]})
+    env = make(negotiation_rounds=0)
+    env.reset(seed=0, options=state)
+    assert env.agent_selection == "turkey"
+    env.step("f bul/ec s f ank - con\nF ANK - CON")
+    assert env.infos["turkey"]["accepted"] == ["F ANK - CON", "F BUL/EC S F ANK - CON"]
+    assert env.infos["turkey"]["rejected"] == []
+    assert env.infos["turkey"]["units"]["TURKEY"] == ["F BUL/EC", "F CON"]
+
+
 def test_random_text_never_crashes_and_units_hold() -> None:
     env = make(negotiation_rounds=1, max_phases=2)
     env.reset(seed=3)

@@ -18,6 +18,8 @@ from cosplay_envs.games import diplomacy_text as dt
         ("A PAR-BUR", "A PAR - BUR"),
         ("F BRE - MID", "F BRE - MID"),  # aliases are the engine's job
         ("1. F STP(SC) -> BOT.", "F STP/SC - BOT"),
+        ("f bul/ec s f ank - con", "F BUL/EC S F ANK - CON"),  # the space after a coast stays
+        ("F SPA ( NC ) - MAO", "F SPA/NC - MAO"),
         ("- army PAR move to BUR", "A PAR - BUR"),
         ("A PAR HOLD", "A PAR H"),
         ("fleet BRE supports army PAR to PIC", "F BRE S A PAR - PIC"),
@@ -178,6 +180,23 @@ def test_threatened_homes_and_predicates_exact() -> None:
     assert germany["builds_pending"] == 0  # only adjustment phases have builds
     italy = board.power_predicates("ITALY", "S1902M", units, centres, ["ROM"], 0, GRAPH)
     assert italy["eliminated"] is True and italy["home_centres_lost"] == 1
+
+
+def test_phase_facts_match_the_per_power_helpers() -> None:
+    units, centres = _position()
+    units["GERMANY"].append("F STP/SC")  # a coast folds into its province
+    homes = {p: [] for p in dt.POWERS} | {"FRANCE": ["PAR", "GAS"], "GERMANY": ["MUN", "KIE"]}
+    previous = {"FRANCE": 3, "GERMANY": 2}
+    assert board.unit_owners(units) == {
+        "PIC": "FRANCE", "BUR": "GERMANY", "KIE": "GERMANY", "STP": "GERMANY",
+    }  # fmt: skip
+    facts, threatened = board.phase_facts("F1901M", units, centres, homes, previous, GRAPH)
+    assert threatened["FRANCE"] == ["PAR"] and threatened["GERMANY"] == []
+    for p in dt.POWERS:
+        assert threatened[p] == board.threatened_homes(p, units, centres, homes[p], GRAPH)
+        assert facts[p] == board.power_predicates(
+            p, "F1901M", units, centres, homes[p], previous.get(p, 0), GRAPH
+        )
 
 
 def test_province_graph_folds_coasts_and_distances() -> None:

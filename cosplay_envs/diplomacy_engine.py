@@ -1,0 +1,206 @@
+"""The engine-facing half of the Diplomacy env: loading the engine, reading phases, orders.
+
+Everything here talks to the optional ``diplomacy`` engine (AGPLv3, the extra
+``cosplay[diplomacy]``) and hands the adapter plain, sorted Python data, so the same seed and
+actions give the same game whatever the string-hash seed (the engine keeps sets and dicts
+whose order follows the hash). The engine is read through its public ``Power`` attributes
+(``units``, ``centers``, ``retreats``) rather than the ``get_*`` helpers, which copy and
+re-split the same lists once per call; the content is the same.
+"""
+
+from __future__ import annotations
+
+import importlib
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from gymnasium.error import DependencyNotInstalled
+
+from cosplay_envs.games import diplomacy_text as dt
+from cosplay_envs.games.diplomacy_board import phase_parts
+
+__all__ = [
+    "PhaseBoard",
+    "flat_orders",
+    "load_engine",
+    "phase_long",
+    "previous_phase",
+    "read_phase",
+    "validate_orders",
+]
+
+_INSTALL_HINT = (
+    'the Diplomacy env needs the optional engine: pip install "cosplay[diplomacy]" '
+    "(the `diplomacy` package, licensed AGPLv3)"
+)
+
+
+def load_engine() -> Any:
+    """Import the engine, hiding the warnings its import raises on new Pythons.
+
+    ``diplomacy.utils.common`` calls the deprecated ``datetime.utcfromtimestamp`` at import
+    and the convoy-path cache is opened without being closed; neither is ours to fix, and
+    users asked for warnings-as-errors should not fail on them.
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            warnings.simplefilter("ignore", ResourceWarning)
+            return importlib.import_module("diplomacy")
+    except ImportError as exc:  # pragma: no cover - exercised only without the extra
+        raise DependencyNotInstalled(_INSTALL_HINT) from exc
+
+
+@dataclass
+class PhaseBoard:
+    """One phase of the engine, copied out and sorted.
+
+    Attributes:
+        phase: the engine's short phase name (``"S1901M"``, ``"COMPLETED"``).
+        units: power -> sorted units on the board (dislodged ones excluded).
+        centres: power -> sorted supply centres.
+        retreats: power -> sorted dislodged units.
+        alive: the powers not eliminated, in :data:`~diplomacy_text.POWERS` order.
+        builds: power -> centres minus units (adjustments: > 0 builds, < 0 disbands).
+        legal: power -> unit or build site -> sorted legal orders (empty if nothing to order).
+        order_key: power -> legal order -> the unit or build site it is for.
+    """
+
+    phase: str
+    units: dict[str, list[str]]
+    centres: dict[str, list[str]]
+    retreats: dict[str, list[str]]
+    alive: list[str]
+    builds: dict[str, int]
+    legal: dict[str, dict[str, list[str]]] = field(default_factory=dict)
+    order_key: dict[str, dict[str, str]] = field(default_factory=dict)
+
+
+def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
+    """Copy the current phase out of ``game``, every list sorted.
+
+    ``with_orders=False`` skips the legal orders, the engine's most expensive call, for a
+    phase nobody will order in (the phase cap was reached).
+    """
+    powers = game.powers
+    units = {p: sorted(powers[p].units) for p in dt.POWERS}
+    centres = {p: sorted(powers[p].centers) for p in dt.POWERS}
+    retreats = {p: sorted(powers[p].retreats) for p in dt.POWERS}
+    alive = [p for p in dt.POWERS if not powers[p].is_eliminated()]
+    builds = {p: len(centres[p]) - len(units[p]) for p in dt.POWERS}
+    board = PhaseBoard(
+        game.get_current_phase(),
+        units,
+        centres,
+        retreats,
+        alive,
+        builds,
+        {p: {} for p in dt.POWERS},
+        {p: {} for p in dt.POWERS},
+    )
+    if not with_orders or game.is_game_done:
+        return board
+    possible = game.get_all_possible_orders()
+    for power in alive:
+        at = {dt.unit_location(u): u for u in [*units[power], *retreats[power]]}
+        legal, keys = board.legal[power], board.order_key[power]
+        for loc in sorted(game.get_orderable_locations(power)):
+            orders = possible.get(loc)
+            if orders:
+                orders = sorted(orders)
+                key = at.get(loc[:3], loc)
+                legal[key] = orders
+                keys.update(dict.fromkeys(orders, key))
+    return board
+
+
+def phase_long(game: Any, over: bool) -> str:
+    """The long phase name (``SPRING 1901 MOVEMENT``), or the short one once it is over."""
+    phase = game.get_current_phase()
+    if over or not phase_parts(phase)[2]:
+        return phase
+    return dt.clean_text(game.map.phase_long(phase), 200)
+
+
+def previous_phase(game: Any, phase: str) -> dict[str, Any]:
+    """The orders and results of the phase ``game`` just processed, sorted.
+
+    Reads the latest history entries directly: ``get_phase_history()`` rebuilds it all.
+    """
+    orders, results = game.order_history.last_value(), game.result_history.last_value()
+    return {
+        "phase": phase,
+        "orders": {p: sorted(orders.get(p) or []) for p in dt.POWERS},
+        "results": {u: sorted(str(r) for r in rs) for u, rs in sorted(results.items())},
+    }
+
+
+def validate_orders(
+    game: Any, board: PhaseBoard, power: str, action: str
+) -> tuple[list[str], list[dict[str, str]]]:
+    """Keep the legal orders of ``action`` (one per unit), with a reason for every drop.
+
+    A line already in the engine's spelling is looked up as it is; others are tidied by
+    :func:`~diplomacy_text.normalise_order` and, if still unknown but shaped like an order,
+    spelled by the engine (aliases such as ``MID``). Returns the accepted orders sorted by
+    unit and the rejected lines as ``{"line", "reason"}``.
+    """
+    keys = board.order_key[power]
+    accepted: dict[str, str] = {}
+    rejected: list[dict[str, str]] = []
+    builds = max(board.builds[power], 0) if board.phase.endswith("A") else None
+    for line in dt.order_lines(action):
+        if line.upper() == dt.PASS:
+            continue
+        # An exact legal order is its own normal form: normalising it changes nothing.
+        order = line if line in keys else dt.normalise_order(line)
+        if order not in keys and dt.plausible_order(order):
+            order = _engine_spelling(game, power, order)
+        key = keys.get(order)
+        if key is None:
+            rejected.append({"line": line[:80], "reason": _why_illegal(board, power, order)})
+        elif key in accepted:
+            rejected.append({"line": line[:80], "reason": f"{key} already has an order"})
+        elif (
+            builds is not None
+            and order.endswith(" B")
+            and builds <= sum(o.endswith(" B") for o in accepted.values())
+        ):
+            rejected.append({"line": line[:80], "reason": f"only {builds} builds allowed"})
+        else:
+            accepted[key] = order
+    return [accepted[k] for k in sorted(accepted)], rejected
+
+
+def _engine_spelling(game: Any, power: str, order: str) -> str:
+    """Ask the engine how it would spell ``order`` (aliases such as ``MID`` -> ``MAO``)."""
+    try:
+        game.set_orders(power, [order])
+        spelled = game.get_orders(power)
+    except (IndexError, KeyError, ValueError, AttributeError):
+        spelled = []  # the engine's parser chokes on some fragments; those are illegal
+    game.clear_orders(power)
+    game.error = []
+    if isinstance(spelled, dict):
+        spelled = list(spelled.values())
+    return str(spelled[0]) if len(spelled) == 1 else order
+
+
+def _why_illegal(board: PhaseBoard, power: str, order: str) -> str:
+    """A reason a user can act on, naming the unit when the order has one."""
+    unit = " ".join(order.split()[:2])
+    if not dt.plausible_order(order):
+        return "not an order: write e.g. 'A PAR - BUR'"
+    for other in dt.POWERS:
+        if other != power and unit in board.units[other]:
+            return f"{unit} belongs to {other}"
+    if unit in board.legal[power]:
+        return f"not a legal order for {unit}"
+    return f"{power} has no unit or build site {unit} to order"
+
+
+def flat_orders(legal: Mapping[str, Sequence[str]]) -> list[str]:
+    """Every legal order of one power in one sorted list (its ``valid_actions``)."""
+    return sorted(o for orders in legal.values() for o in orders)
