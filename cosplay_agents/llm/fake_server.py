@@ -1,0 +1,337 @@
+"""A fake OpenAI-compatible chat server (standard library only) for tests and the smoke preset.
+
+It listens on 127.0.0.1 on a free port, in a daemon thread, and speaks the subset of the
+OpenAI API every serving engine shares: ``GET /v1/models`` and ``POST /v1/chat/completions``
+(``n``, ``stream`` with server-sent events, ``usage``). Replies come from a script, so a test
+knows exactly what the "model" says; faults (error statuses, delays long enough to time a
+client out) are injected for the next *k* requests; every request is logged, and the number of
+requests in flight is tracked so a client's concurrency limit can be measured from outside.
+
+Structured output is simulated the way vLLM and SGLang behave: a ``response_format`` JSON
+schema with an ``enum``, or a ``guided_choice`` list, forces the reply into the allowed set
+(the script's reply when it is allowed, else the first option). ``reject_structured=True``
+makes the server answer such requests with HTTP 400 instead, like a server without support.
+
+Example:
+    >>> with FakeChatServer(["hello"]) as server:
+    ...     server.base_url.startswith("http://127.0.0.1:")
+    True
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+__all__ = ["FakeChatServer", "Script"]
+
+#: ``script(messages, body) -> reply``; called once per sample.
+Script = Callable[[list[dict[str, Any]], dict[str, Any]], str]
+
+
+def _count(text: str) -> int:
+    """Whitespace word count: a deterministic stand-in for a tokenizer."""
+    return len(text.split())
+
+
+def _default_script(messages: list[dict[str, Any]], body: dict[str, Any]) -> str:
+    """Echo the last user message; constrained requests get forced to an option anyway."""
+    users = [m for m in messages if m.get("role") == "user"]
+    return f"echo: {users[-1].get('content', '')}" if users else "ok"
+
+
+class _Fault:
+    def __init__(self, status: int | None, delay_s: float, body: Any, retry_after: float | None):
+        self.status, self.delay_s, self.body, self.retry_after = status, delay_s, body, retry_after
+
+
+class FakeChatServer:
+    """Scripted OpenAI-compatible server; use as a context manager or call :meth:`close`.
+
+    Args:
+        script: a callable ``(messages, body) -> str``, a list of replies cycled in order
+            (one per sample, across requests), a single string, or None to echo the last
+            user message.
+        models: model ids the server knows; requests naming another get HTTP 404. Add LoRA
+            adapter names here, as vLLM lists them beside the base model.
+        api_key: when set, requests must carry ``Authorization: Bearer <api_key>`` (else 401).
+        latency_s: seconds every request waits before answering (simulated model time).
+        reject_structured: answer requests with ``response_format`` or ``guided_choice`` with
+            HTTP 400, like a server without structured output.
+    """
+
+    def __init__(
+        self,
+        script: Script | Sequence[str] | str | None = None,
+        *,
+        models: Iterable[str] = ("fake-model",),
+        api_key: str | None = None,
+        latency_s: float = 0.0,
+        reject_structured: bool = False,
+    ) -> None:
+        self.models = list(models)
+        self.api_key = api_key
+        self.latency_s = latency_s
+        self.reject_structured = reject_structured
+        self.requests: list[dict[str, Any]] = []
+        self.in_flight = 0
+        self.max_in_flight = 0
+        self._lock = threading.Lock()
+        self._faults: list[_Fault] = []
+        self._stop = threading.Event()
+        self._script = self._as_script(script)
+        self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
+        self._httpd.daemon_threads = True
+        self._httpd.block_on_close = False  # a sleeping fault must not hold up close()
+        self._thread = threading.Thread(
+            target=self._httpd.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True
+        )
+        self._thread.start()
+
+    @staticmethod
+    def _as_script(script: Script | Sequence[str] | str | None) -> Script:
+        if script is None:
+            return _default_script
+        if isinstance(script, str):
+            reply = script
+            return lambda messages, body: reply
+        if callable(script):
+            return script
+        replies = list(script)
+        if not replies:
+            raise ValueError("a scripted reply list must not be empty")
+        cycle = itertools.cycle(replies)
+        return lambda messages, body: next(cycle)
+
+    @property
+    def port(self) -> int:
+        """The port the server bound (chosen by the OS)."""
+        return int(self._httpd.server_address[1])
+
+    @property
+    def base_url(self) -> str:
+        """``http://127.0.0.1:PORT/v1``, what an OpenAI client takes as ``base_url``."""
+        return f"http://127.0.0.1:{self.port}/v1"
+
+    def fail_next(
+        self, status: int, k: int = 1, *, body: Any = None, retry_after: float | None = None
+    ) -> None:
+        """Answer the next ``k`` requests with HTTP ``status`` (and ``Retry-After`` if given)."""
+        with self._lock:
+            self._faults.extend(_Fault(status, 0.0, body, retry_after) for _ in range(k))
+
+    def delay_next(self, seconds: float, k: int = 1) -> None:
+        """Make the next ``k`` requests sleep ``seconds`` before answering (client timeouts)."""
+        with self._lock:
+            self._faults.extend(_Fault(None, seconds, None, None) for _ in range(k))
+
+    def reset_log(self) -> None:
+        """Forget logged requests and the in-flight maximum."""
+        with self._lock:
+            self.requests.clear()
+            self.max_in_flight = self.in_flight
+
+    def close(self) -> None:
+        """Stop serving; sleeping handlers wake up and drop their connections."""
+        self._stop.set()
+        self._httpd.shutdown()
+        self._httpd.server_close()
+        self._thread.join(timeout=5)
+
+    def __enter__(self) -> FakeChatServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- request handling ---------------------------------------------------------------
+
+    def _next_fault(self) -> _Fault | None:
+        with self._lock:
+            return self._faults.pop(0) if self._faults else None
+
+    def _replies(self, body: dict[str, Any]) -> list[str]:
+        messages = list(body.get("messages") or [])
+        options = _structured_options(body)
+        replies = []
+        for _ in range(int(body.get("n") or 1)):
+            reply = str(self._script(messages, body))
+            if options is not None:
+                kind, allowed = options
+                pick = reply if reply in allowed else allowed[0]
+                reply = json.dumps({"choice": pick}) if kind == "json_schema" else pick
+            replies.append(reply)
+        return replies
+
+    def _handler_class(self) -> type[BaseHTTPRequestHandler]:
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
+                """Keep test output quiet; the request log is the record."""
+
+            def do_GET(self) -> None:  # noqa: N802
+                server._serve(self, None)
+
+            def do_POST(self) -> None:  # noqa: N802
+                length = int(self.headers.get("Content-Length") or 0)
+                raw = self.rfile.read(length) if length else b""
+                try:
+                    body = json.loads(raw or b"{}")
+                except ValueError:
+                    body = None
+                server._serve(self, body if isinstance(body, dict) else {"_invalid": True})
+
+        return Handler
+
+    def _serve(self, handler: BaseHTTPRequestHandler, body: dict[str, Any] | None) -> None:
+        with self._lock:
+            self.in_flight += 1
+            self.max_in_flight = max(self.max_in_flight, self.in_flight)
+            self.requests.append(
+                {
+                    "method": handler.command,
+                    "path": handler.path,
+                    "body": body,
+                    "authorization": handler.headers.get("Authorization"),
+                }
+            )
+        try:
+            self._respond(handler, body)
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the client gave up (timed out) while we slept: exactly the point
+        finally:
+            with self._lock:
+                self.in_flight -= 1
+
+    def _respond(self, handler: BaseHTTPRequestHandler, body: dict[str, Any] | None) -> None:
+        fault = self._next_fault()
+        wait = self.latency_s + (fault.delay_s if fault else 0.0)
+        if wait and self._stop.wait(wait):
+            return
+        if fault is not None and fault.status is not None:
+            headers = {}
+            if fault.retry_after is not None:
+                headers["Retry-After"] = str(fault.retry_after)
+            payload = fault.body or _error(f"injected fault {fault.status}", fault.status)
+            return _send_json(handler, fault.status, payload, headers)
+        if self.api_key is not None:
+            if handler.headers.get("Authorization") != f"Bearer {self.api_key}":
+                return _send_json(handler, 401, _error("Incorrect API key provided", 401))
+        path = handler.path.split("?")[0].rstrip("/")
+        if body is None:
+            if path == "/v1/models":
+                data = [{"id": m, "object": "model", "owned_by": "cosplay"} for m in self.models]
+                return _send_json(handler, 200, {"object": "list", "data": data})
+            return _send_json(handler, 404, _error(f"no route GET {path}", 404))
+        if path != "/v1/chat/completions":
+            return _send_json(handler, 404, _error(f"no route POST {path}", 404))
+        if body.get("_invalid") or not isinstance(body.get("messages"), list):
+            return _send_json(handler, 400, _error("body must be JSON with 'messages'", 400))
+        model = str(body.get("model"))
+        if model not in self.models:
+            return _send_json(handler, 404, _error(f"The model `{model}` does not exist.", 404))
+        if self.reject_structured and _structured_options(body) is not None:
+            return _send_json(handler, 400, _error("structured output is not supported", 400))
+        replies = self._replies(body)
+        prompt = sum(_count(str(m.get("content", ""))) for m in body["messages"])
+        usage = {
+            "prompt_tokens": prompt,
+            "completion_tokens": sum(_count(r) for r in replies),
+            "total_tokens": prompt + sum(_count(r) for r in replies),
+        }
+        if body.get("stream"):
+            return _send_stream(handler, model, replies, usage, body)
+        choices = [
+            {
+                "index": i,
+                "message": {"role": "assistant", "content": r},
+                "finish_reason": "stop",
+            }
+            for i, r in enumerate(replies)
+        ]
+        completion = {
+            "id": f"chatcmpl-fake-{len(self.requests)}",
+            "object": "chat.completion",
+            "created": int(time.time()),
+            "model": model,
+            "choices": choices,
+            "usage": usage,
+        }
+        _send_json(handler, 200, completion)
+
+
+def _structured_options(body: Mapping[str, Any]) -> tuple[str, list[str]] | None:
+    """``("json_schema" | "guided_choice", allowed)`` if the body asks for constrained output."""
+    guided = body.get("guided_choice")
+    if isinstance(guided, list) and guided:
+        return "guided_choice", [str(g) for g in guided]
+    fmt = body.get("response_format")
+    if isinstance(fmt, Mapping) and fmt.get("type") == "json_schema":
+        schema = (fmt.get("json_schema") or {}).get("schema") or {}
+        enum = ((schema.get("properties") or {}).get("choice") or {}).get("enum")
+        if isinstance(enum, list) and enum:
+            return "json_schema", [str(e) for e in enum]
+    return None
+
+
+def _error(message: str, code: int) -> dict[str, Any]:
+    return {"error": {"message": message, "type": "fake_server_error", "code": code}}
+
+
+def _send_json(
+    handler: BaseHTTPRequestHandler,
+    status: int,
+    payload: Any,
+    headers: Mapping[str, str] | None = None,
+) -> None:
+    data = json.dumps(payload).encode()
+    handler.send_response(status)
+    handler.send_header("Content-Type", "application/json")
+    handler.send_header("Content-Length", str(len(data)))
+    for key, value in (headers or {}).items():
+        handler.send_header(key, value)
+    handler.end_headers()
+    handler.wfile.write(data)
+
+
+def _send_stream(
+    handler: BaseHTTPRequestHandler,
+    model: str,
+    replies: list[str],
+    usage: dict[str, int],
+    body: Mapping[str, Any],
+) -> None:
+    """Server-sent events: word-sized deltas per sample, finish chunks, usage, ``[DONE]``."""
+    handler.send_response(200)
+    handler.send_header("Content-Type", "text/event-stream")
+    handler.send_header("Cache-Control", "no-cache")
+    handler.send_header("Connection", "close")
+    handler.end_headers()
+    handler.close_connection = True
+
+    def event(choices: list[dict[str, Any]], extra: Mapping[str, Any] | None = None) -> None:
+        chunk = {"id": "chatcmpl-fake", "object": "chat.completion.chunk", "model": model}
+        chunk["choices"] = choices
+        chunk.update(extra or {})
+        handler.wfile.write(f"data: {json.dumps(chunk)}\n\n".encode())
+        handler.wfile.flush()
+
+    for i, reply in enumerate(replies):
+        event([{"index": i, "delta": {"role": "assistant", "content": ""}}])
+        pieces = reply.split(" ")
+        for j, piece in enumerate(pieces):
+            text = piece if j == len(pieces) - 1 else piece + " "
+            event([{"index": i, "delta": {"content": text}, "finish_reason": None}])
+        event([{"index": i, "delta": {}, "finish_reason": "stop"}])
+    if (body.get("stream_options") or {}).get("include_usage"):
+        event([], {"usage": usage})
+    handler.wfile.write(b"data: [DONE]\n\n")
+    handler.wfile.flush()

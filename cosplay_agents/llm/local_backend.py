@@ -1,0 +1,357 @@
+"""Local transformers backend: any Hugging Face causal-LM folder, named PEFT adapters per call.
+
+This is how cosplay plays and trains with no server: the embedded SmolLM2-135M-Instruct
+(:meth:`LocalBackend.embedded`) or any local folder, with one LoRA adapter per agent function
+(the paper's decision and skill-bank roles) loaded side by side on one base model and switched
+per call; ``adapter=None`` runs the base model through ``disable_adapter()``.
+
+Generation applies the tokenizer's chat template and batches conversations with left padding.
+Sampling is reproducible: each call draws under a forked torch RNG seeded with the call's
+``seed`` (or, when none is given, the next seed of the backend's own generator), so it neither
+reads nor disturbs the global torch RNG and the same seed gives the same text in any process.
+
+Constrained choice does not generate: it scores each allowed string's log-likelihood as the
+whole reply (its tokens plus the end-of-turn token) given the prompt, reusing the prompt's
+key/value cache for all choices, and takes the best (or samples from the softmax of the scores
+at ``temperature > 0``). The reply can therefore never be outside ``choices``.
+
+torch, transformers and peft are imported only when a backend is built.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import copy
+import inspect
+import os
+import threading
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from cosplay_agents.llm.protocol import (
+    BackendError,
+    ChatResult,
+    Message,
+    ModelNotFoundError,
+    Usage,
+    UsageMeter,
+    check_options,
+    resolve_options,
+)
+
+__all__ = ["LocalBackend"]
+
+END_OF_TURN = ("<|im_end|>", "<|eot_id|>", "<|end|>")
+
+
+def _torch() -> Any:
+    try:
+        import torch
+    except ImportError as exc:
+        raise BackendError(
+            "the local backend needs torch, transformers and peft: pip install 'cosplay[local]'"
+        ) from exc
+    return torch
+
+
+class LocalBackend:
+    """A :class:`~cosplay_agents.llm.protocol.ChatBackend` running a local model in-process.
+
+    Args:
+        model_path: a Hugging Face model folder (config, weights, tokenizer with a chat template).
+        adapters: ``{name: folder}`` of PEFT adapters to load now (more via :meth:`load_adapter`).
+        device: a torch device string.
+        dtype: torch dtype name for the weights; float32 is the fast and exact choice on CPU.
+        seed: seeds the backend's own generator, which supplies per-call seeds when a call
+            gives none.
+        max_batch: most sequences one forward pass holds (conversations x samples, or choices).
+        choice_scoring: ``"sum"`` (log-probability of the whole reply) or ``"mean"`` (per token).
+        threads: torch intra-op threads (None leaves torch's setting alone).
+    """
+
+    def __init__(
+        self,
+        model_path: str | os.PathLike[str],
+        *,
+        adapters: Mapping[str, str | os.PathLike[str]] | None = None,
+        device: str = "cpu",
+        dtype: str = "float32",
+        seed: int = 0,
+        max_batch: int = 16,
+        choice_scoring: str = "sum",
+        threads: int | None = None,
+        name: str | None = None,
+    ) -> None:
+        torch = _torch()
+        from transformers import AutoModelForCausalLM, AutoTokenizer
+
+        if choice_scoring not in ("sum", "mean"):
+            raise ValueError(f"choice_scoring must be 'sum' or 'mean', got {choice_scoring!r}")
+        if not os.path.isdir(model_path):
+            raise ModelNotFoundError(f"no model folder at {os.fspath(model_path)!r}")
+        if threads is not None:
+            torch.set_num_threads(threads)
+        self.name = name or f"local:{os.path.basename(os.fspath(model_path).rstrip('/'))}"
+        self.meter = UsageMeter()
+        self.device = device
+        self.max_batch = max_batch
+        self.choice_scoring = choice_scoring
+        self.tokenizer = AutoTokenizer.from_pretrained(os.fspath(model_path))
+        self.tokenizer.padding_side = "left"
+        if self.tokenizer.pad_token_id is None:
+            self.tokenizer.pad_token = self.tokenizer.eos_token
+        if not self.tokenizer.chat_template:
+            raise BackendError(f"the tokenizer in {os.fspath(model_path)!r} has no chat template")
+        self.model = AutoModelForCausalLM.from_pretrained(
+            os.fspath(model_path), dtype=getattr(torch, dtype)
+        ).to(device)
+        self.model.eval()
+        # transformers 5 renamed the forward's ``past_key_values`` to ``cache``.
+        params = inspect.signature(self.model.forward).parameters
+        self._cache_kw = "cache" if "cache" in params else "past_key_values"
+        self._peft = False
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()
+        vocab = self.tokenizer.get_vocab()
+        ends = {self.tokenizer.eos_token_id, *(vocab[t] for t in END_OF_TURN if t in vocab)}
+        self._stop_ids = sorted(i for i in ends if i is not None)
+        self._end_id = next((vocab[t] for t in END_OF_TURN if t in vocab), None)
+        if self._end_id is None:
+            self._end_id = self.tokenizer.eos_token_id
+        for adapter, path in (adapters or {}).items():
+            self.load_adapter(adapter, path)
+
+    @classmethod
+    def embedded(
+        cls, *, cache_dir: str | os.PathLike[str] | None = None, **kwargs: Any
+    ) -> LocalBackend:
+        """The embedded SmolLM2-135M-Instruct (converted into the cache on first use)."""
+        from cosplay_agents.llm.embedded import ensure_embedded_model
+
+        kwargs.setdefault("name", "smollm2")
+        return cls(ensure_embedded_model(cache_dir), **kwargs)
+
+    @property
+    def adapters(self) -> list[str]:
+        """Names of the loaded adapters."""
+        return sorted(self.model.peft_config) if self._peft else []
+
+    def load_adapter(self, name: str, path: str | os.PathLike[str]) -> None:
+        """Load the PEFT adapter saved in ``path`` under ``name`` (the name calls will use)."""
+        from peft import PeftModel
+
+        if not os.path.isdir(path):
+            raise ModelNotFoundError(f"no adapter folder at {os.fspath(path)!r}")
+        with self._lock:
+            if name in self.adapters:
+                raise ValueError(f"adapter {name!r} is already loaded")
+            if not self._peft:
+                self.model = PeftModel.from_pretrained(self.model, os.fspath(path), name)
+                self._peft = True
+            else:
+                self.model.load_adapter(os.fspath(path), adapter_name=name)
+            self.model.eval()
+
+    # -- the protocol ---------------------------------------------------------------------
+
+    def chat(self, messages: Sequence[Message], **options: Any) -> ChatResult:
+        """Answer one conversation (options as in :class:`ChatBackend`)."""
+        return self.chat_batch([messages], **options)[0]
+
+    async def achat(self, messages: Sequence[Message], **options: Any) -> ChatResult:
+        """Run :meth:`chat` in a worker thread; calls are serialised on the one model."""
+        return await asyncio.to_thread(self.chat, messages, **options)
+
+    def chat_batch(
+        self, conversations: Sequence[Sequence[Message]], **options: Any
+    ) -> list[ChatResult]:
+        """Answer several conversations with the same options in left-padded batches.
+
+        One seed covers the whole call, so a conversation's sampled text can depend on what it
+        was batched with; greedy decoding (``temperature=0``) does not.
+        """
+        opts = resolve_options(options)
+        for messages in conversations:
+            check_options(messages, opts["n"], opts["temperature"], opts["top_p"],
+                          opts["max_tokens"], opts["choices"])  # fmt: skip
+        seed = opts["seed"] if opts["seed"] is not None else int(self._rng.integers(2**31))
+        prompts = [self._prompt(m) for m in conversations]
+        torch = _torch()
+        start = time.perf_counter()
+        with self._lock, torch.inference_mode(), self._adapter(opts["adapter"]):
+            if opts["choices"] is not None:
+                outs = [self._choose(p, list(opts["choices"]), opts, seed) for p in prompts]
+            else:
+                outs = []
+                per = max(1, self.max_batch // opts["n"])
+                for i in range(0, len(prompts), per):
+                    outs.extend(self._generate(prompts[i : i + per], opts, seed))
+        share = (time.perf_counter() - start) / max(1, len(prompts))
+        results = []
+        for texts, reasons, prompt_tokens, completion_tokens, chosen, scores in outs:
+            usage = Usage(prompt_tokens, completion_tokens, share)
+            self.meter.record(usage, opts["adapter"])
+            mode = "loglik" if opts["choices"] is not None else None
+            model = opts["adapter"] or self.name
+            results.append(
+                ChatResult(texts, usage, model, opts["adapter"], chosen, reasons, mode, scores)
+            )
+        return results
+
+    def close(self) -> None:
+        """Drop the model so its memory can be freed."""
+        with self._lock:
+            self.model = None
+
+    # -- internals ------------------------------------------------------------------------
+
+    def _prompt(self, messages: Sequence[Message]) -> str:
+        return self.tokenizer.apply_chat_template(
+            [dict(m) for m in messages], add_generation_prompt=True, tokenize=False
+        )
+
+    @contextmanager
+    def _adapter(self, name: str | None) -> Iterator[None]:
+        if self.model is None:
+            raise BackendError(f"{self.name} is closed")
+        if name is not None and name not in self.adapters:
+            raise ModelNotFoundError(
+                f"{self.name} has no adapter {name!r}; loaded: {self.adapters or 'none'}"
+            )
+        if not self._peft:
+            yield
+        elif name is None:
+            with self.model.disable_adapter():
+                yield
+        else:
+            self.model.set_adapter(name)
+            yield
+
+    def _generate(
+        self, prompts: list[str], opts: Mapping[str, Any], seed: int
+    ) -> list[tuple[list[str], list[str], int, int, list[str | None], list[float]]]:
+        from transformers import GenerationConfig
+
+        torch = _torch()
+        enc = self.tokenizer(prompts, return_tensors="pt", padding=True, add_special_tokens=False)
+        enc = {k: v.to(self.device) for k, v in enc.items()}
+        sample = opts["temperature"] > 0
+        config = GenerationConfig(
+            max_new_tokens=opts["max_tokens"],
+            do_sample=sample,
+            temperature=opts["temperature"] if sample else 1.0,
+            top_p=opts["top_p"] if sample else 1.0,
+            top_k=0 if sample else 50,
+            num_return_sequences=opts["n"],
+            pad_token_id=self.tokenizer.pad_token_id,
+            eos_token_id=self._stop_ids,
+        )
+        criteria = []
+        if opts["stop"]:
+            criteria.append(self._stop_criterion(enc["input_ids"].shape[1], opts["stop"]))
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            out = self.model.generate(
+                **enc, generation_config=config, stopping_criteria=criteria or None
+            )
+        new = out[:, enc["input_ids"].shape[1] :].tolist()
+        lengths = enc["attention_mask"].sum(dim=1).tolist()
+        results = []
+        for i, prompt_len in enumerate(lengths):
+            texts, reasons, used = [], [], 0
+            for row in new[i * opts["n"] : (i + 1) * opts["n"]]:
+                cut = next((j for j, t in enumerate(row) if t in self._stop_ids), None)
+                tokens = row if cut is None else row[:cut]
+                used += len(tokens) + (cut is not None)
+                text = self.tokenizer.decode(tokens, skip_special_tokens=True)
+                reason = "length" if cut is None else "stop"
+                for s in opts["stop"] or ():
+                    if s in text:
+                        text, reason = text[: text.index(s)], "stop"
+                texts.append(text)
+                reasons.append(reason)
+            results.append((texts, reasons, int(prompt_len), used, [], []))
+        return results
+
+    def _stop_criterion(self, prompt_width: int, stops: Sequence[str]) -> Any:
+        """Stop a row once its *generated* text contains a stop string.
+
+        transformers' own ``stop_strings`` also match across the prompt boundary (a prompt
+        ending in a newline plus one generated newline "contains" a blank line), which would
+        end a reply before it produced the stop string at all.
+        """
+        from transformers import StoppingCriteria
+
+        tokenizer = self.tokenizer
+
+        class StopOnStrings(StoppingCriteria):
+            def __call__(self, input_ids: Any, scores: Any, **kwargs: Any) -> Any:
+                torch = _torch()
+                rows = tokenizer.batch_decode(input_ids[:, prompt_width:], skip_special_tokens=True)
+                done = [any(s in text for s in stops) for text in rows]
+                return torch.tensor(done, dtype=torch.bool, device=input_ids.device)
+
+        return StopOnStrings()
+
+    def _choose(
+        self, prompt: str, choices: list[str], opts: Mapping[str, Any], seed: int
+    ) -> tuple[list[str], list[str], int, int, list[str | None], list[float]]:
+        """Score every choice as the complete reply; pick the best or sample by the scores."""
+        torch = _torch()
+        ids = self.tokenizer(prompt, add_special_tokens=False)["input_ids"]
+        prompt_ids = torch.tensor([ids], device=self.device)
+        out = self.model(input_ids=prompt_ids, use_cache=True)
+        first = torch.log_softmax(out.logits[0, -1].float(), dim=-1)
+        cache = getattr(out, "cache", None)
+        if cache is None:
+            cache = out.past_key_values
+        tails = [
+            self.tokenizer(c, add_special_tokens=False)["input_ids"] + [self._end_id]
+            for c in choices
+        ]
+        scores: list[float] = []
+        for start in range(0, len(tails), self.max_batch):
+            chunk = tails[start : start + self.max_batch]
+            scores.extend(self._score_chunk(prompt_ids, cache, first, chunk))
+        values = torch.tensor(scores)
+        if opts["temperature"] > 0:
+            gen = torch.Generator().manual_seed(seed)
+            probs = torch.softmax(values / opts["temperature"], dim=0)
+            picks = torch.multinomial(probs, opts["n"], replacement=True, generator=gen).tolist()
+        else:
+            picks = [int(values.argmax())] * opts["n"]
+        texts = [choices[p] for p in picks]
+        scored = sum(len(t) for t in tails)
+        return texts, ["stop"] * opts["n"], len(ids), scored, list(texts), scores
+
+    def _score_chunk(
+        self, prompt_ids: Any, cache: Any, first: Any, tails: list[list[int]]
+    ) -> list[float]:
+        """Log-likelihood of each tail after the cached prompt (right-padded batch)."""
+        torch = _torch()
+        width = max(len(t) for t in tails)
+        pad = self.tokenizer.pad_token_id
+        batch = torch.tensor([t + [pad] * (width - len(t)) for t in tails], device=self.device)
+        mask = torch.tensor([[1] * len(t) + [0] * (width - len(t)) for t in tails])
+        scores = first[batch[:, 0]]  # the first tail token is predicted by the prompt's last
+        if width > 1:
+            past = copy.deepcopy(cache)
+            past.batch_repeat_interleave(len(tails))
+            full_mask = torch.cat([torch.ones(len(tails), prompt_ids.shape[1]), mask], dim=1)
+            out = self.model(
+                input_ids=batch[:, :-1],
+                attention_mask=full_mask[:, :-1].to(self.device),
+                use_cache=True,
+                **{self._cache_kw: past},
+            )
+            logp = torch.log_softmax(out.logits.float(), dim=-1)
+            rest = logp.gather(2, batch[:, 1:, None])[..., 0] * mask[:, 1:].to(logp.device)
+            scores = scores + rest.sum(dim=1)
+        lengths = mask.sum(dim=1).to(scores.device)
+        if self.choice_scoring == "mean":
+            scores = scores / lengths
+        return [float(s) for s in scores]

@@ -1,0 +1,186 @@
+"""The local transformers backend on a tiny random Llama with a tokenizer trained offline."""
+
+import asyncio
+import subprocess
+import sys
+
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("transformers")
+pytest.importorskip("peft")
+
+from cosplay_agents.llm import ModelNotFoundError  # noqa: E402
+from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
+
+pytestmark = pytest.mark.local
+
+CHATML = (
+    "{% for m in messages %}<|im_start|>{{ m['role'] }}\n{{ m['content'] }}<|im_end|>\n"
+    "{% endfor %}{% if add_generation_prompt %}<|im_start|>assistant\n{% endif %}"
+)
+MSG = [{"role": "user", "content": "The board shows a 2 and a 4. Which way?"}]
+CHOICES = ["left", "right", "up", "down"]
+
+
+def build_tiny_model(folder):
+    from peft import LoraConfig, get_peft_model
+    from tokenizers import Tokenizer, models, pre_tokenizers, trainers
+    from transformers import LlamaConfig, LlamaForCausalLM, PreTrainedTokenizerFast
+
+    specials = ["<|endoftext|>", "<|im_start|>", "<|im_end|>"]
+    corpus = [f"move {d} to merge {2**i} tiles on the board" for i in range(12)
+              for d in CHOICES] * 4  # fmt: skip
+    raw = Tokenizer(models.BPE())
+    raw.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
+    raw.train_from_iterator(
+        # Only the corpus's (ASCII) bytes: every token then decodes to whole characters.
+        corpus, trainers.BpeTrainer(vocab_size=400, special_tokens=specials),
+    )  # fmt: skip
+    from tokenizers import decoders
+
+    raw.decoder = decoders.ByteLevel()
+    tok = PreTrainedTokenizerFast(
+        tokenizer_object=raw, eos_token="<|im_end|>", pad_token="<|endoftext|>",
+        bos_token=None, chat_template=CHATML,
+    )  # fmt: skip
+    torch.manual_seed(0)
+    config = LlamaConfig(
+        vocab_size=len(tok), hidden_size=32, intermediate_size=64, num_hidden_layers=2,
+        num_attention_heads=4, num_key_value_heads=2, max_position_embeddings=256,
+        tie_word_embeddings=True, eos_token_id=tok.eos_token_id, pad_token_id=tok.pad_token_id,
+        bos_token_id=None,
+    )  # fmt: skip
+    model = LlamaForCausalLM(config)
+    base = folder / "base"
+    model.save_pretrained(base)
+    tok.save_pretrained(base)
+    adapters = {}
+    for i, name in enumerate(["action_taking", "skill_selection"]):
+        torch.manual_seed(100 + i)
+        lora = LoraConfig(r=4, lora_alpha=16, target_modules=["q_proj", "v_proj", "down_proj"],
+                          init_lora_weights=False)  # fmt: skip
+        peft_model = get_peft_model(LlamaForCausalLM.from_pretrained(base), lora)
+        adapters[name] = folder / name
+        peft_model.save_pretrained(adapters[name])
+    return base, adapters
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return build_tiny_model(tmp_path_factory.mktemp("tiny"))
+
+
+@pytest.fixture(scope="module")
+def backend(tiny):
+    base, adapters = tiny
+    return LocalBackend(base, adapters=adapters, seed=0)
+
+
+def test_greedy_is_deterministic_and_global_rng_untouched(backend):
+    state = torch.get_rng_state()
+    first = backend.chat(MSG, max_tokens=12)
+    second = backend.chat(MSG, max_tokens=12, seed=123)
+    assert first.texts == second.texts
+    assert first.finish_reasons[0] in ("stop", "length")
+    assert torch.equal(state, torch.get_rng_state())
+
+
+def test_seeded_sampling(backend, tiny):
+    opts = {"max_tokens": 16, "temperature": 1.0, "n": 3}
+    a = backend.chat(MSG, seed=5, **opts)
+    b = backend.chat(MSG, seed=5, **opts)
+    c = backend.chat(MSG, seed=6, **opts)
+    assert a.texts == b.texts
+    assert a.texts != c.texts
+    assert len(set(a.texts)) > 1  # the n samples differ from one another
+    # Without a seed, the backend's own generator (seed=0) supplies one: reproducible per instance.
+    fresh = [LocalBackend(tiny[0], seed=0) for _ in range(2)]
+    runs = [[f.chat(MSG, **opts).texts for _ in range(2)] for f in fresh]
+    assert runs[0] == runs[1]
+    assert runs[0][0] != runs[0][1]
+
+
+def test_sampling_is_deterministic_across_processes(backend, tiny):
+    code = (
+        "import sys\n"
+        "from cosplay_agents.llm.local_backend import LocalBackend\n"
+        "b = LocalBackend(sys.argv[1])\n"
+        "r = b.chat([{'role': 'user', 'content': sys.argv[2]}], max_tokens=16,"
+        " temperature=1.0, seed=11)\n"
+        "print(repr(r.text))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(tiny[0]), MSG[0]["content"]],
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    here = LocalBackend(tiny[0]).chat(MSG, max_tokens=16, temperature=1.0, seed=11)
+    assert out.stdout.strip().splitlines()[-1] == repr(here.text)
+
+
+def test_adapters_differ_and_switching_is_exact(backend):
+    assert backend.adapters == ["action_taking", "skill_selection"]
+    scores = {name: backend.chat(MSG, choices=CHOICES, adapter=name).scores
+              for name in (None, "action_taking", "skill_selection")}  # fmt: skip
+    assert scores[None] != scores["action_taking"] != scores["skill_selection"]
+    assert scores[None] != scores["skill_selection"]
+    # switch back and forth: every adapter gives exactly its first answer again
+    for name in ("skill_selection", None, "action_taking", None):
+        assert backend.chat(MSG, choices=CHOICES, adapter=name).scores == scores[name]
+    texts = {name: backend.chat(MSG, max_tokens=12, adapter=name).text
+             for name in (None, "action_taking", "skill_selection")}  # fmt: skip
+    assert len(set(texts.values())) == 3
+    usage = backend.meter.drain()["by_adapter"]
+    assert usage["action_taking"]["calls"] == 3 and usage["base"]["calls"] >= 4
+
+
+def test_unknown_adapter_is_an_error(backend, tiny):
+    with pytest.raises(ModelNotFoundError, match="no adapter 'ghost'.*action_taking"):
+        backend.chat(MSG, adapter="ghost")
+    with pytest.raises(ModelNotFoundError, match="loaded: none"):
+        LocalBackend(tiny[0]).chat(MSG, adapter="action_taking")
+    with pytest.raises(ModelNotFoundError, match="no model folder"):
+        LocalBackend(tiny[0] / "missing")
+
+
+def test_constrained_choice_scores_are_the_exact_log_likelihoods(backend):
+    result = backend.chat(MSG, choices=CHOICES, adapter="action_taking")
+    assert result.constraint == "loglik"
+    assert result.choice in CHOICES and result.texts == [result.choice]
+    tok, model = backend.tokenizer, backend.model
+    model.set_adapter("action_taking")
+    prompt = tok.apply_chat_template(MSG, add_generation_prompt=True, tokenize=False)
+    prompt_ids = tok(prompt, add_special_tokens=False)["input_ids"]
+    expected = []
+    with torch.inference_mode():
+        for choice in CHOICES:
+            tail = tok(choice, add_special_tokens=False)["input_ids"] + [tok.eos_token_id]
+            ids = torch.tensor([prompt_ids + tail])
+            logp = torch.log_softmax(model(input_ids=ids).logits[0].float(), dim=-1)
+            expected.append(sum(float(logp[len(prompt_ids) - 1 + j, t])
+                                for j, t in enumerate(tail)))  # fmt: skip
+    assert result.scores == pytest.approx(expected, abs=1e-4)
+    assert result.choice == CHOICES[max(range(4), key=expected.__getitem__)]
+    assert result.usage.prompt_tokens == len(prompt_ids)
+    sampled = backend.chat(MSG, choices=CHOICES, temperature=5.0, n=16, seed=1)
+    assert set(sampled.chosen) <= set(CHOICES) and len(set(sampled.chosen)) > 1
+
+
+def test_batched_generation_matches_single_calls(backend):
+    convs = [MSG, [{"role": "user", "content": "up"}],
+             [{"role": "system", "content": "Be brief."},
+              {"role": "user", "content": "rotate?"}]]  # fmt: skip
+    batched = backend.chat_batch(convs, max_tokens=10)
+    single = [backend.chat(c, max_tokens=10) for c in convs]
+    assert [r.text for r in batched] == [r.text for r in single]
+    assert [r.usage.prompt_tokens for r in batched] == [r.usage.prompt_tokens for r in single]
+
+
+def test_stop_strings_and_async(backend):
+    opts = {"max_tokens": 24, "temperature": 1.0, "seed": 3}
+    free = backend.chat(MSG, **opts)
+    assert len(free.text) > 4
+    stop = free.text[2:4]
+    cut = backend.chat(MSG, stop=[stop], **opts)
+    assert cut.text == free.text[: free.text.index(stop)]
+    assert cut.finish_reasons == ["stop"]
+    result = asyncio.run(backend.achat(MSG, **opts))
+    assert result.texts == free.texts
