@@ -64,7 +64,9 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     last move), `last_reward`, `reshuffles` (so far), `illegal_reason` (only after a no-op).
 
     ## Predicates
-    `matching_swaps_available` (bool), `matching_swaps` (int), `best_clear` (int),
+    `matching_swaps_available` (bool), `matching_swaps` (int), `matching_swaps_bucket`
+    (`"none"`, `"few"` 1-3, `"some"` 4-9, `"many"` 10+: the count changes nearly every move,
+    the bucket only when the board opens up or closes down), `best_clear` (int),
     `big_match_available` (a swap clears 4 or more at once), `moves_left_bucket`
     (`"many"` > 20, `"some"` 6-20, `"few"` 1-5, `"none"`), `last_move_matched`,
     `last_move_cascaded` (the last move had 2+ waves), `dominant_colour` (letter of the most
@@ -263,6 +265,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
             "predicates": {
                 "matching_swaps_available": bool(matching),
                 "matching_swaps": len(matching),
+                "matching_swaps_bucket": _swaps_bucket(len(matching)),
                 "best_clear": best,
                 "big_match_available": best >= 4,
                 "moves_left_bucket": bucket,
@@ -326,3 +329,12 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
                 f"reward {last.cascade.points}"
             )
         return text + ("; no matching swap was left, board reshuffled" if last.reshuffled else "")
+
+
+def _swaps_bucket(count: int) -> str:
+    """Coarse size of the move set: what a strategy reacts to, stable across most moves."""
+    if count == 0:
+        return "none"
+    if count <= 3:
+        return "few"
+    return "some" if count <= 9 else "many"
