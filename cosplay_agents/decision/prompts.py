@@ -1,0 +1,214 @@
+"""The decision agent's prompts: one for the action, one for choosing among skills.
+
+Both are plain chat messages (a system rule block and one user block) so any backend serves
+them, and both end in a one-line answer format the parser reads first (``ACTION: <n>``,
+``SKILL: <n>``). Options are numbered 1..K by the prompt itself, because env action names
+can contain digits (``rot1_col3``, ``propose 0,2``) and a bare number must mean one thing.
+
+The action prompt holds, in this order: the state summary (with change and urgency), the
+current intention, the active skill's protocol with a ``>>`` marker on the current plan step
+and the contract literals done and pending, the last few actions with their rewards, the
+env's text view (cut to a budget), and the numbered legal actions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from cosplay_agents.decision.retrieval import Candidate
+from cosplay_agents.decision.state import INTENTION_TAGS
+from cosplay_agents.skills.bank import Skill
+
+__all__ = [
+    "GAME_TITLES",
+    "action_messages",
+    "intention_messages",
+    "numbered",
+    "orders_messages",
+    "skill_block",
+    "skill_messages",
+]
+
+#: Readable game names for the system prompt.
+GAME_TITLES: dict[str, str] = {
+    "2048": "2048",
+    "tetris": "Tetris",
+    "candy": "Candy Crush",
+    "mario": "Super Mario Bros",
+    "avalon": "The Resistance: Avalon",
+    "diplomacy": "Diplomacy",
+}
+
+_TAGS = ", ".join(INTENTION_TAGS)
+
+
+def numbered(options: Sequence[str]) -> str:
+    """The options as a 1-based numbered list, one per line."""
+    return "\n".join(f"{i}. {o}" for i, o in enumerate(options, 1))
+
+
+def _cut(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[: max(0, limit - 15)].rstrip() + "\n[...cut...]"
+
+
+def skill_block(skill: Skill, progress: Mapping[str, Any], max_plan: int = 7) -> str:
+    """The active skill as the action prompt shows it: strategy, progress, plan, criteria."""
+    proto = skill.protocol
+    lines = [f"Active skill: {skill.name} ({skill.skill_id})", f"Strategy: {proto.summary}"]
+    steps, limit = progress.get("steps", 0), progress.get("limit", proto.expected_duration)
+    done, pending = progress.get("done", []), progress.get("pending", [])
+    lines.append(
+        f"Progress: step {steps} of about {limit}; effects done {len(done)}/"
+        f"{len(done) + len(pending)}" + (f" (pending: {', '.join(pending)})" if pending else "")
+    )
+    if proto.plan:
+        current = int(progress.get("plan_step", 0))
+        lines.append("Plan:")
+        for i, step in enumerate(proto.plan[:max_plan]):
+            lines.append(f"{'>>' if i == current else '  '} {i + 1}. {step}")
+    if proto.preconditions:
+        lines.append("Preconditions: " + "; ".join(proto.preconditions[:5]))
+    if proto.success_criteria:
+        lines.append("Done when: " + "; ".join(proto.success_criteria[:5]))
+    if proto.abort_criteria:
+        lines.append("Abort if: " + "; ".join(proto.abort_criteria[:5]))
+    return "\n".join(lines)
+
+
+def _recent(history: Sequence[tuple[str, float]]) -> str:
+    if not history:
+        return "Recent actions: none yet"
+    return "Recent actions (action -> reward): " + ", ".join(f"{a} -> {r:+g}" for a, r in history)
+
+
+def _system(game: str, answer: str) -> str:
+    title = GAME_TITLES.get(game, game or "a game")
+    return (
+        f"You are an expert player of {title}. Read the state and choose well.\n"
+        "Answer with exactly two lines:\n"
+        f"INTENTION: [TAG] your goal in a few words (TAG is one of {_TAGS})\n"
+        f"{answer}\n"
+        "Do not repeat an action that just earned nothing more than twice."
+    )
+
+
+def _context(
+    summary: str,
+    intention: str,
+    skill_text: str,
+    history: Sequence[tuple[str, float]],
+    view: str,
+    max_view_chars: int,
+) -> list[str]:
+    parts = [f"State: {summary}", f"Current intention: {intention or 'none yet'}"]
+    if skill_text:
+        parts.append(skill_text)
+    parts.append(_recent(history))
+    if view and max_view_chars > 0:
+        parts.append("Game view:\n" + _cut(view, max_view_chars))
+    return parts
+
+
+def action_messages(
+    game: str,
+    *,
+    summary: str,
+    intention: str,
+    skill_text: str,
+    history: Sequence[tuple[str, float]],
+    view: str,
+    options: Sequence[str],
+    max_view_chars: int = 2000,
+    templates: Sequence[str] = (),
+) -> list[dict[str, str]]:
+    """Messages asking for one action among the numbered ``options``.
+
+    ``templates`` (``"say <message>"``) are free-text forms the game also accepts; they are
+    listed after the numbered options with their own instruction.
+    """
+    answer = "ACTION: <number of the chosen action>"
+    if templates:
+        answer += " (or a line in one of the free forms below)"
+    parts = _context(summary, intention, skill_text, history, view, max_view_chars)
+    parts.append("Legal actions:\n" + numbered(options))
+    if templates:
+        parts.append("Free forms (write the whole line): " + " | ".join(templates))
+    parts.append("Your answer:")
+    return [
+        {"role": "system", "content": _system(game, answer)},
+        {"role": "user", "content": "\n\n".join(parts)},
+    ]
+
+
+def orders_messages(
+    game: str,
+    *,
+    summary: str,
+    intention: str,
+    skill_text: str,
+    history: Sequence[tuple[str, float]],
+    view: str,
+    legal_orders: Mapping[str, Sequence[str]],
+    max_view_chars: int = 2000,
+) -> tuple[list[dict[str, str]], list[str]]:
+    """Messages asking for one order per unit (Diplomacy), and the numbered order list.
+
+    Orders are numbered across units (1..K), grouped by unit, so ``ACTION: 2, 9, 14`` orders
+    three units in one line; the canonical text of each order is accepted as well.
+    """
+    flat: list[str] = []
+    groups = []
+    for unit in sorted(legal_orders):
+        lines = []
+        for order in legal_orders[unit]:
+            flat.append(order)
+            lines.append(f"  {len(flat)}. {order}")
+        groups.append(f"{unit}:\n" + "\n".join(lines))
+    answer = "ACTION: <one order number per unit, comma separated>"
+    parts = _context(summary, intention, skill_text, history, view, max_view_chars)
+    parts.append("Legal orders, by unit (give every unit exactly one):\n" + "\n".join(groups))
+    parts.append("Your answer:")
+    messages = [
+        {"role": "system", "content": _system(game, answer)},
+        {"role": "user", "content": "\n\n".join(parts)},
+    ]
+    return messages, flat
+
+
+def skill_messages(
+    game: str, *, summary: str, intention: str, candidates: Sequence[Candidate], view: str = ""
+) -> list[dict[str, str]]:
+    """Messages asking which of the numbered candidate skills to follow next."""
+    blocks = []
+    for i, cand in enumerate(candidates, 1):
+        proto = cand.skill.protocol
+        plan = "; ".join(proto.plan[:4]) or "no plan recorded"
+        blocks.append(
+            f"{i}. {cand.skill.name}\n   Strategy: {proto.summary}\n   Plan: {plan}\n"
+            f"   Confidence: {cand.confidence:.2f}"
+        )
+    title = GAME_TITLES.get(game, game or "a game")
+    system = (
+        f"You choose the next strategy (skill) for a {title} player.\n"
+        "Answer with exactly two lines:\nREASONING: one short sentence\nSKILL: <number>"
+    )
+    parts = [f"State: {summary}", f"Current intention: {intention or 'none yet'}"]
+    if view:
+        parts.append("Game view:\n" + _cut(view, 1500))
+    parts += ["Candidate skills:\n" + "\n".join(blocks), "Your answer:"]
+    return [
+        {"role": "system", "content": system},
+        {"role": "user", "content": "\n\n".join(parts)},
+    ]
+
+
+def intention_messages(game: str, *, summary: str, view: str) -> list[dict[str, str]]:
+    """Messages asking only for the intention (the paper's separate base-model call)."""
+    title = GAME_TITLES.get(game, game or "a game")
+    system = (
+        f"You are an expert player of {title}. State your immediate goal as one line:\n"
+        f"INTENTION: [TAG] a phrase of at most 15 words\nTAG is one of {_TAGS}."
+    )
+    user = f"State: {summary}\n\nGame view:\n{_cut(view, 1500)}\n\nYour answer:"
+    return [{"role": "system", "content": system}, {"role": "user", "content": user}]
