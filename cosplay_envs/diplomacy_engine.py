@@ -49,7 +49,7 @@ def load_engine() -> Any:
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", ResourceWarning)
             return importlib.import_module("diplomacy")
-    except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    except ImportError as exc:  # tested by hiding the module (test_missing_engine_...)
         raise DependencyNotInstalled(_INSTALL_HINT) from exc
 
 

@@ -173,6 +173,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         powers = self._game.powers
         self._centre_history = {p: len(powers[p].centers) for p in dt.POWERS}
         self._begin_phase()
+        # A loaded adjustment phase with nothing to order is resolved inside _begin_phase;
+        # the episode then starts after it, and AEC episodes start with zero rewards.
+        self.rewards = {a: 0.0 for a in self.agents}
         self._refresh_infos()
         self.agent_selection = (self._queue[0] if self._queue else dt.POWERS[0]).lower()
 

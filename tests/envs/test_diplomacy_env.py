@@ -39,7 +39,7 @@ def scenario(phase: str, units: dict, centers: dict, **kwargs) -> dict:
 
 def test_missing_engine_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "diplomacy", None)  # makes `import diplomacy` fail
-    with pytest.raises(DependencyNotInstalled, match=r'pip install "cosplay\[diplomacy\]"'):
+    with pytest.raises(DependencyNotInstalled, match=r'pip install "cosplay\[diplomacy\]".*AGPLv3'):
         diplomacy_v0.raw_env()
 
 
@@ -276,3 +276,105 @@ def test_observation_in_space() -> None:
     plain.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert plain.render() is None
+
+
+def test_registered_in_the_pettingzoo_registry() -> None:
+    import pettingzoo
+
+    import cosplay_envs  # noqa: F401  (registers on import)
+
+    env = pettingzoo.make("aec", "cosplay/Diplomacy-v0", max_phases=5, negotiation_rounds=0)
+    env.reset(seed=0)
+    assert env.unwrapped.metadata["name"] == "diplomacy_v0"
+    assert (env.unwrapped.max_phases, env.unwrapped.negotiation_rounds) == (5, 0)
+    assert env.agent_selection == "austria" and env.infos["austria"]["stage"] == "orders"
+
+
+def test_messy_spellings_reach_the_engine() -> None:
+    env = make(negotiation_rounds=0)
+    env.reset(seed=0)
+    while env.agent_selection != "france":
+        env.step("")
+    env.step("A PAR->BUR\n  f bre - mid.\narmy MAR move to SPA")
+    assert env.infos["france"]["accepted"] == ["A MAR - SPA", "A PAR - BUR", "F BRE - MAO"]
+    assert env.infos["france"]["rejected"] == []
+    assert "illegal_reason" not in env.infos["france"]
+
+
+def test_phase_cap_counts_retreat_and_adjustment_phases() -> None:
+    state = scenario(
+        "F1901M",
+        {"FRANCE": ["A BUR", "A PIC", "A GAS"], "GERMANY": ["A PAR"]},
+        {"FRANCE": ["BRE", "MAR", "SPA"], "GERMANY": ["MUN"]},
+    )
+    env = make(max_phases=3, negotiation_rounds=1)
+    env.reset(seed=0, options=state)
+    attack = "A BUR - PAR\nA PIC S A BUR - PAR\nA GAS S A BUR - PAR"
+    asked, ended = [], {}  # (phase, stage, power) of every live turn; agent -> (term, trunc)
+    for agent in env.agent_iter(max_iter=100):
+        _, _, term, trunc, info = env.last()
+        if term or trunc:
+            ended[agent] = (term, trunc)
+            env.step(None)
+            continue
+        asked.append((info["phase"], info["stage"], agent))
+        answers = {"F1901R": "A PAR R BRE", "W1901A": "A MUN B"}
+        env.step(answers.get(info["phase"], attack if agent == "france" else ""))
+    # press only in the movement phase; the retreat and the build ask Germany alone
+    assert asked == [
+        ("F1901M", "negotiation", "france"),
+        ("F1901M", "negotiation", "germany"),
+        ("F1901M", "orders", "france"),
+        ("F1901M", "orders", "germany"),
+        ("F1901R", "orders", "germany"),
+        ("W1901A", "orders", "germany"),
+    ]
+    assert env.unwrapped.phases_processed == 3 and env.unwrapped._phase == "S1902M"
+    # the five powers with nothing were eliminated by the first phase; the cap cut the rest
+    assert ended == {
+        a: (True, False) for a in ("austria", "england", "italy", "russia", "turkey")
+    } | {
+        "france": (False, True),
+        "germany": (False, True),
+    }
+    assert env.unwrapped._units["GERMANY"] == ["A BRE", "A MUN"]
+
+
+def test_game_ended_by_the_engine_terminates_everyone() -> None:
+    seventeen = ["BEL", "BER", "BRE", "DEN", "EDI", "HOL", "KIE", "LON", "LVP", "MAR"]
+    seventeen += ["MUN", "NWY", "PAR", "POR", "SPA", "SWE", "TUN"]
+    state = scenario(
+        "F1905M",
+        {"FRANCE": ["A BUR", "A TYR"], "ITALY": ["A ROM"]},
+        {"FRANCE": seventeen, "ITALY": ["NAP", "ROM"]},
+    )
+    env = make(negotiation_rounds=0)
+    env.reset(seed=0, options=state)
+    env.step("A TYR - VEN")  # the 18th centre, taken at the end of Fall
+    env.step("")
+    assert env.unwrapped._game.is_game_done and env.unwrapped.phases_processed == 1
+    assert all(env.terminations.values()) and not any(env.truncations.values())
+    info = env.infos["france"]
+    assert info["supply_centres"]["FRANCE"] == 18 and info["predicates"]["solo_win"] is True
+    assert info["stage"] == "done" and info["valid_actions"] == []
+    assert env.observe("france")["text"].endswith("The game is over.\n")
+    assert env.rewards == {a: 0.0 for a in env.possible_agents} | {
+        "france": 1.0,
+        "italy": pytest.approx(2 / 18),
+    }
+
+
+def test_loaded_adjustment_with_nothing_to_order_is_resolved_at_reset() -> None:
+    state = scenario("W1901A", {"FRANCE": ["A PAR", "F BRE", "A MAR"]}, {"FRANCE": ["PAR", "BRE"]})
+    env = make()
+    env.reset(seed=0, options=state)  # France must disband: it is asked
+    assert env.infos["france"]["legal_orders"] == {
+        "A MAR": ["A MAR D"], "A PAR": ["A PAR D"], "F BRE": ["F BRE D"],
+    }  # fmt: skip
+    state["state"]["centers"]["FRANCE"] += ["MAR", "SPA"]  # a build, but every home is taken
+    env.reset(seed=0, options=state)
+    assert env.unwrapped.phases_processed == 1 and env.infos["france"]["phase"] == "S1902M"
+    assert env.rewards == {a: 0.0 for a in env.possible_agents}
+    # that phase eliminated the six empty powers: France is alone, so nobody to talk to
+    assert [a for a, done in env.terminations.items() if not done] == ["france"]
+    assert env.agent_selection == "france" and env.infos["france"]["stage"] == "orders"
