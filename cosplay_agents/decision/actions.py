@@ -131,8 +131,13 @@ def _parse_constrained(result: ChatResult, names: list[str]) -> Parsed | None:
 
 
 def call_record(request: ChatRequest, result: ChatResult) -> dict[str, Any]:
-    """One call as the step record keeps it (tokens, not latency: records stay clock-free)."""
-    return {
+    """One call as the step record keeps it (tokens, not latency: records stay clock-free).
+
+    A result that carries a ``training`` mapping (the training backend's sampled token ids,
+    their sampling log-probabilities, adapter and adapter version) keeps it under
+    ``"training"``, so GRPO trains on exactly the completion the agent acted on.
+    """
+    record = {
         "purpose": request.purpose,
         "messages": request.messages,
         "completion": result.text,
@@ -142,3 +147,7 @@ def call_record(request: ChatRequest, result: ChatResult) -> dict[str, Any]:
         "prompt_tokens": result.usage.prompt_tokens,
         "completion_tokens": result.usage.completion_tokens,
     }
+    training = getattr(result, "training", None)
+    if isinstance(training, Mapping):
+        record["training"] = dict(training)
+    return record

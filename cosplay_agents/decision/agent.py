@@ -60,7 +60,7 @@ __all__ = ["DEFAULT_ADAPTERS", "SKILL_MODES", "ChatRequest", "SkillAgent"]
 #: Adapter names per function, as the training loop names its LoRA adapters.
 DEFAULT_ADAPTERS: dict[str, str] = {
     "action": "action_taking",
-    "skill": "skill_selection",
+    "skill": "skill_retrieval",
 }
 
 #: ``"bank"``: use the bank (a path is re-read at every reset, so a co-evolving bank is seen);

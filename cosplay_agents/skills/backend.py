@@ -10,6 +10,14 @@ The helpers :func:`choose` and :func:`ask_json` turn replies into decisions defe
 that is not one of the offered choices, or not a JSON object, yields ``None`` and the calling
 stage keeps its deterministic answer. An LLM can refine the statistics; it can never corrupt
 the bank with an unparseable answer.
+
+Training hook: a backend that also has ``sample_group(messages, *, adapter, choices,
+context) -> list[str]`` (a :class:`GroupSampler`) is asked for a whole group of completions
+of the prompt instead of one reply. The stage acts on the first completion, exactly as on a
+``chat`` reply; the sampler keeps all of them, with the ``context`` the stage passes (the
+numbers a reward needs: segment label scores, contract instances, curator evidence), so a
+trainer can score every completion of the group and run GRPO on it. Without such a backend
+nothing changes.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
-__all__ = ["ChatBackend", "Message", "ask_json", "choose"]
+__all__ = ["ChatBackend", "GroupSampler", "Message", "ask_json", "choose"]
 
 #: One chat message: ``{"role": "system" | "user" | "assistant", "content": "..."}``.
 Message = Mapping[str, str]
@@ -45,12 +53,46 @@ class ChatBackend(Protocol):
         ...
 
 
+@runtime_checkable
+class GroupSampler(Protocol):
+    """A backend that answers with a group of completions and keeps them for training."""
+
+    def sample_group(
+        self,
+        messages: Sequence[Message],
+        *,
+        adapter: str | None,
+        choices: Sequence[str] | None,
+        context: Mapping[str, Any],
+    ) -> list[str]:
+        """Sample completions of ``messages``; the first one is the reply the stage uses."""
+        ...
+
+
+def _reply(
+    backend: ChatBackend,
+    messages: Sequence[Message],
+    adapter: str | None,
+    choices: Sequence[str] | None,
+    context: Mapping[str, Any] | None,
+) -> str:
+    """One reply: the first of a sampled group when the backend samples groups."""
+    sampler = getattr(backend, "sample_group", None)
+    if callable(sampler):
+        replies = sampler(messages, adapter=adapter, choices=choices, context=dict(context or {}))
+        return str(replies[0]) if replies else ""
+    if choices is None:
+        return backend.chat(messages, adapter=adapter)
+    return backend.chat(messages, adapter=adapter, choices=list(choices))
+
+
 def choose(
     backend: ChatBackend,
     messages: Sequence[Message],
     options: Sequence[str],
     *,
     adapter: str | None = None,
+    context: Mapping[str, Any] | None = None,
 ) -> str | None:
     """Ask for one of ``options``; return it, or ``None`` if the reply names none of them.
 
@@ -58,7 +100,7 @@ def choose(
     whitespace, quotes and a trailing period (what small models add around a constrained
     answer).
     """
-    reply = backend.chat(messages, adapter=adapter, choices=list(options))
+    reply = _reply(backend, messages, adapter, options, context)
     first = reply.strip().splitlines()[0] if reply.strip() else ""
     cleaned = first.strip().strip("\"'`. ")
     for option in options:
@@ -68,14 +110,18 @@ def choose(
 
 
 def ask_json(
-    backend: ChatBackend, messages: Sequence[Message], *, adapter: str | None = None
+    backend: ChatBackend,
+    messages: Sequence[Message],
+    *,
+    adapter: str | None = None,
+    context: Mapping[str, Any] | None = None,
 ) -> dict[str, Any] | None:
     """Ask for a JSON object; return it, or ``None`` if the reply holds no JSON object.
 
     The first ``{`` to the last ``}`` of the reply is parsed, which tolerates the prose and code
     fences models put around JSON.
     """
-    reply = backend.chat(messages, adapter=adapter)
+    reply = _reply(backend, messages, adapter, None, context)
     lo, hi = reply.find("{"), reply.rfind("}")
     if lo < 0 or hi <= lo:
         return None

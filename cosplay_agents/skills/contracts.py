@@ -187,7 +187,14 @@ def _enrich(
         'Reply with JSON {"add": [...], "delete": [...]} listing the effects this skill '
         "reliably produces (literal names without the +/- sign)."
     )
-    reply = ask_json(backend, [{"role": "user", "content": prompt}], adapter="contract")
+    context = {
+        "stage": "contract",
+        "skill": skill.skill_id,
+        "instances": [{"effects": sorted(i.literals()), "reward": i.ret} for i in pool],
+        "current": sorted(learned.literals()),
+    }
+    messages = [{"role": "user", "content": prompt}]
+    reply = ask_json(backend, messages, adapter="contract", context=context)
     if reply is None:
         return None
     proposed = set(learned.literals())

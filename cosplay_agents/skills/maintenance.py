@@ -125,9 +125,14 @@ def _approved(curator: ChatBackend | None, bank: SkillBank, prop: Proposal) -> b
         f"Proposed skill-bank mutation: {prop.op} {list(prop.skills)}. Reason: {prop.reason}. "
         f"Evidence: {prop.evidence}. Answer approve or veto."
     )
-    verdict = choose(
-        curator, [{"role": "user", "content": prompt}], ["approve", "veto"], adapter="curator"
-    )
+    context = {
+        "stage": "curator",
+        "op": prop.op,
+        "skills": list(prop.skills),
+        "evidence": dict(prop.evidence),
+    }
+    messages = [{"role": "user", "content": prompt}]
+    verdict = choose(curator, messages, ["approve", "veto"], adapter="curator", context=context)
     if verdict == "veto":
         bank.log("veto", prop.skills, f"curator vetoed {prop.op}: {prop.reason}", **prop.evidence)
         return False

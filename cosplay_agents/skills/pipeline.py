@@ -91,9 +91,9 @@ class SkillBankAgent:
         segmentation: stage-2 settings.
         contracts: stage-3 settings.
         maintenance: stage-4 settings.
-        reranker: optional LLM re-ranking low-margin segment labels (adapter ``"segment"``).
+        reranker: optional LLM re-ranking low-margin segment labels (adapter ``"segmentation"``).
         summariser: optional LLM proposing contract literals (adapter ``"contract"``).
-        protocol_writer: optional LLM writing protocol prose (adapter ``"protocol"``).
+        protocol_writer: optional LLM writing protocol prose (adapter ``"contract"``).
         curator: optional LLM approving or vetoing each mutation (adapter ``"curator"``).
     """
 

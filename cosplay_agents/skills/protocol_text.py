@@ -99,7 +99,7 @@ def write_protocol(skill: Skill, writer: ChatBackend | None = None) -> SkillProt
         'Reply with JSON {"summary": str, "preconditions": [str], "plan": [str], '
         '"success_criteria": [str], "abort_criteria": [str]}.'
     )
-    reply = ask_json(writer, [{"role": "user", "content": prompt}], adapter="protocol")
+    reply = ask_json(writer, [{"role": "user", "content": prompt}], adapter="contract")
     if reply is None or not isinstance(reply.get("summary"), str) or not reply["summary"]:
         return base
     fields = {}

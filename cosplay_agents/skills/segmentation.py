@@ -33,6 +33,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from cosplay_agents.skills.backend import ChatBackend, choose
 from cosplay_agents.skills.bank import Skill
@@ -263,7 +264,14 @@ def _build(
     reranked = False
     if reranker is not None and len(scored) > 1 and margin < cfg.rerank_margin:
         options = [lab for _, lab in scored[: cfg.rerank_top_k]]
-        picked = _rerank(reranker, seq, start, end, add, delete, options)
+        context = {
+            "stage": "segmentation",
+            "options": [{"label": lab, "score": sc} for sc, lab in scored[: cfg.rerank_top_k]],
+            "reward": float(sum(s.reward for s in seq.steps[start:end])),
+            "length": end - start,
+            "default": label,
+        }
+        picked = _rerank(reranker, seq, start, end, add, delete, options, context)
         if picked is not None and picked != label:
             label, reranked = picked, True
             top_score = next(s for s, lab in scored if lab == picked)
@@ -302,6 +310,7 @@ def _rerank(
     add: frozenset[str],
     delete: frozenset[str],
     options: list[str],
+    context: dict[str, Any] | None = None,
 ) -> str | None:
     """Ask the re-ranker which label fits the segment; ``None`` if its answer is unusable."""
     effects = ", ".join([f"+{a}" for a in sorted(add)] + [f"-{d}" for d in sorted(delete)])
@@ -311,4 +320,5 @@ def _rerank(
         f"changed: {effects or 'nothing'}.\nWhich label explains it best? "
         f"Options: {', '.join(options)}. Answer with one option only."
     )
-    return choose(backend, [{"role": "user", "content": prompt}], options, adapter="segment")
+    messages = [{"role": "user", "content": prompt}]
+    return choose(backend, messages, options, adapter="segmentation", context=context)

@@ -51,6 +51,10 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-new-tokens", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument(
+        "--no-skills", action="store_true", help="train without a skill bank (ablation run)"
+    )
+    p.add_argument("--max-prompt-tokens", type=int, default=768)
 
 
 def add_coevolve_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -92,6 +96,8 @@ def coevolve_command(args: argparse.Namespace) -> int:
         lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha),
         grpo={k: v for k, v in grpo.items() if v is not None},
         max_new_tokens=args.max_new_tokens,
+        max_prompt_tokens=args.max_prompt_tokens,
+        skills=not args.no_skills,
     )
     try:
         summary = coevolve(cfg, log=lambda line: print(line, file=sys.stderr))
@@ -102,12 +108,41 @@ def coevolve_command(args: argparse.Namespace) -> int:
     return 0
 
 
+_ABLATE_HELP = "evaluate the paper's ablation rows of a finished coevolve run via the harness"
+
+
+def configure_ablations_parser(p: argparse.ArgumentParser) -> None:
+    """Add the ``ablations`` arguments to ``p``."""
+    p.add_argument("run_dir", type=Path, help="a finished 'cosplay coevolve' run folder")
+    p.add_argument("--no-skills-run", type=Path, default=None, help="a 'coevolve --no-skills' run")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+
+
+def ablations_command(args: argparse.Namespace) -> int:
+    """Run ``cosplay ablations RUN_DIR``: seven rows x evaluation seeds, then the table."""
+    try:
+        import torch
+    except ImportError:
+        print("cosplay ablations: needs the 'train' extra", file=sys.stderr)
+        return 2
+    from cosplay_agents.training.ablation import run_ablations
+
+    torch.set_num_threads(args.threads)
+    try:
+        run_ablations(args.run_dir, args.no_skills_run, log=print)
+    except (KeyError, ValueError, FileNotFoundError) as exc:
+        print(f"cosplay ablations: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def _register() -> None:
     """Register with the main CLI when it is the one importing this plug-in."""
     cli = sys.modules.get("cosplay_agents.cli")
     register = getattr(cli, "register_subcommand", None)
     if register is not None:
         register("coevolve", _HELP, configure_coevolve_parser, coevolve_command)
+        register("ablations", _ABLATE_HELP, configure_ablations_parser, ablations_command)
 
 
 _register()

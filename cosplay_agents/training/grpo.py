@@ -167,16 +167,34 @@ class GRPOTrainer:
         return int(self.rng.integers(0, 2**31 - 1))
 
     def sample(
-        self, adapter: str, prompt_ids: Sequence[int], n: int | None = None, group: str = ""
+        self,
+        adapter: str,
+        prompt_ids: Sequence[int],
+        n: int | None = None,
+        group: str = "",
+        *,
+        seed: int | None = None,
+        max_new_tokens: int | None = None,
     ) -> list[Sample]:
-        """Draw ``n`` (default ``group_size``) completions of one prompt with ``adapter``."""
+        """Draw ``n`` (default ``group_size``) completions of one prompt with ``adapter``.
+
+        ``seed`` fixes this call's sampling stream (a policy seed, so evaluation episodes are
+        reproducible in any order); without it the draw comes from the trainer's own stream
+        (checkpointed, so a resumed run draws the same). ``max_new_tokens`` lowers the
+        configured length cap for this call.
+        """
         import torch
 
         cfg = self.config
         n = cfg.group_size if n is None else n
+        limit = (
+            cfg.max_new_tokens
+            if max_new_tokens is None
+            else min(max_new_tokens, cfg.max_new_tokens)
+        )
         model = self.model
         model.activate(adapter)
-        gen = torch.Generator(device="cpu").manual_seed(self._seed())
+        gen = torch.Generator(device="cpu").manual_seed(self._seed() if seed is None else seed)
         eos = model.tokenizer.eos_token_id
         was_training = model.peft.training
         model.peft.eval()
@@ -187,7 +205,7 @@ class GRPOTrainer:
         try:
             with torch.no_grad():
                 out = model.peft(input_ids=ids, use_cache=True)
-                for _ in range(cfg.max_new_tokens):
+                for _ in range(max(1, limit)):
                     logp = torch.log_softmax(out.logits[:, -1].float() / cfg.temperature, dim=-1)
                     nxt = torch.multinomial(logp.exp().cpu(), 1, generator=gen).to(ids.device)
                     chosen = logp.gather(1, nxt).squeeze(1).tolist()

@@ -1,26 +1,32 @@
 """The co-evolution loop: cold start, then iterations of rollouts, GRPO and bank update.
 
-One iteration, in this order (so no update ever trains on a stale policy):
+One iteration, in this order (rollouts and updates alternate, so no update trains on a stale
+policy; the trainer refuses stale samples outright):
 
-1. **Rollouts** through the harness's episode loop (:func:`~cosplay_agents.harness.episode.
-   play_gym`): for each of ``seeds_per_iteration`` training seeds, ``group_size`` episodes
-   from that same seed with the current ``action_taking`` adapter and bank. Every decision's
-   sampled tokens and log-probabilities are kept; trajectories are written as MCAP.
-2. **GRPO** on ``action_taking``: an episode's reward is its sum of per-step action-taking
-   rewards (env reward + contract shaping + switching cost); advantages are normalised over
-   the episodes of one seed (a group shares its starting point), and each decision gets its
-   episode's advantage. Zero-spread seeds are counted and skipped.
-3. **Bank update**: the skill-bank agent runs its four stages over the new trajectories.
+1. **Rollouts**: the real decision agent (:class:`~cosplay_agents.decision.agent.SkillAgent`
+   over a :class:`~cosplay_agents.training.chat.TrainerChatBackend`) plays ``group_size``
+   episodes from each of ``seeds_per_iteration`` training seeds through the harness's episode
+   loop, with the current bank. Every model call's sampled tokens and log-probabilities are
+   in the step records; trajectories are written as MCAP.
+2. **GRPO on the decision adapters**: ``action_taking`` on episode returns (Appendix D
+   action-taking reward summed over the episode; advantages normalised over the episodes of
+   one seed, each decision gets its episode's advantage) and ``skill_retrieval`` on the
+   reward of each chosen skill (normalised over the selections from one seed).
+3. **Bank update** by the skill-bank agent, whose LLM hooks are a
+   :class:`~cosplay_agents.training.chat.BankSampler`: each hook samples ``G`` completions
+   with its adapter (``segmentation``, ``contract``, ``curator``), acts on the first, and
+   the groups are then scored (:mod:`~cosplay_agents.training.bank_rewards`) and trained on
+   with GRPO, one adapter at a time.
 4. **Validation** on held-out seeds; the best iteration is chosen on validation return, never
-   on training reward. Evaluation seeds (used once, at the end) are disjoint from both.
-5. **Checkpoint** (atomic) and plots.
+   on training reward. Evaluation seeds (used at the end and by the ablations) are disjoint
+   from both.
+5. **Checkpoint** (atomic: adapters, optimisers, rng, bank, metrics) and plots.
 
-Single-player Discrete games only for now (the minimal policy picks numbered actions).
+Single-player games (2048, Tetris, Candy Crush, Super Mario Bros).
 """
 
 from __future__ import annotations
 
-import asyncio
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -31,13 +37,27 @@ import numpy as np
 
 from cosplay_agents.training.adapters import AdapterModel, LoraSettings
 from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from cosplay_agents.training.grpo import GRPOTrainer, group_advantages
+from cosplay_agents.training.grpo import GRPOTrainer, Sample, group_advantages
 from cosplay_agents.training.grpo_config import GRPOConfig, game_schedule
-from cosplay_agents.training.reward_parts import satisfied_effects
-from cosplay_agents.training.rewards import ActionTakingWeights, action_taking_reward
-from cosplay_agents.trajectory import Step, Trajectory, write_mcap
+from cosplay_agents.training.rewards import ActionTakingWeights
+from cosplay_agents.training.rollout import (
+    DECISION_ADAPTERS,
+    Episode,
+    decision_samples,
+    episode_reward,
+    play_episodes,
+)
+from cosplay_agents.trajectory import Trajectory, write_mcap
 
 __all__ = ["CoevolveConfig", "coevolve", "episode_reward", "play_episodes"]
+
+BANK_ADAPTERS = ("segmentation", "contract", "curator")
+
+
+def _seed(*parts: object) -> int:
+    from cosplay_agents.harness.agents import derive_seed
+
+    return derive_seed(*parts)
 
 
 @dataclass
@@ -60,6 +80,10 @@ class CoevolveConfig:
         lora: adapter settings.
         grpo: GRPO overrides on top of the game's Table 4 row.
         max_new_tokens: reply length cap.
+        max_prompt_tokens: prompts longer than this keep their last tokens.
+        max_view_chars: how much of the env's text view the agent's prompt shows.
+        skills: False trains without a skill bank (the "GRPO without skills" ablation run).
+        bank_groups: most sampled groups per skill-bank stage per iteration.
     """
 
     game: str
@@ -77,6 +101,10 @@ class CoevolveConfig:
     lora: LoraSettings = field(default_factory=LoraSettings)
     grpo: dict[str, Any] = field(default_factory=dict)
     max_new_tokens: int = 8
+    max_prompt_tokens: int = 768
+    max_view_chars: int = 600
+    skills: bool = True
+    bank_groups: int = 4
 
     def train_seeds(self, iteration: int) -> list[int]:
         """Training seeds of an iteration (disjoint from validation and evaluation seeds)."""
@@ -85,54 +113,6 @@ class CoevolveConfig:
         if set(seeds) & (set(self.validation_seeds) | set(self.eval_seeds)):
             raise ValueError("training seeds overlap validation/evaluation seeds")
         return seeds
-
-
-def episode_reward(
-    steps: Sequence[Step], contracts: dict[str, frozenset[str]], weights: ActionTakingWeights
-) -> float:
-    """Sum of per-step action-taking rewards (Appendix D) over one recorded episode.
-
-    A step's skill is ``extras["skill"]`` (a bank skill id); its contract's progress is
-    measured from the predicates where the skill became active to those after the step.
-    """
-    total, active, start = 0.0, None, None
-    for t, step in enumerate(steps):
-        skill = step.extras.get("skill")
-        switched = skill is not None and active is not None and skill != active
-        if skill != active:
-            active, start = skill, step.predicates
-        contract = contracts.get(str(skill), frozenset()) if skill else frozenset()
-        after = steps[t + 1].predicates if t + 1 < len(steps) else step.predicates
-        before = satisfied_effects(contract, start or {}, step.predicates)
-        now = satisfied_effects(contract, start or {}, after)
-        total += action_taking_reward(
-            step.reward, contract, before, now, switched=switched, weights=weights
-        ).total
-    return total
-
-
-def play_episodes(
-    game: str, policy_for: Callable[[int], Any], seeds: Sequence[int], max_steps: int
-) -> list[Any]:
-    """Play one episode per seed through the harness loop; returns (policy, result) pairs."""
-    from cosplay_agents.harness.episode import make_env, play_gym
-    from cosplay_agents.harness.games import game_spec
-
-    spec = game_spec(game)
-    if spec.kind != "gym":
-        raise ValueError(
-            f"the co-evolution loop drives single-player games; {game!r} is {spec.kind}"
-        )
-    out = []
-    for seed in seeds:
-        policy = policy_for(seed)
-        policy.reset(seed=seed)
-        env = make_env(spec, max_steps, {})
-        try:
-            out.append((policy, asyncio.run(play_gym(env, policy, seed))))
-        finally:
-            env.close()
-    return out
 
 
 class _Run:
@@ -155,86 +135,156 @@ class _Run:
         self.best: dict[str, Any] = {"iteration": None, "validation": -np.inf}
         self.weights = ActionTakingWeights()
 
-    def policy(
-        self, adapter: str | None = "action_taking", bank: Any = "current", group: str = ""
-    ) -> Any:
-        from cosplay_agents.training.rollout import LMPolicy
+    def agent(self, bank: Any, seed: int, adapters: bool = True) -> Any:
+        """The decision agent over the training model (``bank=None``: no skills)."""
+        from cosplay_agents.decision.agent import SkillAgent
+        from cosplay_agents.training.chat import TrainerChatBackend
 
-        return LMPolicy(self.trainer, adapter, self.bank if bank == "current" else bank, group)
-
-    def evaluate(
-        self, seeds: Sequence[int], adapter: str | None = "action_taking", bank: Any = "current"
-    ) -> float:
-        pairs = play_episodes(
-            self.cfg.game, lambda s: self.policy(adapter, bank), seeds, self.cfg.max_steps
+        cfg = self.cfg
+        backend = TrainerChatBackend(self.trainer, max_prompt_tokens=cfg.max_prompt_tokens)
+        return SkillAgent(
+            backend,
+            cfg.game,
+            bank=bank,
+            skills="bank" if bank is not None else "none",
+            use_adapters=adapters,
+            adapters=DECISION_ADAPTERS,
+            max_tokens=cfg.max_new_tokens,
+            max_view_chars=cfg.max_view_chars,
+            history=3,
+            seed=seed,
+            name="cosplay-train",
         )
-        return float(np.mean([r.returns["player"] for _, r in pairs]))
 
-    def cold_start(self) -> dict[str, Any]:
-        from cosplay_agents.baselines import make_baseline
-        from cosplay_agents.training.rollout import TeacherRecorder
-        from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
+    def current_bank(self) -> Any:
+        return self.bank if self.cfg.skills else None
 
-        seeds = [-(1 + j) % (2**31) for j in range(self.cfg.sft_episodes)]  # never a train seed
-        pairs = play_episodes(
+    def evaluate(self, seeds: Sequence[int], bank: Any = "current") -> float:
+        bank = self.current_bank() if bank == "current" else bank
+        eps = play_episodes(
             self.cfg.game,
-            lambda s: TeacherRecorder(make_baseline("scripted", self.cfg.game, s)),
+            lambda s, k: self.agent(bank, _seed("eval", s)),
             seeds,
             self.cfg.max_steps,
         )
-        trajs = [
-            Trajectory(f"teacher-{s}", self.cfg.game, s, {"player": "scripted"}, r.steps)
-            for s, (_, r) in zip(seeds, pairs, strict=True)
-        ]
-        examples = examples_from_trajectories(trajs)
-        history = (
-            train_sft(
-                self.model, examples, SFTConfig(epochs=self.cfg.sft_epochs, seed=self.cfg.seed)
-            )
-            if examples
-            else {}
-        )
-        return {"sft_examples": len(examples), "sft_loss": history.get("action_taking", [])}
+        return float(np.mean([e.result.returns["player"] for e in eps]))
 
-    def iterate(self, it: int) -> dict[str, Any]:
-        from cosplay_agents.skills.pipeline import SkillBankAgent
+    def cold_start(self) -> dict[str, Any]:
+        from cosplay_agents.baselines import make_baseline
+        from cosplay_agents.decision.agent import SkillAgent
+        from cosplay_agents.training.rollout import TeacherAgent, TeacherBackend
+        from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
 
         cfg = self.cfg
-        seeds = [s for s in cfg.train_seeds(it) for _ in range(cfg.group_size)]
-        pairs = play_episodes(
-            cfg.game, lambda s: self.policy(group=f"seed-{s}"), seeds, cfg.max_steps
-        )
-        contracts = {s.skill_id: s.contract.literals() for s in self.bank.active_skills()}
-        returns = [episode_reward(r.steps, contracts, self.weights) for _, r in pairs]
-        adv, flat = group_advantages(
-            returns, [f"seed-{s}" for s in seeds], adv_clip=self.trainer.config.adv_clip
-        )
-        samples, per_sample = [], []
-        for (policy, _), a in zip(pairs, adv, strict=True):
-            samples += policy.samples
-            per_sample += [a] * len(policy.samples)
-        stats = self.trainer.step(samples, advantages=per_sample)
-        trajs = []
-        for k, (seed, (_, r)) in enumerate(zip(seeds, pairs, strict=True)):
-            traj = Trajectory(
-                f"iter{it:04d}-seed{seed}-{k}", cfg.game, seed, {"player": "cosplay-train"}, r.steps
+        seeds = [-(1 + j) % (2**31) for j in range(cfg.sft_episodes)]  # never a train seed
+
+        def teacher(seed: int, k: int) -> Any:
+            agent = SkillAgent(
+                TeacherBackend(),
+                cfg.game,
+                skills="none",
+                use_adapters=True,
+                adapters=DECISION_ADAPTERS,
+                max_view_chars=cfg.max_view_chars,
+                history=3,
+                name="teacher",
             )
+            return TeacherAgent(make_baseline("scripted", cfg.game, seed), agent)
+
+        eps = play_episodes(cfg.game, teacher, seeds, cfg.max_steps)
+        trajs = [self._trajectory(f"teacher-{e.seed}", e, "scripted") for e in eps]
+        examples = examples_from_trajectories(trajs)
+        sft = SFTConfig(epochs=cfg.sft_epochs, seed=cfg.seed, max_length=cfg.max_prompt_tokens)
+        history = train_sft(self.model, examples, sft) if examples else {}
+        return {"sft_examples": len(examples), "sft_loss": history.get("action_taking", [])}
+
+    def _trajectory(self, episode_id: str, ep: Episode, agent: str) -> Trajectory:
+        final = ep.result.final_info.get("player", {})
+        meta = {"final_predicates": {"player": dict(final.get("predicates", {}))}}
+        return Trajectory(
+            episode_id, self.cfg.game, ep.seed, {"player": agent}, ep.result.steps, meta
+        )
+
+    def _decision_updates(self, eps: list[Episode]) -> tuple[dict[str, Any], list[float]]:
+        samples, returns, owner = decision_samples(eps, self.current_bank(), self.weights)
+        adv, flat = group_advantages(
+            returns, [f"seed-{e.seed}" for e in eps], adv_clip=self.trainer.config.adv_clip
+        )
+        stats: dict[str, Any] = {}
+        if samples["action_taking"]:
+            per = [adv[e] for e in owner]
+            st = self.trainer.step(samples["action_taking"], advantages=per).as_dict()
+            st["zero_spread_groups"] = flat  # counted over seeds (episodes), not samples
+            stats["action_taking"] = st
+        if len(samples["skill_retrieval"]) >= 2:
+            stats["skill_retrieval"] = self.trainer.step(samples["skill_retrieval"]).as_dict()
+        return stats, returns
+
+    def _bank_update(self, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
+        from cosplay_agents.skills.pipeline import SkillBankAgent
+        from cosplay_agents.training.bank_rewards import score_group
+        from cosplay_agents.training.chat import BankSampler
+
+        sampler = BankSampler(
+            self.trainer,
+            group_size=self.trainer.config.group_size,
+            max_prompt_tokens=self.cfg.max_prompt_tokens,
+            max_groups=self.cfg.bank_groups,
+        )
+        agent = SkillBankAgent(self.bank, reranker=sampler, summariser=sampler, curator=sampler)
+        report = agent.update(trajs)
+        stats: dict[str, Any] = {}
+        for adapter in BANK_ADAPTERS:
+            batch: list[Sample] = []
+            for g in (g for g in sampler.groups if g.stage == adapter):
+                g.rewards = score_group(g.stage, g.texts, g.context, self.bank)
+                for s, r in zip(g.samples, g.rewards, strict=True):
+                    s.reward = float(r)
+                    batch.append(s)
+            if batch:
+                stats[adapter] = self.trainer.step(batch).as_dict()
+            else:
+                stats[adapter] = {"adapter": adapter, "samples": 0, "groups": 0}
+        return report, stats
+
+    def iterate(self, it: int) -> dict[str, Any]:
+        cfg = self.cfg
+        seeds = [s for s in cfg.train_seeds(it) for _ in range(cfg.group_size)]
+        bank = self.current_bank()
+        eps = play_episodes(
+            cfg.game,
+            lambda s, k: self.agent(bank, _seed(cfg.seed, "train", it, s, k)),
+            seeds,
+            cfg.max_steps,
+        )
+        grpo, returns = self._decision_updates(eps)
+        trajs = []
+        for k, ep in enumerate(eps):
+            traj = self._trajectory(f"iter{it:04d}-seed{ep.seed}-{k}", ep, "cosplay-train")
             write_mcap(
                 self.run_dir / "rollouts" / f"iter-{it:04d}" / f"{traj.episode_id}.mcap", traj
             )
             trajs.append(traj)
-        report = SkillBankAgent(self.bank).update(trajs)
+        bank_summary: dict[str, Any] = {}
+        if cfg.skills:
+            report, bank_stats = self._bank_update(trajs)
+            grpo.update(bank_stats)
+            bank_summary = report.summary()
         validation = self.evaluate(cfg.validation_seeds)
+        counts = [e.policy.counts for e in eps]
+        action = grpo.get("action_taking", {})
         return {
             "iteration": it,
-            "train_env_return": float(np.mean([r.returns["player"] for _, r in pairs])),
+            "train_env_return": float(np.mean([e.result.returns["player"] for e in eps])),
             "train_shaped_return": float(np.mean(returns)),
             "validation_return": validation,
-            "zero_spread_seeds": flat,
-            "parse_failures": int(sum(p.parse_failures for p, _ in pairs)),
+            "zero_spread_seeds": action.get("zero_spread_groups", 0),
+            "parse_failures": int(sum(c["fallbacks"] for c in counts)),
+            "decisions": int(sum(c["decisions"] for c in counts)),
+            "skill_switches": int(sum(c["switches"] for c in counts)),
             "bank_skills": len(self.bank.active_skills()),
-            "bank": report.summary(),
-            "grpo": stats.as_dict(),
+            "bank": bank_summary,
+            "grpo": grpo,
         }
 
     def save(self, it: int) -> None:
@@ -290,12 +340,14 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
         log(
             f"iter {it}: train return {row['train_env_return']:.2f}, "
             f"validation {row['validation_return']:.2f}, skills {row['bank_skills']}, "
-            f"kl {row['grpo']['kl']:.4f}, flat groups {row['zero_spread_seeds']}"
+            f"kl {row['grpo'].get('action_taking', {}).get('kl', 0.0):.4f}, "
+            f"flat groups {row['zero_spread_seeds']}, "
+            f"bank groups {[row['grpo'].get(a, {}).get('groups', 0) for a in BANK_ADAPTERS]}"
         )
     best_dir = run.run_dir / "checkpoints" / f"iter-{run.best['iteration']:04d}"
     ck = load_checkpoint(best_dir, run.model, run.trainer)
     best_bank = SkillBank.from_dict(ck.bank) if ck.bank else SkillBank(game=cfg.game)
-    evaluation = run.evaluate(cfg.eval_seeds, bank=best_bank)
+    evaluation = run.evaluate(cfg.eval_seeds, bank=best_bank if cfg.skills else None)
     summary = {
         "best": run.best,
         "evaluation_return": evaluation,

@@ -1,167 +1,260 @@
-"""The training-side policies: an adapter-sampling LM policy and a teacher recorder.
+"""Rollouts with the real decision agent, and turning its records into GRPO samples.
 
-Both are ordinary harness policies (``reset`` / ``act`` / ``last_extras``), so rollouts go
-through the harness's one episode loop and land in ordinary trajectories. They share one
-prompt/reply format, which is what cold-start SFT teaches and GRPO then trains on:
+Training plays :class:`~cosplay_agents.decision.agent.SkillAgent` through the harness's one
+episode loop (:func:`~cosplay_agents.harness.episode.play_gym`) with a
+:class:`~cosplay_agents.training.chat.TrainerChatBackend`, so the prompts, parsing, skill
+retrieval and switching trained on are exactly those the benchmark runs. Each decision's
+``extras["calls"]`` holds the sampled tokens and log-probabilities of every model call
+(``training``); :func:`decision_samples` reads them back as
+:class:`~cosplay_agents.training.grpo.Sample` objects:
 
-* prompt: the game's text observation, a numbered list of the legal actions and (when a bank
-  is given) the bank's best-supported skills; rendered with the tokenizer's chat template;
-* reply: ``ACTION: <n>`` (free reasoning before it is allowed; only the last ``ACTION:``
-  counts).
+* ``action_taking``: one sample per action call, credited with its episode's action-taking
+  return (env reward + 0.1 x contract shaping + switching cost, Appendix D);
+* ``skill_retrieval``: one sample per skill-selection call, rewarded when that skill ends
+  (:func:`~cosplay_agents.training.rewards.skill_retrieval_reward`).
 
-This is the minimal decision interface the co-evolution loop needs while the skill-augmented
-decision agent (``cosplay_agents.decision``) is not there: the loop needs from any policy only
-``last_extras`` with ``prompt_ids``, ``completion_ids``, ``logprobs``, ``adapter`` and
-``version`` (to train on) and optionally ``skill`` (a bank skill id, for contract shaping).
+Cold start uses the same agent with a :class:`TeacherBackend`: a scripted baseline chooses the
+action and the reply is written in the agent's own reply format, so SFT teaches the prompts and
+replies GRPO then samples.
 """
 
 from __future__ import annotations
 
-import re
-from collections.abc import Mapping, Sequence
+import asyncio
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from cosplay_agents.policy import Policy, legal_action_ids
-
-__all__ = ["ACTION_RE", "LMPolicy", "TeacherRecorder", "parse_action", "render_prompt"]
-
-ACTION_RE = re.compile(r"ACTION:\s*(\d+)")
-
-SYSTEM = (
-    "You play a game. Read the state, then answer with the number of one legal action "
-    "in the form 'ACTION: <n>'."
+from cosplay_agents.llm.protocol import ChatResult, Usage, UsageMeter
+from cosplay_agents.training.grpo import Sample
+from cosplay_agents.training.reward_parts import satisfied_effects
+from cosplay_agents.training.rewards import (
+    ActionTakingWeights,
+    action_taking_reward,
+    skill_retrieval_reward,
 )
+from cosplay_agents.trajectory import Step
+
+__all__ = [
+    "DECISION_ADAPTERS",
+    "Episode",
+    "TeacherAgent",
+    "TeacherBackend",
+    "decision_samples",
+    "episode_reward",
+    "play_episodes",
+]
+
+#: SkillAgent function -> training adapter.
+DECISION_ADAPTERS: dict[str, str] = {"action": "action_taking", "skill": "skill_retrieval"}
 
 
-def render_prompt(
-    text: str, valid_actions: Sequence[str], skills: Sequence[str] = (), limit: int = 1500
-) -> list[dict[str, str]]:
-    """Chat messages for one decision (state text is cut to ``limit`` characters)."""
-    lines = [text[-limit:].rstrip(), "", "Legal actions:"]
-    lines += [f"{i}. {name}" for i, name in enumerate(valid_actions)]
-    if skills:
-        lines += ["", "Skills that worked before:"] + [f"- {s}" for s in skills]
-    return [{"role": "system", "content": SYSTEM}, {"role": "user", "content": "\n".join(lines)}]
+@dataclass
+class Episode:
+    """One played episode: the policy, the harness result and its seed."""
+
+    seed: int
+    policy: Any
+    result: Any
 
 
-def parse_action(reply: str, n_legal: int) -> int | None:
-    """Index into the legal list named by the reply's last ``ACTION: n``, if valid."""
-    found = ACTION_RE.findall(reply)
-    if not found:
-        return None
-    k = int(found[-1])
-    return k if 0 <= k < n_legal else None
+def play_episodes(
+    game: str,
+    policy_for: Callable[[int, int], Any],
+    seeds: Sequence[int],
+    max_steps: int,
+) -> list[Episode]:
+    """Play one episode per seed through the harness loop (``policy_for(seed, k)`` builds it)."""
+    from cosplay_agents.harness.episode import make_env, play_gym
+    from cosplay_agents.harness.games import game_spec
+
+    spec = game_spec(game)
+    if spec.kind != "gym":
+        raise ValueError(
+            f"the co-evolution loop drives single-player games; {game!r} is {spec.kind}"
+        )
+    out = []
+    for k, seed in enumerate(seeds):
+        policy = policy_for(seed, k)
+        policy.reset(seed=None)
+        env = make_env(spec, max_steps, {})
+        try:
+            out.append(Episode(seed, policy, asyncio.run(play_gym(env, policy, seed))))
+        finally:
+            env.close()
+    return out
 
 
-def _legal(observation: Any, info: Mapping[str, Any]) -> tuple[list[int], list[str]]:
-    ids = [int(i) for i in legal_action_ids(observation)]
-    names = list(info.get("valid_actions", ()))
-    if len(names) != len(ids):
-        names = [str(i) for i in ids]
-    return ids, names
+def _after(steps: Sequence[Step], t: int, final: Mapping[str, Any]) -> Mapping[str, Any]:
+    return steps[t + 1].predicates if t + 1 < len(steps) else final
 
 
-def _skill_lines(bank: Any, k: int = 3) -> list[str]:
-    if bank is None:
-        return []
-    ranked = sorted(
-        bank.active_skills(),
-        key=lambda s: (-len(s.instances) * s.contract.pass_rate, s.skill_id),
+def episode_reward(
+    steps: Sequence[Step],
+    contracts: Mapping[str, frozenset[str]],
+    weights: ActionTakingWeights = ActionTakingWeights(),  # noqa: B008 (frozen)
+    final: Mapping[str, Any] | None = None,
+) -> float:
+    """Sum of per-step action-taking rewards (Appendix D) over one recorded episode.
+
+    A step's skill is ``extras["skill"]`` (a bank skill id, ``""`` for none); contract progress
+    is measured from the predicates where the skill became active to those after the step.
+    """
+    total, active, start = 0.0, None, None
+    end = final if final is not None else (steps[-1].predicates if steps else {})
+    for t, step in enumerate(steps):
+        skill = step.extras.get("skill") or None
+        switched = skill is not None and active is not None and skill != active
+        if skill != active:
+            active, start = skill, step.predicates
+        contract = contracts.get(str(skill), frozenset()) if skill else frozenset()
+        before = satisfied_effects(contract, start or {}, step.predicates)
+        now = satisfied_effects(contract, start or {}, _after(steps, t, end))
+        total += action_taking_reward(
+            step.reward, contract, before, now, switched=switched, weights=weights
+        ).total
+    return total
+
+
+def _sample(call: Mapping[str, Any], group: str, reward: float = 0.0) -> Sample:
+    tr = call["training"]
+    return Sample(
+        list(tr["prompt_ids"]),
+        list(tr["completion_ids"]),
+        [float(x) for x in tr["logprobs"]],
+        group,
+        str(tr["adapter"]),
+        int(tr["version"]),
+        reward,
     )
-    return [f"{s.skill_id}: {s.protocol.summary or s.name}" for s in ranked[:k]]
 
 
-class LMPolicy:
-    """Samples each decision from the base model with one adapter (the GRPO sampler).
+def _retrieval_reward(steps: Sequence[Step], t: int, bank: Any, final: Mapping[str, Any]) -> float:
+    """Reward of the skill chosen at step ``t``, measured over the steps it stayed active."""
+    extras = steps[t].extras
+    sid = extras.get("skill") or ""
+    end = t
+    while end + 1 < len(steps) and steps[end + 1].extras.get("skill") == sid:
+        nxt = steps[end + 1].extras
+        if any(c.get("purpose") == "skill_selection" for c in nxt.get("calls", [])):
+            break
+        end += 1
+    skill = bank.skills.get(sid) if bank is not None and sid else None
+    contract = skill.contract.literals() if skill is not None else frozenset()
+    done = satisfied_effects(contract, steps[t].predicates, _after(steps, end, final))
+    fraction = len(done) / len(contract) if contract else 0.0
+    aborted = end + 1 < len(steps) and steps[end + 1].extras.get("switch_reason") == "abort"
+    confidence = float(min(1.0, max(0.0, extras.get("retrieval_confidence", 0.0))))
+    return skill_retrieval_reward(
+        float(sum(s.reward for s in steps[t : end + 1])),
+        end - t + 1,
+        skill.protocol.expected_duration if skill is not None else 1,
+        fraction,
+        aborted_precondition=aborted,
+        confidence=confidence,
+    ).total
 
-    Args:
-        trainer: the :class:`~cosplay_agents.training.grpo.GRPOTrainer` whose model and
-            random stream sample the completions (so they are reproducible and carry the
-            sampling log-probabilities).
-        adapter: adapter to act with (``action_taking``), or ``None`` for the base model.
-        bank: optional skill bank shown in the prompt.
-        group: group key stamped on the samples (the rollout's seed).
+
+def decision_samples(
+    episodes: Sequence[Episode], bank: Any, weights: ActionTakingWeights
+) -> tuple[dict[str, list[Sample]], list[float], list[int]]:
+    """GRPO samples per adapter, episode returns, and each action sample's episode index.
+
+    Groups are seeds: the episodes of one seed share a starting point. Action samples carry
+    their episode's return as reward (the trainer then normalises within the seed's episodes;
+    see :func:`~cosplay_agents.training.grpo.group_advantages`); selection samples carry the
+    reward of the skill they chose.
+    """
+    contracts = (
+        {} if bank is None else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
+    )
+    out: dict[str, list[Sample]] = {a: [] for a in DECISION_ADAPTERS.values()}
+    returns: list[float] = []
+    owner: list[int] = []
+    for e, ep in enumerate(episodes):
+        steps = ep.result.steps
+        final = dict(ep.result.final_info.get("player", {}).get("predicates", {}))
+        ret = episode_reward(steps, contracts, weights, final)
+        returns.append(ret)
+        for t, step in enumerate(steps):
+            for call in step.extras.get("calls", []):
+                if "training" not in call:
+                    continue
+                if call["purpose"] == "action":
+                    out["action_taking"].append(_sample(call, f"seed-{ep.seed}", ret))
+                    owner.append(e)
+                elif call["purpose"] == "skill_selection":
+                    r = _retrieval_reward(steps, t, bank, final)
+                    out["skill_retrieval"].append(_sample(call, f"seed-{ep.seed}", r))
+    return out, returns, owner
+
+
+class TeacherBackend:
+    """A chat backend whose next reply is set by :class:`TeacherAgent` (cold-start data)."""
+
+    name = "teacher"
+
+    def __init__(self) -> None:
+        self.meter = UsageMeter()
+        self.replies: dict[str, str] = {}
+
+    adapters = list(DECISION_ADAPTERS.values())
+
+    def chat(self, messages: Sequence[Mapping[str, str]], **options: Any) -> ChatResult:
+        """The reply queued for this call's purpose (action by default)."""
+        text = messages[-1]["content"] if messages else ""
+        purpose = "skill" if "SKILL:" in text and "ACTION:" not in text else "action"
+        reply = self.replies.get(purpose, "")
+        return ChatResult([reply], Usage(), self.name, options.get("adapter"))
+
+    async def achat(self, messages: Sequence[Mapping[str, str]], **options: Any) -> ChatResult:
+        """Same as :meth:`chat`."""
+        return self.chat(messages, **options)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class TeacherAgent:
+    """The decision agent driven by a teacher policy, recording the agent's prompts/replies.
+
+    The teacher (a scripted baseline, or any stronger policy) picks the action; the reply the
+    agent should have given is ``INTENTION: <rule intention>`` then ``ACTION: <its number>``
+    (and ``SKILL: 1``, the top-ranked skill, at a skill choice). ``last_extras`` is the
+    wrapped agent's, so trajectories look exactly like the agent's own.
     """
 
-    def __init__(
-        self, trainer: Any, adapter: str | None = "action_taking", bank: Any = None, group: str = ""
-    ) -> None:
-        self.trainer = trainer
-        self.adapter = adapter
-        self.bank = bank
-        self.group = group
-        self.last_extras: dict[str, Any] = {}
-        self.samples: list[Any] = []
-        self.parse_failures = 0
+    def __init__(self, teacher: Any, agent: Any) -> None:
+        self.teacher, self.agent = teacher, agent
+        self.backend: TeacherBackend = agent.backend
+
+    @property
+    def last_extras(self) -> dict[str, Any]:
+        """The agent's record of the last decision."""
+        return self.agent.last_extras
 
     def reset(self, seed: int | None = None) -> None:
-        """Start an episode (the randomness is the trainer's stream, not ``seed``)."""
-        self.last_extras = {}
-        self.samples = []
-        self.parse_failures = 0
+        """Reset teacher and agent."""
+        self.teacher.reset(seed=seed)
+        self.agent.reset(seed=seed)
 
-    def act(self, observation: Any, info: Mapping[str, Any]) -> int:
-        """Sample a reply and parse it; an unparsable reply plays a random legal action."""
-        ids, names = _legal(observation, info)
-        text = observation.get("text", "") if isinstance(observation, Mapping) else str(observation)
-        messages = render_prompt(str(text), names, _skill_lines(self.bank))
-        tok = self.trainer.model.tokenizer
-        prompt_ids = tok.apply_chat_template(messages, add_generation_prompt=True, tokenize=True)
-        if isinstance(prompt_ids, Mapping):
-            prompt_ids = prompt_ids["input_ids"]
-        adapter = self.adapter or self.trainer.model.names[0]
-        if self.adapter is None:
-            with self.trainer.model.reference():
-                sample = self.trainer.sample(adapter, list(prompt_ids), n=1, group=self.group)[0]
-        else:
-            sample = self.trainer.sample(adapter, list(prompt_ids), n=1, group=self.group)[0]
-        reply = tok.decode(sample.completion_ids, skip_special_tokens=True)
-        k = parse_action(reply, len(ids))
-        if k is None:
-            self.parse_failures += 1
-        self.samples.append(sample)
-        self.last_extras = {
-            "prompt": messages[-1]["content"],
-            "completion": reply,
-            "adapter": self.adapter or "base",
-            "version": sample.version,
-            "parsed": k is not None,
-        }
-        if k is None:  # unparsable: a random legal action from the trainer's stream explores
-            k = int(self.trainer.rng.integers(len(ids)))
-        return ids[k]
-
-
-class TeacherRecorder:
-    """Wraps any policy so each decision is recorded in the agent's prompt/reply format.
-
-    The trajectories it leaves (``extras["prompt"]`` / ``extras["completion"]``) are the
-    cold-start SFT data: the scripted baselines (or any stronger policy) as a teacher.
-    """
-
-    def __init__(self, policy: Policy, bank: Any = None) -> None:
-        self.policy = policy
-        self.bank = bank
-        self.last_extras: dict[str, Any] = {}
-
-    def reset(self, seed: int | None = None) -> None:
-        """Reset the wrapped policy."""
-        self.policy.reset(seed=seed)
-        self.last_extras = {}
+    def observe(self, reward: float, terminated: bool, truncated: bool, info: Any) -> None:
+        """Pass the outcome to the agent (its skill tracker needs it)."""
+        self.agent.observe(reward, terminated, truncated, info)
 
     def act(self, observation: Any, info: Mapping[str, Any]) -> Any:
-        """Ask the teacher, then write its choice as the reply the agent should give."""
-        action = self.policy.act(observation, info)
-        ids, names = _legal(observation, info)
-        text = observation.get("text", "") if isinstance(observation, Mapping) else str(observation)
-        messages = render_prompt(str(text), names, _skill_lines(self.bank))
-        chosen = int(np.asarray(action))
-        k = ids.index(chosen) if chosen in ids else 0
-        self.last_extras = {
-            "prompt": messages[-1]["content"],
-            "completion": f"ACTION: {k}",
-            "adapter": "teacher",
+        """Teacher's action, replayed through the agent so its prompt is recorded."""
+        from cosplay_agents.decision.state import rule_intention
+        from cosplay_agents.policy import legal_action_ids
+
+        action = int(np.asarray(self.teacher.act(observation, info)))
+        ids = [int(i) for i in legal_action_ids(observation)]
+        k = ids.index(action) + 1 if action in ids else 1
+        intention = rule_intention(self.agent.game, dict(info.get("predicates") or {}))
+        self.backend.replies = {
+            "action": f"INTENTION: {intention}\nACTION: {k}",
+            "skill": "SKILL: 1",
         }
-        return action
+        return self.agent.act(observation, info)

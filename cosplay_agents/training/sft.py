@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.training.adapters import AdapterModel
-from cosplay_agents.training.rollout import SYSTEM
 from cosplay_agents.trajectory import Trajectory
 
-__all__ = ["SFTConfig", "SFTExample", "encode", "examples_from_trajectories", "train_sft"]
+SYSTEM = "You play a game. Follow the answer format the user asks for."
+
+__all__ = ["SYSTEM", "SFTConfig", "SFTExample", "encode", "examples_from_trajectories", "train_sft"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class SFTExample:
     prompt: str
     reply: str
     system: str = SYSTEM
+    messages: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,7 @@ class SFTConfig:
 
 def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[int], int]:
     """Token ids of prompt + reply + end-of-turn, and how many of them are prompt."""
-    messages = [
+    messages = [{"role": r, "content": c} for r, c in example.messages] or [
         {"role": "system", "content": example.system},
         {"role": "user", "content": example.prompt},
     ]
@@ -68,10 +70,25 @@ def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[i
 def examples_from_trajectories(
     trajectories: Iterable[Trajectory], adapter: str = "action_taking"
 ) -> list[SFTExample]:
-    """Every recorded (prompt, completion) step of the trajectories, as SFT examples."""
+    """Every recorded (prompt, completion) of the trajectories, as SFT examples.
+
+    Decision-agent steps (``extras["calls"]``) give one example per model call, for the
+    adapter of its purpose (``action`` -> ``action_taking``, ``skill_selection`` ->
+    ``skill_retrieval``) with the exact chat messages; a step with a plain string ``prompt``
+    and ``completion`` gives one example for ``adapter``.
+    """
+    purposes = {"action": "action_taking", "skill_selection": "skill_retrieval"}
     out = []
     for traj in trajectories:
         for step in traj.steps:
+            calls = step.extras.get("calls")
+            if isinstance(calls, list) and calls:
+                for call in calls:
+                    reply, name = call.get("completion"), purposes.get(call.get("purpose", ""))
+                    if name and isinstance(reply, str) and reply:
+                        msgs = tuple((m["role"], m["content"]) for m in call["messages"])
+                        out.append(SFTExample(name, msgs[-1][1], reply, messages=msgs))
+                continue
             prompt, reply = step.extras.get("prompt"), step.extras.get("completion")
             if isinstance(prompt, str) and isinstance(reply, str) and reply:
                 out.append(SFTExample(adapter, prompt, reply))

@@ -77,7 +77,7 @@ def _tetris_script(messages: list[dict], body: dict) -> str:
 
 
 def test_bank_retrieval_skill_selection_and_adapters(tmp_path: Path) -> None:
-    models = ["fake-model", "action_taking", "skill_selection"]
+    models = ["fake-model", "action_taking", "skill_retrieval"]
     backend = make_backend("fake", script=_tetris_script, models=models)
     try:
         agent = SkillAgent(backend, "tetris", bank=tetris_bank(), seed=1, top_k=3)
@@ -91,16 +91,16 @@ def test_bank_retrieval_skill_selection_and_adapters(tmp_path: Path) -> None:
     assert first["skill"] == first["candidates"][1]["skill"]  # "SKILL: 2"
     assert first["skill_parse"] == "label"
     assert [c["purpose"] for c in first["calls"]] == ["skill_selection", "action"]
-    assert first["calls"][0]["adapter"] == "skill_selection"
+    assert first["calls"][0]["adapter"] == "skill_retrieval"
     assert first["adapter"] == "action_taking"
     assert "Active skill:" in first["prompt"][1]["content"]
-    assert requests[:2] == ["skill_selection", "action_taking"]
+    assert requests[:2] == ["skill_retrieval", "action_taking"]
     assert result.illegal["player"] == 0
     assert all(s.extras["skill"] for s in result.steps)
 
 
 def test_adapters_off_and_no_bank_ablations() -> None:
-    models = ["fake-model", "action_taking", "skill_selection"]
+    models = ["fake-model", "action_taking", "skill_retrieval"]
     backend = make_backend("fake", script=_tetris_script, models=models)
     try:
         off = SkillAgent(backend, "tetris", bank=tetris_bank(), use_adapters=False)

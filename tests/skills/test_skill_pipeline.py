@@ -196,6 +196,6 @@ def test_llm_reranker_decides_low_margin_segments():
     backend = _Answer("S2")
     (seg,) = segment_sequence(seq, [], index, config=cfg, reranker=backend)
     assert (seg.label, seg.reranked) == ("S2", True)
-    assert backend.requests == [("segment", ["S1", "S2", NEW])]
+    assert backend.requests == [("segmentation", ["S1", "S2", NEW])]
     (kept,) = segment_sequence(seq, [], index, config=cfg, reranker=_Answer("nonsense"))
     assert (kept.label, kept.reranked) == ("S1", False)  # unusable answer: the decode stands

@@ -68,4 +68,15 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     assert [m["iteration"] for m in metrics] == [0, 1, 2]
     assert summary["best"]["iteration"] in (0, 1, 2)
     assert summary["eval_seeds"] == [200_000]
-    assert metrics[1]["grpo"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions, all kept
+    assert metrics[1]["grpo"]["action_taking"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions
+    assert metrics[1]["decisions"] == 6
+    assert set(metrics[1]["grpo"]) >= {"action_taking", "segmentation", "contract", "curator"}
+
+    from cosplay_agents.training.ablation import ROWS, run_ablations
+
+    table = run_ablations(tmp_path, log=lambda line: None)
+    records = [p for p in (tmp_path / "ablation").rglob("*.json") if "records" in str(p)]
+    assert len(records) == len(ROWS)  # seven rows x one evaluation seed, all through the harness
+    for label in ROWS.values():
+        assert f"| {label} |" in table
+    assert "n/a" not in table

@@ -1,0 +1,204 @@
+"""The paper's ablation rows (Table 2), evaluated by the harness from a run's saved artefacts.
+
+Rows and what each loads from ``RUN_DIR/checkpoints`` (``iter-0000`` is the cold start):
+
+==================== ==================================== ===========================
+row                  adapters                             skill bank
+==================== ==================================== ===========================
+base                 none (base model)                    none
+sft_no_skills        iter-0000 (SFT)                      none
+sft_first_bank       iter-0000 (SFT)                      bank of iter-0001
+sft_final_bank       iter-0000 (SFT)                      bank of the best iteration
+grpo_no_skills       best of a ``--no-skills`` run (*)    none
+grpo_first_bank      best iteration                       bank of iter-0001
+full                 best iteration                       bank of the best iteration
+==================== ==================================== ===========================
+
+(*) given with ``no_skills_run``; without one, the co-evolved adapters play without a bank and
+the table says so. Each row is one harness agent (``cosplay_agents.training.ablation:
+trained_agent`` with its options), run by :func:`~cosplay_agents.harness.runner.run_suite` on
+the run's evaluation seeds, so records, resume and trajectories are the harness's own.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["ROWS", "ablation_suite", "ablation_table", "run_ablations", "trained_agent"]
+
+ROWS: dict[str, str] = {
+    "base": "Base model",
+    "sft_no_skills": "SFT w/o Skill",
+    "sft_first_bank": "SFT + 1st Skill",
+    "sft_final_bank": "SFT + Final Skill",
+    "grpo_no_skills": "GRPO w/o Skill",
+    "grpo_first_bank": "GRPO + 1st Skill",
+    "full": "COS-PLAY (full co-evolution)",
+}
+
+_CACHE: dict[tuple[str, str], Any] = {}
+
+
+def _trainer(model: str, lora: dict[str, Any], checkpoint: str | None) -> Any:
+    """A trainer over ``model`` with ``checkpoint``'s adapters (cached per process)."""
+    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.checkpoint import load_checkpoint
+    from cosplay_agents.training.grpo import GRPOTrainer
+
+    key = (model, str(checkpoint))
+    if key not in _CACHE:
+        settings = LoraSettings(**{**lora, "target_modules": tuple(lora["target_modules"])})
+        trainer = GRPOTrainer(AdapterModel.from_pretrained(model, settings=settings))
+        if checkpoint is not None:
+            load_checkpoint(checkpoint, trainer.model, trainer)
+        _CACHE[key] = trainer
+    return _CACHE[key]
+
+
+def trained_agent(
+    seed: int | None = None,
+    *,
+    game: str,
+    run_dir: str,
+    checkpoint: str | None = None,
+    bank: str | None = None,
+) -> Any:
+    """The decision agent of a saved run (the harness builds it as ``module:function``).
+
+    Args:
+        seed: the harness's policy seed (sampling seeds derive from it).
+        game: the game key.
+        run_dir: the training run (its ``config.json`` names the model and LoRA settings).
+        checkpoint: checkpoint folder whose adapters act; ``None`` for the base model.
+        bank: a checkpoint folder whose ``bank.json`` is the (frozen) skill bank; ``None``
+            for no skills.
+    """
+    from cosplay_agents.decision.agent import SkillAgent
+    from cosplay_agents.skills.bank import SkillBank
+    from cosplay_agents.training.chat import TrainerChatBackend
+    from cosplay_agents.training.rollout import DECISION_ADAPTERS
+
+    cfg = json.loads((Path(run_dir) / "config.json").read_text())
+    trainer = _trainer(cfg["model"], cfg["lora"], checkpoint)
+    skill_bank = None
+    if bank is not None and (Path(bank) / "bank.json").is_file():
+        skill_bank = SkillBank.from_dict(json.loads((Path(bank) / "bank.json").read_text()))
+    backend = TrainerChatBackend(trainer, max_prompt_tokens=int(cfg["max_prompt_tokens"]))
+    return SkillAgent(
+        backend,
+        game,
+        bank=skill_bank,
+        skills="fixed" if skill_bank is not None else "none",
+        use_adapters=checkpoint is not None,
+        adapters=DECISION_ADAPTERS,
+        max_tokens=int(cfg["max_new_tokens"]),
+        max_view_chars=int(cfg["max_view_chars"]),
+        history=3,
+        seed=seed,
+    )
+
+
+def _best(run: Path) -> Path:
+    summary = run / "summary.json"
+    if not summary.is_file():
+        raise FileNotFoundError(f"{run} has no summary.json: finish the run first")
+    it = json.loads(summary.read_text())["best"]["iteration"]
+    return run / "checkpoints" / f"iter-{int(it):04d}"
+
+
+def ablation_suite(run_dir: str | Path, no_skills_run: str | Path | None = None) -> Any:
+    """The harness suite of the seven rows on the run's evaluation seeds."""
+    from cosplay_agents.harness.suite import parse_suite
+
+    run = Path(run_dir).resolve()
+    cfg = json.loads((run / "config.json").read_text())
+    ck = run / "checkpoints"
+    sft, first, best = ck / "iter-0000", ck / "iter-0001", _best(run)
+    grpo_ns = _best(Path(no_skills_run).resolve()) if no_skills_run else best
+    plan = {
+        "base": (None, None),
+        "sft_no_skills": (sft, None),
+        "sft_first_bank": (sft, first),
+        "sft_final_bank": (sft, best),
+        "grpo_no_skills": (grpo_ns, None),
+        "grpo_first_bank": (best, first),
+        "full": (best, best),
+    }
+    agents = []
+    for row, (adapters, bank) in plan.items():
+        options: dict[str, Any] = {"game": cfg["game"], "run_dir": str(run)}
+        if row == "grpo_no_skills" and no_skills_run:
+            options["run_dir"] = str(Path(no_skills_run).resolve())
+        if adapters is not None:
+            options["checkpoint"] = str(adapters)
+        if bank is not None:
+            options["bank"] = str(bank)
+        agents.append(
+            {
+                "name": "cosplay_agents.training.ablation:trained_agent",
+                "label": row,
+                "options": options,
+            }
+        )
+    game = {"seeds": list(cfg["eval_seeds"]), "max_steps": int(cfg["max_steps"])}
+    return parse_suite(
+        {"name": "ablation", "agents": agents, "games": {cfg["game"]: game}, "concurrency": 1}
+    )
+
+
+def ablation_table(out_dir: str | Path, game: str, note: str = "") -> str:
+    """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records."""
+    from cosplay_agents.harness.stats import t_ci
+
+    returns: dict[str, list[float]] = {row: [] for row in ROWS}
+    for path in sorted((Path(out_dir)).rglob("*.json")):
+        try:
+            rec = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            continue
+        if isinstance(rec, dict) and rec.get("status") == "ok" and rec.get("agent") in returns:
+            returns[rec["agent"]].append(float(rec["return"]))
+    lines = [f"| Model | {game} |", "|---|---|"]
+    for row, label in ROWS.items():
+        values = returns[row]
+        if not values:
+            cell = "n/a"
+        elif len(values) < 2:
+            cell = f"{values[0]:.1f}"
+        else:
+            s = t_ci(values)
+            cell = f"{s.mean:.1f} ± {s.half_width:.1f}"
+        lines.append(f"| {label} | {cell} |")
+    text = "\n".join(lines) + "\n"
+    if note:
+        text += f"\n{note}\n"
+    return text
+
+
+def run_ablations(
+    run_dir: str | Path,
+    no_skills_run: str | Path | None = None,
+    log: Callable[[str], None] = print,
+) -> str:
+    """Run the seven rows through the harness into ``RUN_DIR/ablation``; write the table."""
+    from cosplay_agents.harness.runner import run_suite
+
+    run = Path(run_dir)
+    cfg = json.loads((run / "config.json").read_text())
+    out = run / "ablation"
+    summary = run_suite(ablation_suite(run, no_skills_run), out)
+    if summary.failed:
+        log(f"{summary.failed} ablation episode(s) failed; see {out}/records")
+    note = (
+        ""
+        if no_skills_run
+        else "GRPO w/o Skill: no --no-skills run was given; the co-evolved adapters play "
+        "without a bank."
+    )
+    table = ablation_table(out, cfg["game"], note)
+    (out / "table.md").write_text(table)
+    log(table)
+    return table

@@ -1,0 +1,214 @@
+"""Chat backends over the training model: the decision agent's sampler and the bank's sampler.
+
+The real agents run unchanged during training; only their backend is the trainer's model:
+
+* :class:`TrainerChatBackend` is an ordinary :class:`~cosplay_agents.llm.protocol.ChatBackend`
+  for :class:`~cosplay_agents.decision.agent.SkillAgent`. Each reply is sampled token by token
+  by :meth:`~cosplay_agents.training.grpo.GRPOTrainer.sample` with the requested adapter, and
+  the result carries ``training`` (prompt and completion token ids, the sampling policy's
+  log-probabilities, adapter and adapter version). The agent copies it into the step's
+  ``extras["calls"]``, so GRPO later trains on exactly the text the agent acted on.
+* :class:`BankSampler` is the skill-bank agent's group sampler
+  (:class:`~cosplay_agents.skills.backend.GroupSampler`): each LLM hook of the pipeline gets
+  ``G`` completions of its prompt with its own adapter (``segmentation``, ``contract``,
+  ``curator``); the pipeline acts on the first and the sampler keeps the whole group with the
+  stage's context for :mod:`cosplay_agents.training.bank_rewards`.
+
+Per-call ``temperature`` is ignored on purpose: log-probabilities must come from the
+distribution the trainer samples from (the GRPO config's temperature), or the PPO ratio would
+compare unlike things.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from cosplay_agents.llm.protocol import ChatResult, Usage, UsageMeter
+from cosplay_agents.training.grpo import GRPOTrainer, Sample
+
+__all__ = ["BankSampler", "SampledGroup", "SampledResult", "TrainerChatBackend", "prompt_ids"]
+
+
+@dataclass(frozen=True)
+class SampledResult(ChatResult):
+    """A :class:`ChatResult` that also carries what training needs (``None`` for the base)."""
+
+    training: dict[str, Any] | None = None
+
+
+def prompt_ids(tokenizer: Any, messages: Sequence[Mapping[str, str]], limit: int) -> list[int]:
+    """Chat-template token ids of ``messages`` (generation prompt added), cut to ``limit``.
+
+    The cut keeps the end (the question and the answer format) and drops the start.
+    """
+    ids = tokenizer.apply_chat_template(
+        [dict(m) for m in messages], add_generation_prompt=True, tokenize=True
+    )
+    if isinstance(ids, Mapping):
+        ids = ids["input_ids"]
+    ids = [int(i) for i in ids]
+    return ids[-limit:] if limit and len(ids) > limit else ids
+
+
+def _draw(
+    trainer: GRPOTrainer,
+    adapter: str | None,
+    ids: list[int],
+    n: int,
+    seed: int | None,
+    max_tokens: int | None,
+) -> list[Sample]:
+    """Sample with ``adapter``, or with the base model (every adapter off) for ``None``."""
+    model = trainer.model
+    if adapter is None:
+        with model.reference():
+            return trainer.sample(model.names[0], ids, n=n, seed=seed, max_new_tokens=max_tokens)
+    return trainer.sample(adapter, ids, n=n, seed=seed, max_new_tokens=max_tokens)
+
+
+class TrainerChatBackend:
+    """The decision agent's backend during training and evaluation of trained adapters.
+
+    Args:
+        trainer: the trainer whose model samples (and whose versions stamp the samples).
+        name: model name reported in results.
+        max_prompt_tokens: prompts longer than this keep their last tokens.
+    """
+
+    def __init__(
+        self, trainer: GRPOTrainer, name: str = "trainer", max_prompt_tokens: int = 1024
+    ) -> None:
+        self.trainer = trainer
+        self.name = name
+        self.meter = UsageMeter()
+        self.max_prompt_tokens = max_prompt_tokens
+
+    @property
+    def adapters(self) -> list[str]:
+        """The adapters this backend serves (the agent's ``use_adapters="auto"`` reads it)."""
+        return list(self.trainer.model.names)
+
+    def chat(
+        self,
+        messages: Sequence[Mapping[str, str]],
+        *,
+        adapter: str | None = None,
+        n: int = 1,
+        temperature: float = 0.0,
+        top_p: float = 1.0,
+        max_tokens: int = 256,
+        seed: int | None = None,
+        stop: Sequence[str] | None = None,
+        choices: Sequence[str] | None = None,
+    ) -> SampledResult:
+        """Sample ``n`` replies; the first one's tokens go into ``training``."""
+        if adapter is not None and adapter not in self.trainer.model.names:
+            from cosplay_agents.llm.protocol import ModelNotFoundError
+
+            raise ModelNotFoundError(f"no adapter {adapter!r}; adapters: {self.adapters}")
+        tok = self.trainer.model.tokenizer
+        ids = prompt_ids(tok, messages, self.max_prompt_tokens)
+        samples = _draw(self.trainer, adapter, ids, n, seed, max_tokens)
+        texts = [tok.decode(s.completion_ids, skip_special_tokens=True) for s in samples]
+        usage = Usage(len(ids) * n, sum(len(s.completion_ids) for s in samples))
+        self.meter.record(usage, adapter)
+        first = samples[0]
+        training = None
+        if adapter is not None:
+            training = {
+                "prompt_ids": first.prompt_ids,
+                "completion_ids": first.completion_ids,
+                "logprobs": [round(x, 7) for x in first.logprobs],
+                "adapter": adapter,
+                "version": first.version,
+            }
+        return SampledResult(
+            texts, usage, self.name, adapter, finish_reasons=["sampled"] * n, training=training
+        )
+
+    async def achat(self, messages: Sequence[Mapping[str, str]], **options: Any) -> SampledResult:
+        """Same as :meth:`chat` (sampling is CPU/GPU-bound; there is nothing to await)."""
+        return self.chat(messages, **options)
+
+    def close(self) -> None:
+        """Nothing to release (the trainer owns the model)."""
+
+
+@dataclass
+class SampledGroup:
+    """One skill-bank prompt and its ``G`` sampled completions, with the stage's context."""
+
+    stage: str
+    context: dict[str, Any]
+    texts: list[str]
+    samples: list[Sample]
+    rewards: list[float] = field(default_factory=list)
+
+
+class BankSampler:
+    """Group sampler for the skill-bank agent's LLM hooks (see the module docstring).
+
+    Args:
+        trainer: the trainer whose model samples.
+        group_size: completions per prompt (the G of GRPO).
+        max_prompt_tokens: prompts longer than this keep their last tokens.
+        max_groups: at most this many groups per stage are sampled in one bank update (the
+            rest of the prompts get the deterministic answer), which bounds the cost.
+    """
+
+    usage: dict[str, int]
+
+    def __init__(
+        self,
+        trainer: GRPOTrainer,
+        group_size: int = 4,
+        max_prompt_tokens: int = 1024,
+        max_groups: int = 8,
+    ) -> None:
+        self.trainer = trainer
+        self.group_size = group_size
+        self.max_prompt_tokens = max_prompt_tokens
+        self.max_groups = max_groups
+        self.groups: list[SampledGroup] = []
+        self.usage = {"calls": 0, "prompt_tokens": 0, "completion_tokens": 0}
+
+    def sample_group(
+        self,
+        messages: Sequence[Mapping[str, str]],
+        *,
+        adapter: str | None,
+        choices: Sequence[str] | None,
+        context: Mapping[str, Any],
+    ) -> list[str]:
+        """Sample ``group_size`` completions with the stage's adapter; keep them; return them.
+
+        Past ``max_groups`` of a stage it returns ``[]``, which every stage reads as "no
+        usable answer" and so keeps its deterministic choice.
+        """
+        stage = str(context.get("stage", adapter))
+        if adapter is None or sum(g.stage == stage for g in self.groups) >= self.max_groups:
+            return []
+        tok = self.trainer.model.tokenizer
+        ids = prompt_ids(tok, messages, self.max_prompt_tokens)
+        samples = self.trainer.sample(
+            adapter, ids, n=self.group_size, group=f"{stage}-{len(self.groups)}"
+        )
+        texts = [tok.decode(s.completion_ids, skip_special_tokens=True) for s in samples]
+        self.groups.append(SampledGroup(stage, dict(context), texts, samples))
+        self.usage["calls"] += 1
+        self.usage["prompt_tokens"] += len(ids) * len(samples)
+        self.usage["completion_tokens"] += sum(len(s.completion_ids) for s in samples)
+        return texts
+
+    def chat(
+        self,
+        messages: Sequence[Mapping[str, str]],
+        *,
+        adapter: str | None = None,
+        choices: Sequence[str] | None = None,
+    ) -> str:
+        """A single reply (for callers that do not know about groups): the group's first."""
+        texts = self.sample_group(messages, adapter=adapter, choices=choices, context={})
+        return texts[0] if texts else ""
