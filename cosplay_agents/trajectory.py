@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +30,7 @@ from typing import Any
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from cosplay_agents.atomic import atomic_path
 from cosplay_envs.core import json_safe
 
 __all__ = [
@@ -176,11 +176,6 @@ class Trajectory:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
-def _atomic_target(path: Path) -> tuple[int, str]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-
-
 def write_mcap(path: str | os.PathLike[str], trajectory: Trajectory) -> Path:
     """Write ``trajectory`` to ``path`` atomically and return the path.
 
@@ -188,49 +183,42 @@ def write_mcap(path: str | os.PathLike[str], trajectory: Trajectory) -> Path:
     ``trajectory.agents`` that never acted, so every seat has a channel.
     """
     target = Path(path)
-    fd, tmp_name = _atomic_target(target)
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            writer = Writer(stream, compression=CompressionType.ZSTD)
-            writer.start(profile="", library="cosplay")
-            schema_id = writer.register_schema(
-                name="cosplay.Step",
-                encoding="jsonschema",
-                data=json.dumps(STEP_SCHEMA, sort_keys=True).encode(),
+    with atomic_path(target) as tmp, open(tmp, "wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="cosplay")
+        schema_id = writer.register_schema(
+            name="cosplay.Step",
+            encoding="jsonschema",
+            data=json.dumps(STEP_SCHEMA, sort_keys=True).encode(),
+        )
+        seats = list(dict.fromkeys([s.agent for s in trajectory.steps]))
+        seats += [seat for seat in trajectory.agents if seat not in seats]
+        channels = {
+            seat: writer.register_channel(
+                topic=topic_for(seat),
+                message_encoding="json",
+                schema_id=schema_id,
+                metadata={"agent_name": trajectory.agents.get(seat, "")},
             )
-            seats = list(dict.fromkeys([s.agent for s in trajectory.steps]))
-            seats += [seat for seat in trajectory.agents if seat not in seats]
-            channels = {
-                seat: writer.register_channel(
-                    topic=topic_for(seat),
-                    message_encoding="json",
-                    schema_id=schema_id,
-                    metadata={"agent_name": trajectory.agents.get(seat, "")},
-                )
-                for seat in seats
-            }
-            for step in trajectory.steps:
-                writer.add_message(
-                    channel_id=channels[step.agent],
-                    log_time=int(step.t),
-                    publish_time=int(step.t),
-                    sequence=int(step.t),
-                    data=json.dumps(step.to_json(), separators=(",", ":")).encode(),
-                )
-            header = {
-                "episode_id": json.dumps(trajectory.episode_id),
-                "game": json.dumps(trajectory.game),
-                "seed": json.dumps(int(trajectory.seed)),
-                "agents": json.dumps(json_safe(trajectory.agents), sort_keys=True),
-                "meta": json.dumps(json_safe(trajectory.meta), sort_keys=True),
-            }
-            writer.add_metadata(METADATA_NAME, header)
-            writer.finish()
-        os.replace(tmp_name, target)
-    except BaseException:
-        if os.path.exists(tmp_name):
-            os.unlink(tmp_name)
-        raise
+            for seat in seats
+        }
+        for step in trajectory.steps:
+            writer.add_message(
+                channel_id=channels[step.agent],
+                log_time=int(step.t),
+                publish_time=int(step.t),
+                sequence=int(step.t),
+                data=json.dumps(step.to_json(), separators=(",", ":")).encode(),
+            )
+        header = {
+            "episode_id": json.dumps(trajectory.episode_id),
+            "game": json.dumps(trajectory.game),
+            "seed": json.dumps(int(trajectory.seed)),
+            "agents": json.dumps(json_safe(trajectory.agents), sort_keys=True),
+            "meta": json.dumps(json_safe(trajectory.meta), sort_keys=True),
+        }
+        writer.add_metadata(METADATA_NAME, header)
+        writer.finish()
     return target
 
 

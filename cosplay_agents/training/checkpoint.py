@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.atomic import write_text_atomic
 from cosplay_agents.training.adapters import AdapterModel, atomic_directory
 from cosplay_agents.training.grpo import GRPOTrainer
 
@@ -41,20 +41,6 @@ class Checkpoint:
     iteration: int
     state: dict[str, Any]
     bank: dict[str, Any] | None
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_checkpoint(
@@ -85,7 +71,7 @@ def save_checkpoint(
             "active": model.active,
         }
         (tmp / "state.json").write_text(json.dumps(doc, sort_keys=True, indent=1))
-    _write_text_atomic(root / _LATEST, target.name + "\n")
+    write_text_atomic(root / _LATEST, target.name + "\n")
     return target
 
 
