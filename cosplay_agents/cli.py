@@ -68,6 +68,21 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("--opponents", help="agent filling the other seats of avalon/diplomacy")
     p.add_argument("--max-steps", type=int, help="override the step cap of every game")
     p.add_argument("--no-trajectories", action="store_true", help="skip the MCAP files")
+    llm = p.add_argument_group(
+        "cosplay agent", "backend of every 'cosplay' agent entry (e.g. --agents cosplay)"
+    )
+    llm.add_argument(
+        "--llm",
+        metavar="SPEC",
+        help="smollm2 (embedded), local:PATH, openai:MODEL (with --base-url), fake",
+    )
+    llm.add_argument("--base-url", metavar="URL", help="OpenAI-compatible server for openai:MODEL")
+    llm.add_argument(
+        "--api-key-env",
+        metavar="NAME",
+        help="environment variable holding the server's key (default: COSPLAY_LLM_API_KEY, "
+        "then OPENAI_API_KEY); keys are never taken on the command line",
+    )
     p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     _configure_report_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -90,6 +105,15 @@ def _run_bench(args: argparse.Namespace) -> int:
     from cosplay_agents.harness.runner import run_suite
     from cosplay_agents.harness.suite import SuiteError, load_suite
 
+    llm_options = {
+        key: value
+        for key, value in (
+            ("llm", args.llm),
+            ("base_url", args.base_url),
+            ("api_key_env", args.api_key_env),
+        )
+        if value is not None
+    }
     try:
         suite = load_suite(args.suite).override(
             agents=args.agents,
@@ -101,13 +125,17 @@ def _run_bench(args: argparse.Namespace) -> int:
             opponents=args.opponents,
             max_steps=args.max_steps,
             trajectories=False if args.no_trajectories else None,
+            agent_options={"cosplay": llm_options} if llm_options else None,
         )
     except SuiteError as exc:
         print(f"cosplay bench: {exc}", file=sys.stderr)
         return 2
     run_dir = args.run_dir or f"runs/{suite.name}"
     progress = make_progress(quiet=True if args.quiet else None)
-    summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress)
+    try:
+        summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress)
+    finally:
+        _close_llm_backends()
     report = build_report(
         run_dir,
         method="bootstrap" if args.bootstrap else "t",
@@ -121,6 +149,13 @@ def _run_bench(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 1 if summary.failed else 0
+
+
+def _close_llm_backends() -> None:
+    """Close the decision agent's shared backends, if a run built any (fake servers, pools)."""
+    factory = sys.modules.get("cosplay_agents.decision.factory")
+    if factory is not None:
+        factory.close_shared_backends()
 
 
 def _configure_report(p: argparse.ArgumentParser) -> None:

@@ -1,10 +1,19 @@
 """Agent names the harness understands, and how a policy is built for one seat of one episode.
 
-A suite names agents by string (``"random"``, ``"scripted"``, later ``"cosplay"``). Each name
-maps to a factory ``factory(game, seed, **options) -> Policy``; other packages add theirs with
-:func:`register_agent` (the LLM decision agent registers ``"cosplay"`` that way), so the harness
-never grows an if/elif chain. A ``"package.module:Class"`` string also works as an agent name:
-the class is built as ``Class(seed=seed, **options)``.
+A suite names agents by string (``"random"``, ``"scripted"``, ``"cosplay"``). Each name maps
+to a factory ``factory(game, seed, **options) -> Policy``; other packages add theirs with
+:func:`register_agent`, so the harness never grows an if/elif chain. A
+``"package.module:Class"`` string also works as an agent name: the class is built as
+``Class(seed=seed, **options)``.
+
+A registration may also bring a ``check(options)`` that validates an options table when the
+suite is loaded (raising :class:`OptionError` naming the option), and an
+``available(options)`` that says why the agent cannot run here (a missing extra), so a suite
+fails on a typo before any episode runs and an agent without its extra is skipped loudly
+instead of failing every episode.
+
+``"cosplay"`` is the LLM decision agent (:mod:`cosplay_agents.decision`); it is registered
+here lazily: nothing of it (and no torch) is imported until a cosplay agent is checked or built.
 """
 
 from __future__ import annotations
@@ -18,7 +27,10 @@ from cosplay_agents.policy import Policy
 
 __all__ = [
     "AgentFactory",
+    "OptionError",
+    "agent_availability",
     "agent_names",
+    "check_agent_options",
     "derive_seed",
     "make_agent",
     "register_agent",
@@ -27,11 +39,41 @@ __all__ = [
 #: ``factory(game, seed, **options) -> Policy``; ``game`` is a harness game key.
 AgentFactory = Callable[..., Policy]
 
+#: ``check(options)``: raises :class:`OptionError` for an invalid options table.
+OptionCheck = Callable[[Mapping[str, Any]], None]
+#: ``available(options)``: ``None`` when the agent can run here, else the reason.
+Availability = Callable[[Mapping[str, Any]], "str | None"]
+
 _REGISTRY: dict[str, AgentFactory] = {}
+_CHECKS: dict[str, OptionCheck] = {}
+_AVAILABLE: dict[str, Availability] = {}
 
 
-def register_agent(name: str, factory: AgentFactory, *, replace: bool = False) -> None:
+class OptionError(ValueError):
+    """An agent option is invalid; ``key`` names it (the suite prefixes its own path)."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"{key}: {message}")
+        self.key = key
+        self.message = message
+
+
+def register_agent(
+    name: str,
+    factory: AgentFactory,
+    *,
+    replace: bool = False,
+    check: OptionCheck | None = None,
+    available: Availability | None = None,
+) -> None:
     """Make ``name`` usable in suites and on the command line.
+
+    Args:
+        name: the agent name.
+        factory: ``factory(game, seed, **options) -> Policy``.
+        replace: allow overriding an existing registration.
+        check: validates an options table at suite load time (see the module docstring).
+        available: why the agent cannot run here, or None (see the module docstring).
 
     Raises:
         ValueError: ``name`` is taken and ``replace`` is false (two packages silently
@@ -42,6 +84,27 @@ def register_agent(name: str, factory: AgentFactory, *, replace: bool = False) -
     if name in _REGISTRY and not replace:
         raise ValueError(f"agent {name!r} is already registered; pass replace=True to override")
     _REGISTRY[name] = factory
+    for table, hook in ((_CHECKS, check), (_AVAILABLE, available)):
+        table.pop(name, None)
+        if hook is not None:
+            table[name] = hook
+
+
+def check_agent_options(name: str, options: Mapping[str, Any]) -> None:
+    """Validate ``options`` for agent ``name`` (no-op for agents without a check).
+
+    Raises:
+        OptionError: an option is invalid; its ``key`` names the option.
+    """
+    check = _CHECKS.get(name)
+    if check is not None:
+        check(options)
+
+
+def agent_availability(name: str, options: Mapping[str, Any]) -> str | None:
+    """``None`` when agent ``name`` can run here with ``options``, else the reason."""
+    available = _AVAILABLE.get(name)
+    return available(options) if available is not None else None
 
 
 def agent_names() -> list[str]:
@@ -60,8 +123,33 @@ def _baseline(name: str) -> AgentFactory:
     return factory
 
 
+def _cosplay(game: str, seed: int | None = None, **options: Any) -> Policy:
+    from cosplay_agents.decision.factory import make_cosplay_agent
+
+    return make_cosplay_agent(game, seed, **options)
+
+
+def _cosplay_check(options: Mapping[str, Any]) -> None:
+    from cosplay_agents.decision.factory import check_cosplay_options
+
+    try:
+        check_cosplay_options(options)
+    except ValueError as exc:
+        key = getattr(exc, "key", None)
+        if isinstance(exc, OptionError) or key is None:
+            raise
+        raise OptionError(key, getattr(exc, "message", str(exc))) from None
+
+
+def _cosplay_available(options: Mapping[str, Any]) -> str | None:
+    from cosplay_agents.decision.factory import cosplay_availability
+
+    return cosplay_availability(options)
+
+
 register_agent("random", _baseline("random"))
 register_agent("scripted", _baseline("scripted"))
+register_agent("cosplay", _cosplay, check=_cosplay_check, available=_cosplay_available)
 
 
 def make_agent(

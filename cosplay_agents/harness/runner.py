@@ -6,6 +6,11 @@ with another fingerprint (the suite changed under the same episode id) is rerun 
 overwritten. An episode whose policy or env raises gets a ``failed`` record with the error and
 the run goes on.
 
+LLM policies report their token usage and latency through ``drain_usage()``; the runner puts
+it into the record per seat (``usage``), never into env infos or trajectories, since
+latencies are clock readings. An agent that cannot run here (a local model without its extra)
+is skipped like a game without its extra: loudly, in ``skipped.json`` as ``agent <label>``.
+
 Memory stays flat in the number of episodes: specs are generated lazily, results go straight
 to disk, and only per-(agent, game) running sums are kept.
 """
@@ -21,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.harness.agents import derive_seed, make_agent
+from cosplay_agents.harness.agents import agent_availability, derive_seed, make_agent
 from cosplay_agents.harness.episode import make_env, play_aec, play_gym
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.progress import NullProgress, Progress
@@ -48,6 +53,7 @@ class RunSummary:
     failed: int = 0
     stale: int = 0
     skipped_games: dict[str, str] = field(default_factory=dict)
+    skipped_agents: dict[str, str] = field(default_factory=dict)
 
 
 def _spec_header(spec: EpisodeSpec) -> dict[str, Any]:
@@ -74,9 +80,10 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
     record = _spec_header(spec)
     started = time.perf_counter()
     result = None
+    policies: dict[str, Any] = {}
     try:
         seat_policy = make_agent(spec.agent_name, spec.game, spec.policy_seed, spec.agent_options)
-        policies = {spec.seat: seat_policy}
+        policies[spec.seat] = seat_policy
         for seat, name in spec.opponents.items():
             policies[seat] = make_agent(name, spec.game, derive_seed(spec.seed, seat))
         for seat, policy in policies.items():  # the seat under test: derive_seed == policy_seed
@@ -116,6 +123,9 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
             record["seat_outcomes"] = {
                 s: game.outcome(result.final_info.get(s, {}), r) for s, r in result.returns.items()
             }
+    usage = _drain_usage(policies)
+    if usage:
+        record["usage"] = usage
     record["wall_seconds"] = round(time.perf_counter() - started, 6)
     if trajectories and result is not None:
         agents = {spec.seat: spec.agent, **spec.opponents}
@@ -132,6 +142,16 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
         record["trajectory"] = str(path.relative_to(run_dir))
     write_json_atomic(record_path(run_dir, spec.episode_id), record)
     return record
+
+
+def _drain_usage(policies: Mapping[str, Any]) -> dict[str, Any]:
+    """Each LLM seat's usage of the episode (calls, tokens, latency, counters), by seat."""
+    usage = {}
+    for seat, policy in policies.items():
+        drain = getattr(policy, "drain_usage", None)
+        if callable(drain):
+            usage[seat] = drain()
+    return usage
 
 
 def _announce_skips(skipped: dict[str, str], notify: Callable[[str], None]) -> None:
@@ -165,11 +185,21 @@ async def arun_suite(
         reason = availability(game_spec(entry.game))
         if reason is not None:
             summary.skipped_games[entry.game] = reason
-    write_json_atomic(run_dir / "skipped.json", summary.skipped_games)
-    _announce_skips(summary.skipped_games, notify)
+    for agent in suite.agents:
+        reason = agent_availability(agent.name, agent.options)
+        if reason is not None:
+            summary.skipped_agents[agent.label] = reason
+    skipped = {**summary.skipped_games}
+    skipped.update({f"agent {label}": why for label, why in summary.skipped_agents.items()})
+    write_json_atomic(run_dir / "skipped.json", skipped)
+    _announce_skips(skipped, notify)
 
     def runnable() -> Iterator[EpisodeSpec]:
-        return (s for s in suite.episodes() if s.game not in summary.skipped_games)
+        return (
+            s
+            for s in suite.episodes()
+            if s.game not in summary.skipped_games and s.agent not in summary.skipped_agents
+        )
 
     def pending() -> Iterator[EpisodeSpec]:
         for spec in runnable():

@@ -3,7 +3,7 @@
 A suite file (see ``benchmarks/suites/*.toml`` and ``docs/harness.md``)::
 
     name = "smoke"
-    agents = ["random", "scripted"]          # or [[agents]] tables: name, label, episodes, options
+    agents = ["random", "scripted"]          # or [[agents]] tables (see below)
     concurrency = 8
 
     [games."2048"]
@@ -15,6 +15,14 @@ A suite file (see ``benchmarks/suites/*.toml`` and ``docs/harness.md``)::
     episodes = 1
     opponents = "scripted"                   # who fills the other seats
     seats = ["player_0", "player_1"]         # optional: seats the agent under test takes
+
+    [[agents]]                               # an agent under test with its own budget
+    name = "cosplay"
+    label = "cosplay (reduced: 1 episode, 10 steps)"   # the table row
+    episodes = 1                             # at most this many seeds per game
+    max_steps = 10                           # caps every game's step cap for this agent
+    games = ["2048", "tetris"]               # only these games
+    options = { llm = "smollm2", constrained = true }
 
 Every error names the offending key (``games.avalon.opponents``), because suites are edited
 by hand and a ``KeyError`` from deep in a run helps nobody.
@@ -31,8 +39,20 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.harness.agents import derive_seed
+from cosplay_agents.harness.agents import OptionError, check_agent_options, derive_seed
 from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.suite_entries import (
+    AgentEntry,
+    SuiteError,
+    _check_keys,
+    _fail,
+    _game_key,
+    _int,
+    _str,
+    _table,
+    default_cap,
+    parse_agent,
+)
 
 __all__ = [
     "SUITES_DIR",
@@ -49,53 +69,10 @@ __all__ = [
 SUITES_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "suites"
 
 _TOP_KEYS = {"name", "description", "agents", "games", "concurrency", "trajectories"}
-_AGENT_KEYS = {"name", "label", "episodes", "options", "games"}
+#: Agent options that configure a backend; ``--llm`` naming another backend drops them.
+_BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options")
 _GAME_KEYS = {"episodes", "seeds", "seed_start", "max_steps", "opponents", "seats", "env_kwargs"}
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-
-
-class SuiteError(ValueError):
-    """A suite file or override is invalid; the message starts with the offending key."""
-
-
-def _fail(key: str, message: str) -> SuiteError:
-    return SuiteError(f"{key}: {message}")
-
-
-def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    for key in table:
-        if key not in allowed:
-            path = f"{where}.{key}" if where else key
-            raise _fail(path, f"unknown key (accepted: {', '.join(sorted(allowed))})")
-
-
-def _int(value: Any, key: str, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise _fail(key, f"must be an integer >= {minimum}, got {value!r}")
-    return value
-
-
-def _str(value: Any, key: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise _fail(key, f"must be a non-empty string, got {value!r}")
-    return value
-
-
-def _table(value: Any, key: str) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _fail(key, f"must be a table, got {type(value).__name__}")
-    return dict(value)
-
-
-@dataclass(frozen=True)
-class AgentEntry:
-    """An agent under test: a registered name (or ``module:Class``) plus its row label."""
-
-    name: str
-    label: str
-    options: dict[str, Any] = field(default_factory=dict)
-    episodes: int | None = None
-    games: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -176,6 +153,8 @@ class Suite:
                 spec = game_spec(entry.game)
                 seeds = entry.seeds[: agent.episodes] if agent.episodes else entry.seeds
                 seats = entry.seats or spec.seats
+                env_cap = default_cap(spec.target) if spec.kind == "gym" else None
+                max_steps = agent.step_cap(entry.max_steps, env_cap)
                 for seat in seats:
                     others = {s: entry.opponents for s in spec.seats if s != seat}
                     for seed in seeds:
@@ -188,7 +167,7 @@ class Suite:
                             seat=seat,
                             seed=seed,
                             opponents=others,
-                            max_steps=entry.max_steps,
+                            max_steps=max_steps,
                             env_kwargs=entry.env_kwargs,
                         )
 
@@ -208,12 +187,48 @@ class Suite:
         opponents: str | None = None,
         max_steps: int | None = None,
         trajectories: bool | None = None,
+        agent_options: Mapping[str, Mapping[str, Any]] | None = None,
     ) -> Suite:
-        """Apply command-line overrides; validated like the file, errors name the flag."""
+        """Apply command-line overrides; validated like the file, errors name the flag.
+
+        ``agents`` keeps the suite's own entry (label, budget, options) for a name it has, so
+        ``--agents cosplay`` on the default preset runs its reduced, labelled cosplay row.
+        ``agent_options`` maps an agent name to options merged into every entry of that name
+        (``--llm`` / ``--base-url`` set the ``cosplay`` entries'); an ``llm`` naming another
+        backend first drops the entry's backend settings (``base_url``, ``api_key_env``,
+        ``backend_options``), which belong to the old one. An option error names the flag
+        (``--llm: ...``).
+        """
         suite = self
         if agents is not None:
-            entries = tuple(AgentEntry(name=_str(a, "--agents"), label=a) for a in agents)
+            known = {a.name: a for a in suite.agents}
+            entries = tuple(
+                known.get(a) or AgentEntry(name=_str(a, "--agents"), label=a) for a in agents
+            )
             suite = replace(suite, agents=_unique_labels(entries, "--agents"))
+        for name, extra in (agent_options or {}).items():
+            flags = ", ".join(f"--{k.replace('_', '-')}" for k in extra)
+            if not any(a.name == name for a in suite.agents):
+                raise _fail(flags, f"no {name!r} agent in the suite; add --agents {name}")
+            entries = []
+            for agent in suite.agents:
+                if agent.name == name:
+                    options = dict(agent.options)
+                    if "llm" in extra and extra["llm"] != options.get("llm"):
+                        # another backend: the entry's settings of the old one do not apply
+                        for key in _BACKEND_SETTINGS:
+                            options.pop(key, None)
+                    options.update(extra)
+                    try:
+                        check_agent_options(name, options)
+                    except OptionError as exc:
+                        flag = f"--{exc.key.replace('_', '-')}" if exc.key in extra else None
+                        raise _fail(
+                            flag or f"{agent.label}.options.{exc.key}", exc.message
+                        ) from None
+                    agent = replace(agent, options=options)
+                entries.append(agent)
+            suite = replace(suite, agents=tuple(entries))
         if games is not None:
             known = {g.game: g for g in suite.games}
             chosen = []
@@ -246,13 +261,6 @@ class Suite:
         return suite
 
 
-def _game_key(raw: str, key: str) -> str:
-    try:
-        return game_spec(raw).key
-    except ValueError as exc:
-        raise _fail(key, str(exc)) from None
-
-
 def _unique_labels(entries: tuple[AgentEntry, ...], key: str) -> tuple[AgentEntry, ...]:
     seen: set[str] = set()
     for entry in entries:
@@ -260,29 +268,6 @@ def _unique_labels(entries: tuple[AgentEntry, ...], key: str) -> tuple[AgentEntr
             raise _fail(key, f"agent label {entry.label!r} appears twice; give each a label")
         seen.add(entry.label)
     return entries
-
-
-def _parse_agent(raw: Any, key: str) -> AgentEntry:
-    if isinstance(raw, str):
-        return AgentEntry(name=_str(raw, key), label=raw)
-    table = _table(raw, key)
-    _check_keys(table, _AGENT_KEYS, key)
-    if "name" not in table:
-        raise _fail(f"{key}.name", "is required")
-    name = _str(table["name"], f"{key}.name")
-    games = table.get("games")
-    if games is not None:
-        if not isinstance(games, list):
-            raise _fail(f"{key}.games", "must be a list of game keys")
-        games = tuple(_game_key(g, f"{key}.games") for g in games)
-    episodes = table.get("episodes")
-    return AgentEntry(
-        name=name,
-        label=_str(table.get("label", name), f"{key}.label"),
-        options=_table(table.get("options", {}), f"{key}.options"),
-        episodes=_int(episodes, f"{key}.episodes", 1) if episodes is not None else None,
-        games=games,
-    )
 
 
 def _parse_game(raw_key: str, raw: Any) -> GameEntry:
@@ -334,7 +319,7 @@ def parse_suite(data: Mapping[str, Any], default_name: str = "suite") -> Suite:
     raw_agents = data.get("agents")
     if not isinstance(raw_agents, list) or not raw_agents:
         raise _fail("agents", "must be a non-empty list of agent names or tables")
-    agents = tuple(_parse_agent(a, f"agents[{i}]") for i, a in enumerate(raw_agents))
+    agents = tuple(parse_agent(a, f"agents[{i}]") for i, a in enumerate(raw_agents))
     games_table = _table(data.get("games", {}), "games")
     if not games_table:
         raise _fail("games", "must list at least one game table, e.g. [games.tetris]")
