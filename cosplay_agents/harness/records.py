@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.atomic import write_text_atomic
 from cosplay_envs.core import json_safe
 
 __all__ = [
@@ -49,19 +49,9 @@ def trajectory_path(run_dir: str | os.PathLike[str], episode_id: str) -> Path:
 
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
     """Write ``data`` as JSON to ``path`` via a temporary file and ``os.replace``."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as stream:
-            json.dump(json_safe(data), stream, indent=1, sort_keys=True)
-            stream.write("\n")
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
+    text = json.dumps(json_safe(data), indent=1, sort_keys=True) + "\n"
+    # No fsync: records are written by the thousand and a lost one is simply rerun.
+    return write_text_atomic(path, text, fsync=False)
 
 
 def read_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:

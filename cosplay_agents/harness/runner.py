@@ -38,6 +38,7 @@ from cosplay_agents.harness.records import (
     write_json_atomic,
 )
 from cosplay_agents.harness.suite import EpisodeSpec, Suite
+from cosplay_agents.llm.protocol import close_loop_resources
 from cosplay_agents.trajectory import Trajectory, write_mcap
 
 __all__ = ["RunSummary", "arun_suite", "run_episode", "run_suite"]
@@ -229,6 +230,7 @@ async def arun_suite(
         await asyncio.gather(*(worker() for _ in range(min(suite.concurrency, max(todo, 1)))))
     finally:
         progress.close()
+        await close_loop_resources()  # async HTTP clients of shared LLM backends die with the loop
     if summary.stale:
         notify(f"re-ran {summary.stale} episode(s) whose suite settings changed")
     return summary

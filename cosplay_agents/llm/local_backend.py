@@ -106,6 +106,9 @@ class LocalBackend:
             self.tokenizer.pad_token = self.tokenizer.eos_token
         if not self.tokenizer.chat_template:
             raise BackendError(f"the tokenizer in {os.fspath(model_path)!r} has no chat template")
+        from transformers.utils import logging as hf_logging
+
+        hf_logging.disable_progress_bar()  # a per-load bar in every `cosplay bench` is noise
         self.model = AutoModelForCausalLM.from_pretrained(
             os.fspath(model_path), dtype=getattr(torch, dtype)
         ).to(device)
@@ -314,9 +317,14 @@ class LocalBackend:
             for c in choices
         ]
         scores: list[float] = []
-        for start in range(0, len(tails), self.max_batch):
-            chunk = tails[start : start + self.max_batch]
-            scores.extend(self._score_chunk(prompt_ids, cache, first, chunk))
+        if getattr(cache, "is_croppable", False):
+            # Extend the one prompt cache by each tail and crop it back: no copy of the cache,
+            # which for a long prompt and a batch of choices would cost hundreds of MB a call.
+            scores = [self._score_in_place(cache, first, tail, len(ids)) for tail in tails]
+        else:
+            for start in range(0, len(tails), self.max_batch):
+                chunk = tails[start : start + self.max_batch]
+                scores.extend(self._score_chunk(prompt_ids, cache, first, chunk))
         values = torch.tensor(scores)
         if opts["temperature"] > 0:
             gen = torch.Generator().manual_seed(seed)
@@ -327,6 +335,24 @@ class LocalBackend:
         texts = [choices[p] for p in picks]
         scored = sum(len(t) for t in tails)
         return texts, ["stop"] * opts["n"], len(ids), scored, list(texts), scores
+
+    def _score_in_place(self, cache: Any, first: Any, tail: list[int], prompt_len: int) -> float:
+        """Log-likelihood of one tail after the cached prompt; the cache is cropped back after."""
+        torch = _torch()
+        score = first[tail[0]]  # the first tail token is predicted by the prompt's last
+        if len(tail) > 1:
+            batch = torch.tensor([tail], device=self.device)
+            try:
+                out = self.model(input_ids=batch[:, :-1], use_cache=True, **{self._cache_kw: cache})
+            finally:
+                extra = cache.get_seq_length() - prompt_len
+                if extra > 0:  # a negative crop removes that many tokens, in every version
+                    cache.crop(-extra)
+            logp = torch.log_softmax(out.logits[0].float(), dim=-1)
+            score = score + logp.gather(1, batch[0, 1:, None])[:, 0].sum()
+        if self.choice_scoring == "mean":
+            score = score / len(tail)
+        return float(score)
 
     def _score_chunk(
         self, prompt_ids: Any, cache: Any, first: Any, tails: list[list[int]]

@@ -56,6 +56,7 @@ from cosplay_agents.llm.protocol import (
     UsageMeter,
     check_options,
     match_choice,
+    on_loop_close,
     resolve_options,
 )
 from cosplay_agents.llm.wire import (
@@ -329,7 +330,14 @@ class OpenAIBackend:
                 base_url=self.base_url, headers=self._headers, timeout=self._timeout
             )
             state = self._async[loop] = (client, asyncio.Semaphore(self.max_concurrency))
+            on_loop_close(self._close_loop_client)
         return state
+
+    async def _close_loop_client(self) -> None:
+        """Close the running loop's async client (registered with :func:`on_loop_close`)."""
+        state = self._async.pop(asyncio.get_running_loop(), None)
+        if state is not None:
+            await state[0].aclose()
 
     def _check(self, response: httpx.Response, body: Mapping[str, Any]) -> None:
         """Raise the right error for a non-200 response (``_Retry`` for transient ones)."""

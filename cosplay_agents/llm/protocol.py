@@ -13,10 +13,11 @@ readings, so they never go there.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import re
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -31,12 +32,34 @@ __all__ = [
     "Usage",
     "UsageMeter",
     "check_options",
+    "close_loop_resources",
     "match_choice",
+    "on_loop_close",
     "resolve_options",
 ]
 
 #: A chat message: ``{"role": "system" | "user" | "assistant", "content": str}``.
 Message = Mapping[str, str]
+
+
+_LOOP_CLOSERS: dict[asyncio.AbstractEventLoop, list[Callable[[], Awaitable[None]]]] = {}
+
+
+def on_loop_close(closer: Callable[[], Awaitable[None]]) -> None:
+    """Register ``closer`` to run when the running loop's owner calls close_loop_resources.
+
+    Async HTTP clients are bound to the event loop that made them, while backends are shared
+    across runs (one model or connection pool per process); whoever owns the loop (the
+    harness's ``arun_suite``) closes its clients before the loop ends, so no socket is left
+    for the garbage collector.
+    """
+    _LOOP_CLOSERS.setdefault(asyncio.get_running_loop(), []).append(closer)
+
+
+async def close_loop_resources() -> None:
+    """Run and forget every closer registered for the running loop."""
+    for closer in _LOOP_CLOSERS.pop(asyncio.get_running_loop(), []):
+        await closer()
 
 
 class BackendError(RuntimeError):
