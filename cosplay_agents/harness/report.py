@@ -134,10 +134,14 @@ def _main_table(values: _Values, cell: Any) -> Table:
         Column("diplomacy", "Diplomacy", "Mean SC", "Multi-Player", decimals=2),
     ]
     table = Table("main", "Performance across game categories (mean ± 95% CI).", columns)
+    # "Avg." is over the single-player games of the run; a row that skipped one of them (an
+    # LLM agent on a reduced budget) shows "-" rather than an average over fewer games.
+    played = [g for g in _SINGLE if any(per_game.get(g) for per_game in values.data.values())]
     for agent, per_game in values.data.items():
         cells = {key: cell(per_game.get(key)) for key in GAMES}
-        singles = [cells[g].mean for g in _SINGLE if cells.get(g) is not None]
-        cells["avg"] = float(np.mean(singles)) if singles else None
+        singles = [cells[g].mean for g in played if cells.get(g) is not None]
+        complete = bool(singles) and len(singles) == len(played)
+        cells["avg"] = float(np.mean(singles)) if complete else None
         table.rows.append((agent, cells))
     return table
 

@@ -39,19 +39,21 @@ ROWS: dict[str, str] = {
     "full": "COS-PLAY (full co-evolution)",
 }
 
-_CACHE: dict[tuple[str, str], Any] = {}
+_CACHE: dict[tuple[str, str, str], Any] = {}
 
 
-def _trainer(model: str, lora: dict[str, Any], checkpoint: str | None) -> Any:
+def _trainer(
+    model: str, lora: dict[str, Any], checkpoint: str | None, dtype: str = "float32"
+) -> Any:
     """A trainer over ``model`` with ``checkpoint``'s adapters (cached per process)."""
     from cosplay_agents.training.adapters import AdapterModel, LoraSettings
     from cosplay_agents.training.checkpoint import load_checkpoint
     from cosplay_agents.training.grpo import GRPOTrainer
 
-    key = (model, str(checkpoint))
+    key = (model, str(checkpoint), dtype)
     if key not in _CACHE:
         settings = LoraSettings(**{**lora, "target_modules": tuple(lora["target_modules"])})
-        trainer = GRPOTrainer(AdapterModel.from_pretrained(model, settings=settings))
+        trainer = GRPOTrainer(AdapterModel.from_pretrained(model, settings=settings, dtype=dtype))
         if checkpoint is not None:
             load_checkpoint(checkpoint, trainer.model, trainer)
         _CACHE[key] = trainer
@@ -82,7 +84,7 @@ def trained_agent(
     from cosplay_agents.training.rollout import DECISION_ADAPTERS
 
     cfg = json.loads((Path(run_dir) / "config.json").read_text())
-    trainer = _trainer(cfg["model"], cfg["lora"], checkpoint)
+    trainer = _trainer(cfg["model"], cfg["lora"], checkpoint, str(cfg.get("dtype", "float32")))
     skill_bank = None
     if bank is not None and (Path(bank) / "bank.json").is_file():
         skill_bank = SkillBank.from_dict(json.loads((Path(bank) / "bank.json").read_text()))

@@ -43,6 +43,12 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
         "--sft-episodes", type=int, default=2, help="scripted-teacher episodes (0: none)"
     )
     p.add_argument("--sft-epochs", type=int, default=2)
+    p.add_argument(
+        "--bank-sft-episodes",
+        type=int,
+        default=8,
+        help="scripted episodes the skill-bank adapters' cold start decodes",
+    )
     p.add_argument("--lora-r", type=int, default=16)
     p.add_argument("--lora-alpha", type=int, default=32)
     p.add_argument("--lr", type=float, help="GRPO learning rate (default: Table 4)")
@@ -55,6 +61,14 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
         "--no-skills", action="store_true", help="train without a skill bank (ablation run)"
     )
     p.add_argument("--max-prompt-tokens", type=int, default=768)
+    p.add_argument("--lora-dropout", type=float, default=0.05)
+    p.add_argument("--dtype", default="float32", help="base model dtype (e.g. bfloat16 on GPU)")
+    p.add_argument(
+        "--teacher-trajectories",
+        nargs="*",
+        default=(),
+        help="MCAP files/folders of a stronger agent's runs, added to the cold-start data",
+    )
 
 
 def add_coevolve_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -92,8 +106,11 @@ def coevolve_command(args: argparse.Namespace) -> int:
         eval_seeds=args.eval_seeds,
         sft_episodes=args.sft_episodes,
         sft_epochs=args.sft_epochs,
+        bank_sft_episodes=args.bank_sft_episodes,
         seed=args.seed,
-        lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha),
+        lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha, dropout=args.lora_dropout),
+        teacher_trajectories=tuple(args.teacher_trajectories),
+        dtype=args.dtype,
         grpo={k: v for k, v in grpo.items() if v is not None},
         max_new_tokens=args.max_new_tokens,
         max_prompt_tokens=args.max_prompt_tokens,

@@ -46,6 +46,7 @@ from cosplay_agents.training.rollout import (
     decision_samples,
     episode_reward,
     play_episodes,
+    recorded_trajectories,
 )
 from cosplay_agents.trajectory import Trajectory, write_mcap
 
@@ -84,6 +85,15 @@ class CoevolveConfig:
         max_view_chars: how much of the env's text view the agent's prompt shows.
         skills: False trains without a skill bank (the "GRPO without skills" ablation run).
         bank_groups: most sampled groups per skill-bank stage per iteration.
+        bank_sft_episodes: scripted episodes the skill-bank adapters' cold start decodes
+            (the decision teacher's episodes count towards it; 0 with ``sft_episodes`` 0).
+        teacher_trajectories: MCAP files or folders of them recorded by any decision agent
+            run (e.g. ``SkillAgent`` over a strong OpenAI-compatible model in the harness);
+            their model calls join the scripted teacher's as cold-start data.
+        dtype: torch dtype the base model loads in (``bfloat16`` halves GPU memory).
+
+    Raises:
+        ValueError: validation and evaluation seeds overlap.
     """
 
     game: str
@@ -105,6 +115,17 @@ class CoevolveConfig:
     max_view_chars: int = 600
     skills: bool = True
     bank_groups: int = 4
+    bank_sft_episodes: int = 8
+    teacher_trajectories: tuple[str, ...] = ()
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        if set(self.validation_seeds) & set(self.eval_seeds):
+            both = sorted(set(self.validation_seeds) & set(self.eval_seeds))
+            raise ValueError(
+                "validation seeds choose the best checkpoint and must be disjoint from the "
+                f"evaluation seeds; both hold {both}"
+            )
 
     def train_seeds(self, iteration: int) -> list[int]:
         """Training seeds of an iteration (disjoint from validation and evaluation seeds)."""
@@ -128,7 +149,7 @@ class _Run:
         grpo: GRPOConfig = schedule.grpo.with_overrides(
             group_size=cfg.group_size, max_new_tokens=cfg.max_new_tokens, **cfg.grpo
         )
-        self.model = AdapterModel.from_pretrained(cfg.model, settings=cfg.lora)
+        self.model = AdapterModel.from_pretrained(cfg.model, settings=cfg.lora, dtype=cfg.dtype)
         self.trainer = GRPOTrainer(self.model, grpo, seed=cfg.seed)
         self.bank = SkillBank(game=cfg.game)
         self.metrics: list[dict[str, Any]] = []
@@ -172,6 +193,7 @@ class _Run:
     def cold_start(self) -> dict[str, Any]:
         from cosplay_agents.baselines import make_baseline
         from cosplay_agents.decision.agent import SkillAgent
+        from cosplay_agents.training.bank_teacher import scripted_bank_examples
         from cosplay_agents.training.rollout import TeacherAgent, TeacherBackend
         from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
 
@@ -193,10 +215,21 @@ class _Run:
 
         eps = play_episodes(cfg.game, teacher, seeds, cfg.max_steps)
         trajs = [self._trajectory(f"teacher-{e.seed}", e, "scripted") for e in eps]
+        trajs += recorded_trajectories(cfg.teacher_trajectories, cfg.game)
         examples = examples_from_trajectories(trajs)
+        if cfg.skills:
+            examples += scripted_bank_examples(
+                cfg.game, trajs, cfg.bank_sft_episodes, cfg.max_steps, len(seeds)
+            )
         sft = SFTConfig(epochs=cfg.sft_epochs, seed=cfg.seed, max_length=cfg.max_prompt_tokens)
         history = train_sft(self.model, examples, sft) if examples else {}
-        return {"sft_examples": len(examples), "sft_loss": history.get("action_taking", [])}
+        counts = {a: sum(e.adapter == a for e in examples) for a in self.model.names}
+        return {
+            "sft_examples": len(examples),
+            "sft_examples_per_adapter": counts,
+            "sft_loss": history.get("action_taking", []),
+            "sft_loss_per_adapter": history,
+        }
 
     def _trajectory(self, episode_id: str, ep: Episode, agent: str) -> Trajectory:
         final = ep.result.final_info.get("player", {})

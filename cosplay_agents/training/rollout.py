@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,7 +36,7 @@ from cosplay_agents.training.rewards import (
     action_taking_reward,
     skill_retrieval_reward,
 )
-from cosplay_agents.trajectory import Step
+from cosplay_agents.trajectory import Step, Trajectory
 
 __all__ = [
     "DECISION_ADAPTERS",
@@ -45,6 +46,7 @@ __all__ = [
     "decision_samples",
     "episode_reward",
     "play_episodes",
+    "recorded_trajectories",
 ]
 
 #: SkillAgent function -> training adapter.
@@ -189,6 +191,27 @@ def decision_samples(
                     r = _retrieval_reward(steps, t, bank, final)
                     out["skill_retrieval"].append(_sample(call, f"seed-{ep.seed}", r))
     return out, returns, owner
+
+
+def recorded_trajectories(paths: Sequence[str], game: str) -> list[Trajectory]:
+    """Trajectories of ``game`` in the given MCAP files or folders (searched recursively).
+
+    Raises:
+        FileNotFoundError: a path that does not exist, or one with no trajectory of ``game``.
+    """
+    from cosplay_agents.trajectory import read_mcap
+
+    out: list[Trajectory] = []
+    for raw in paths:
+        path = Path(raw)
+        if not path.exists():
+            raise FileNotFoundError(f"teacher trajectories {raw!r} do not exist")
+        files = sorted(path.rglob("*.mcap")) if path.is_dir() else [path]
+        found = [t for t in map(read_mcap, files) if t.game == game]
+        if not found:
+            raise FileNotFoundError(f"no {game} trajectory under {raw!r}")
+        out += found
+    return out
 
 
 class TeacherBackend:

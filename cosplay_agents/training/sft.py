@@ -1,9 +1,11 @@
 """Cold-start supervised fine-tuning of the adapters from teacher (prompt, reply) pairs.
 
-The teacher is any policy rendered into the agent's prompt/reply format
-(:class:`~cosplay_agents.training.rollout.TeacherRecorder` around a scripted baseline, or a
-strong OpenAI-compatible model where a user has one). Unlike the reference code, the loss
-covers only the reply tokens: the prompt is given, not something to imitate.
+The teacher is any policy rendered into the agent's prompt/reply format: for the decision
+adapters, :class:`~cosplay_agents.training.rollout.TeacherAgent` around a scripted baseline, or
+the recorded calls of a strong OpenAI-compatible model's harness run; for the skill-bank
+adapters, the deterministic pipeline's own decisions
+(:mod:`cosplay_agents.training.bank_teacher`). Unlike the reference code, the loss covers only
+the reply tokens: the prompt is given, not something to imitate.
 """
 
 from __future__ import annotations
@@ -19,7 +21,15 @@ from cosplay_agents.trajectory import Trajectory
 
 SYSTEM = "You play a game. Follow the answer format the user asks for."
 
-__all__ = ["SYSTEM", "SFTConfig", "SFTExample", "encode", "examples_from_trajectories", "train_sft"]
+__all__ = [
+    "SYSTEM",
+    "SFTConfig",
+    "SFTExample",
+    "encode",
+    "examples_from_trajectories",
+    "reply_loss",
+    "train_sft",
+]
 
 
 @dataclass(frozen=True)
@@ -95,6 +105,55 @@ def examples_from_trajectories(
     return out
 
 
+def _pack(chunk: Sequence[tuple[list[int], int]], pad: int, device: Any) -> tuple[Any, Any, Any]:
+    """Right-padded ids, attention mask and labels (``-100`` on prompt and padding)."""
+    import torch
+
+    width = max(len(ids) for ids, _ in chunk)
+    ids = torch.full((len(chunk), width), pad, dtype=torch.long)
+    labels = torch.full((len(chunk), width), -100, dtype=torch.long)
+    attn = torch.zeros((len(chunk), width), dtype=torch.long)
+    for i, (seq, n_prompt) in enumerate(chunk):
+        ids[i, : len(seq)] = torch.tensor(seq)
+        attn[i, : len(seq)] = 1
+        labels[i, n_prompt : len(seq)] = torch.tensor(seq[n_prompt:])
+    return ids.to(device), attn.to(device), labels.to(device)
+
+
+def reply_loss(
+    model: AdapterModel, examples: Sequence[SFTExample], max_length: int = 2048
+) -> float:
+    """Mean reply-token cross-entropy of ``examples`` under each example's adapter (no dropout).
+
+    The quantity SFT minimises, measured without changing anything: how well the adapters
+    already reproduce the teacher's replies.
+
+    Raises:
+        ValueError: no examples.
+    """
+    import torch
+
+    if not examples:
+        raise ValueError("reply_loss needs at least one example")
+    pad = model.tokenizer.pad_token_id or 0
+    active, was_training = model.active, model.peft.training
+    model.peft.eval()
+    losses = []
+    try:
+        with torch.no_grad():
+            for ex in examples:
+                model.activate(ex.adapter)
+                ids, attn, labels = _pack(
+                    [encode(model.tokenizer, ex, max_length)], pad, model.device
+                )
+                out = model.peft(input_ids=ids, attention_mask=attn, labels=labels)
+                losses.append(float(out.loss.item()))
+    finally:
+        model.activate(active)
+        model.peft.train(was_training)
+    return float(np.mean(losses))
+
+
 def train_sft(
     model: AdapterModel,
     examples: Sequence[SFTExample],
@@ -127,18 +186,8 @@ def train_sft(
                 order = rng.permutation(len(encoded))
                 for lo in range(0, len(order), config.batch_size):
                     chunk = [encoded[i] for i in order[lo : lo + config.batch_size]]
-                    width = max(len(ids) for ids, _ in chunk)
-                    ids = torch.full((len(chunk), width), pad, dtype=torch.long)
-                    labels = torch.full((len(chunk), width), -100, dtype=torch.long)
-                    attn = torch.zeros((len(chunk), width), dtype=torch.long)
-                    for i, (seq, n_prompt) in enumerate(chunk):
-                        ids[i, : len(seq)] = torch.tensor(seq)
-                        attn[i, : len(seq)] = 1
-                        labels[i, n_prompt : len(seq)] = torch.tensor(seq[n_prompt:])
-                    dev = model.device
-                    out = model.peft(
-                        input_ids=ids.to(dev), attention_mask=attn.to(dev), labels=labels.to(dev)
-                    )
+                    ids, attn, labels = _pack(chunk, pad, model.device)
+                    out = model.peft(input_ids=ids, attention_mask=attn, labels=labels)
                     opt.zero_grad(set_to_none=True)
                     out.loss.backward()
                     torch.nn.utils.clip_grad_norm_(model.trainable(), 1.0)

@@ -66,6 +66,10 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     assert "resumed from iter-0001" in lines
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert [m["iteration"] for m in metrics] == [0, 1, 2]
+    cold = metrics[0]["sft_examples_per_adapter"]
+    assert set(cold) == {"skill_retrieval", "action_taking", "segmentation", "contract", "curator"}
+    assert cold["action_taking"] == 3  # one teacher episode of three decisions
+    assert sum(cold.values()) == metrics[0]["sft_examples"]
     assert summary["best"]["iteration"] in (0, 1, 2)
     assert summary["eval_seeds"] == [200_000]
     assert metrics[1]["grpo"]["action_taking"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions
@@ -80,3 +84,25 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     for label in ROWS.values():
         assert f"| {label} |" in table
     assert "n/a" not in table
+
+
+def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path) -> None:
+    from cosplay_agents.training.loop import CoevolveConfig
+    from cosplay_agents.training.rollout import recorded_trajectories
+    from cosplay_agents.trajectory import Trajectory, write_mcap
+
+    with pytest.raises(ValueError, match=r"disjoint from the evaluation seeds; both hold \[7\]"):
+        CoevolveConfig("2048", tmp_path, validation_seeds=(5, 7), eval_seeds=(7, 8))
+    with pytest.raises(ValueError, match="overlap"):
+        CoevolveConfig("2048", tmp_path, validation_seeds=(1,), eval_seeds=(9,)).train_seeds(0)
+    steps = [Step(0, "player", "", 0, "up", 1.0, {"score": 0})]
+    write_mcap(tmp_path / "a" / "x.mcap", Trajectory("x", "2048", 3, {"player": "m"}, steps))
+    write_mcap(
+        tmp_path / "a" / "b" / "y.mcap", Trajectory("y", "tetris", 4, {"player": "m"}, steps)
+    )
+    got = recorded_trajectories([str(tmp_path / "a")], "2048")
+    assert [(t.episode_id, t.seed) for t in got] == [("x", 3)]
+    with pytest.raises(FileNotFoundError, match="no candy trajectory"):
+        recorded_trajectories([str(tmp_path / "a")], "candy")
+    with pytest.raises(FileNotFoundError, match="do not exist"):
+        recorded_trajectories([str(tmp_path / "missing")], "2048")

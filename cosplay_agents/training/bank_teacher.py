@@ -1,0 +1,171 @@
+"""Cold-start data for the skill-bank adapters: the deterministic pipeline, rendered as replies.
+
+The skill-bank agent's LLM hooks (segment re-ranking, contract proposal, curator verdict) ask
+an optional model to refine what the deterministic core already decided: the Viterbi label of a
+segment, the consensus contract of a skill, the approval of a maintenance operation the
+statistics proposed. Before GRPO, the ``segmentation``, ``contract`` and ``curator`` adapters
+should start from that behaviour, not from a base model that cannot even answer in format.
+
+:class:`BankTeacher` is a group sampler (:class:`~cosplay_agents.skills.backend.GroupSampler`)
+that plugs into those hooks exactly where the training sampler does. For every prompt a hook
+sends, it answers with the deterministic decision written in the hook's own reply format
+(:func:`teacher_reply`) and records the exact messages and the reply as an
+:class:`~cosplay_agents.training.sft.SFTExample` for the hook's adapter. Since each reply *is*
+the core's decision, the bank evolves exactly as without any model, so the data describe the
+deterministic pipeline on the teacher's trajectories.
+
+The protocol writer (also adapter ``contract``) is not taught: the training loop does not
+sample it (protocols stay the deterministic template), so there is no behaviour to start from.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from cosplay_agents.training.sft import SFTExample
+from cosplay_agents.trajectory import Trajectory
+
+__all__ = ["BankTeacher", "bank_examples", "scripted_bank_examples", "teacher_reply"]
+
+
+def _numbers(evidence: Mapping[str, Any]) -> list[tuple[str, float]]:
+    return [
+        (k, float(v))
+        for k, v in evidence.items()
+        if isinstance(v, int | float) and not isinstance(v, bool)
+    ]
+
+
+def teacher_reply(stage: str, context: Mapping[str, Any]) -> str:
+    """The deterministic decision of a skill-bank hook, in the reply format the hook parses.
+
+    * ``segmentation``: the Viterbi label (``context["default"]``), the exact option string
+      :func:`~cosplay_agents.skills.backend.choose` accepts.
+    * ``contract``: the consensus contract (``context["current"]``, signed literals) as the JSON
+      ``{"add": [...], "delete": [...]}`` the summariser asks for (names without the sign).
+    * ``curator``: ``approve`` (the core applies every operation it proposes) on the first line,
+      which is all :func:`~cosplay_agents.skills.backend.choose` reads, then the evidence
+      numbers it rests on, which the curator reward credits as evidence-based reasons.
+
+    Raises:
+        KeyError: an unknown stage, or a context missing the field the stage needs.
+    """
+    if stage == "segmentation":
+        return str(context["default"])
+    if stage == "contract":
+        lits = [str(x) for x in context["current"]]
+        add = sorted(x[1:] for x in lits if x.startswith("+"))
+        delete = sorted(x[1:] for x in lits if x.startswith("-"))
+        return json.dumps({"add": add, "delete": delete})
+    if stage == "curator":
+        cited = ", ".join(
+            f"{k.replace('_', ' ')} {v:g}" for k, v in _numbers(context.get("evidence", {}))
+        )
+        return "approve" + (f"\nEvidence: {cited}." if cited else "")
+    raise KeyError(f"no teacher reply for skill-bank stage {stage!r}")
+
+
+class BankTeacher:
+    """Group sampler answering every skill-bank hook with the deterministic decision.
+
+    Attributes:
+        examples: the recorded (adapter, messages, reply) examples, in call order.
+        usage: call counter (the backend protocol's ``usage``; no tokens are spent).
+    """
+
+    def __init__(self) -> None:
+        self.examples: list[SFTExample] = []
+        self.usage: dict[str, int] = {"calls": 0, "prompt_tokens": 0, "completion_tokens": 0}
+
+    def sample_group(
+        self,
+        messages: Sequence[Mapping[str, str]],
+        *,
+        adapter: str | None,
+        choices: Sequence[str] | None,
+        context: Mapping[str, Any],
+    ) -> list[str]:
+        """Record and return the teacher's reply (``[]``, i.e. no answer, for unknown stages)."""
+        stage = str(context.get("stage", adapter))
+        if adapter is None or stage not in ("segmentation", "contract", "curator"):
+            return []
+        reply = teacher_reply(stage, context)
+        msgs = tuple((str(m["role"]), str(m["content"])) for m in messages)
+        self.examples.append(SFTExample(adapter, msgs[-1][1], reply, messages=msgs))
+        self.usage["calls"] += 1
+        return [reply]
+
+    def chat(
+        self,
+        messages: Sequence[Mapping[str, str]],
+        *,
+        adapter: str | None = None,
+        choices: Sequence[str] | None = None,
+    ) -> str:
+        """Hooks always use :meth:`sample_group`; a context-free call gets no answer."""
+        return ""
+
+
+def bank_examples(
+    trajectories: Sequence[Trajectory], game: str = "", passes: int = 2
+) -> tuple[list[SFTExample], Any]:
+    """Run the skill-bank agent ``passes`` times over ``trajectories`` with the teacher.
+
+    A fresh bank is used and returned beside the examples. The first update can only
+    materialise skills (an empty bank has no labels to re-rank and no contracts to refine); a
+    later pass decodes the same episodes against the bank it built (the agent first forgets
+    their earlier evidence), which is where re-ranking and contract prompts come from, as in
+    the loop's second iteration.
+
+    Raises:
+        ValueError: ``passes`` < 1.
+    """
+    from cosplay_agents.skills.bank import SkillBank
+    from cosplay_agents.skills.pipeline import SkillBankAgent
+
+    if passes < 1:
+        raise ValueError(f"at least one pass over the trajectories is needed, got {passes}")
+    teacher = BankTeacher()
+    agent = SkillBankAgent(
+        SkillBank(game=game), reranker=teacher, summariser=teacher, curator=teacher
+    )
+    for _ in range(passes):
+        agent.update(list(trajectories))
+    return teacher.examples, agent.bank
+
+
+def scripted_bank_examples(
+    game: str,
+    trajectories: Sequence[Trajectory],
+    episodes: int,
+    max_steps: int,
+    skip: int = 0,
+) -> list[SFTExample]:
+    """Cold-start data of the skill-bank adapters: the deterministic pipeline on teacher play.
+
+    ``trajectories`` (the decision teacher's episodes) are topped up with plain scripted
+    episodes to ``episodes`` in all (a bank needs several episodes before it has skills to
+    re-rank, contracts to refine and operations to curate) and decoded twice by
+    :func:`bank_examples`; the bank built here is only a data source and is discarded (a
+    run's bank starts empty, as in the paper). Extra episodes use the negative seeds after the
+    ``skip`` the decision teacher used (``-(1 + j) mod 2**31``), never a training seed.
+    """
+    from cosplay_agents.baselines import make_baseline
+    from cosplay_agents.training.rollout import play_episodes
+
+    extra = max(0, episodes - len(trajectories))
+    seeds = [-(1 + skip + j) % (2**31) for j in range(extra)]
+    played = play_episodes(game, lambda s, k: make_baseline("scripted", game, s), seeds, max_steps)
+    out = list(trajectories)
+    for ep in played:
+        final = ep.result.final_info.get("player", {}).get("predicates", {})
+        meta = {"final_predicates": {"player": dict(final)}}
+        out.append(
+            Trajectory(
+                f"teacher-{ep.seed}", game, ep.seed, {"player": "scripted"}, ep.result.steps, meta
+            )
+        )
+    examples, _ = bank_examples(out, game)
+    return examples

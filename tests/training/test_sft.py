@@ -1,0 +1,118 @@
+"""Cold-start SFT: decision and skill-bank adapters learn the teacher's replies, one at a time."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from functools import cache
+
+import pytest
+
+from cosplay_agents.trajectory import Trajectory
+
+
+@cache
+def _scripted_trajectories(n: int = 4, steps: int = 20) -> tuple[Trajectory, ...]:
+    from cosplay_agents.baselines import make_baseline
+    from cosplay_agents.training.rollout import play_episodes
+
+    eps = play_episodes(
+        "2048", lambda s, k: make_baseline("scripted", "2048", s), list(range(n)), steps
+    )
+    out = []
+    for e in eps:
+        final = e.result.final_info.get("player", {}).get("predicates", {})
+        meta = {"final_predicates": {"player": dict(final)}}
+        out.append(Trajectory(f"t{e.seed}", "2048", e.seed, {"player": "s"}, e.result.steps, meta))
+    return tuple(out)
+
+
+def test_teacher_reply_renders_each_hooks_format() -> None:
+    from cosplay_agents.skills.backend import ask_json, choose
+    from cosplay_agents.training.bank_rewards import score_curator
+    from cosplay_agents.training.bank_teacher import BankTeacher, teacher_reply
+
+    ctx = {"stage": "segmentation", "default": "S0002", "options": []}
+    assert teacher_reply("segmentation", ctx) == "S0002"
+    contract = {"stage": "contract", "current": ["+max_tile:up", "-board_full", "+merged"]}
+    assert json.loads(teacher_reply("contract", contract)) == {
+        "add": ["max_tile:up", "merged"],
+        "delete": ["board_full"],
+    }
+    evidence = {"support": 5, "episodes": 3, "pass_rate": 0.8, "contract": ["+x"], "ok": True}
+    cur = {"stage": "curator", "op": "materialise", "skills": [], "evidence": evidence}
+    reply = teacher_reply("curator", cur)
+    assert reply == "approve\nEvidence: support 5, episodes 3, pass rate 0.8."
+    # the hooks' own parsers read the replies as the deterministic decision ...
+    teacher = BankTeacher()
+    msgs = [{"role": "user", "content": "Which label? Options: S0001, S0002, new."}]
+    opts = ["S0001", "S0002", "new"]
+    assert choose(teacher, msgs, opts, adapter="segmentation", context=ctx) == "S0002"
+    got = ask_json(teacher, msgs, adapter="contract", context=contract)
+    assert got == {"add": ["max_tile:up", "merged"], "delete": ["board_full"]}
+    assert choose(teacher, msgs, ["approve", "veto"], adapter="curator", context=cur) == "approve"
+    assert [e.adapter for e in teacher.examples] == ["segmentation", "contract", "curator"]
+    assert teacher.examples[0].messages == (("user", msgs[0]["content"]),)
+    # ... and the cited evidence earns the full evidence-based-reasons term
+    with_reason, bare = score_curator([reply, "approve"], cur, None)
+    assert with_reason == pytest.approx(bare + 0.35)
+    with pytest.raises(KeyError, match="no teacher reply"):
+        teacher_reply("protocol", {})
+
+
+def test_bank_teacher_keeps_the_deterministic_bank_and_covers_three_adapters() -> None:
+    from cosplay_agents.skills.bank import SkillBank
+    from cosplay_agents.skills.pipeline import SkillBankAgent
+    from cosplay_agents.training.bank_teacher import bank_examples
+
+    trajs = _scripted_trajectories()
+    examples, bank = bank_examples(trajs, "2048")
+    plain = SkillBankAgent(SkillBank(game="2048"))
+    for _ in range(2):
+        plain.update(list(trajs))
+    assert bank.to_dict() == plain.bank.to_dict()  # the teacher changes no decision
+    counts = Counter(e.adapter for e in examples)
+    assert set(counts) == {"segmentation", "contract", "curator"}, counts
+    for ex in examples:
+        assert ex.messages[-1] == ("user", ex.prompt)
+    with pytest.raises(ValueError, match="at least one pass"):
+        bank_examples(trajs, "2048", passes=0)
+    from cosplay_agents.training.bank_teacher import scripted_bank_examples
+
+    assert scripted_bank_examples("2048", trajs, 4, 20) == examples  # enough: nothing played
+    topped = Counter(e.adapter for e in scripted_bank_examples("2048", [], 4, 20))
+    assert topped == {"segmentation": 1, "contract": 1, "curator": 1}
+
+
+@pytest.mark.local
+def test_sft_lowers_reply_loss_and_touches_only_the_trained_adapter() -> None:
+    torch = pytest.importorskip("torch")
+    from grpo_toy import digest
+
+    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.bank_teacher import bank_examples
+    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.sft import SFTConfig, reply_loss, train_sft
+
+    torch.set_num_threads(2)
+    examples, _ = bank_examples(_scripted_trajectories(), "2048")
+    model, tok = tiny_causal_lm(seed=0)
+    am = AdapterModel(model, tok, settings=LoraSettings(r=8, alpha=16))
+    base = {n: p.detach().clone() for n, p in am.peft.named_parameters() if "lora_" not in n}
+    config = SFTConfig(lr=1e-2, epochs=4, batch_size=2, max_length=512)
+    for adapter in ("segmentation", "contract", "curator"):
+        mine = [e for e in examples if e.adapter == adapter]
+        before_loss, before = reply_loss(am, mine, 512), digest(am)
+        history = train_sft(am, mine, config)
+        after_loss, after = reply_loss(am, mine, 512), digest(am)
+        assert list(history) == [adapter] and len(history[adapter]) == 4
+        assert after_loss < 0.7 * before_loss, (adapter, before_loss, after_loss)
+        assert after[adapter] != before[adapter]
+        assert {k: v for k, v in after.items() if k != adapter} == {
+            k: v for k, v in before.items() if k != adapter
+        }
+    for n, p in am.peft.named_parameters():
+        if "lora_" not in n:
+            assert torch.equal(p, base[n]), n
+    with pytest.raises(ValueError, match="at least one example"):
+        reply_loss(am, [])
