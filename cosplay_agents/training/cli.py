@@ -32,7 +32,11 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--run-dir", type=Path, default=None, help="output folder (default runs/coevolve-GAME)"
     )
-    p.add_argument("--model", default="tiny", help="local Hugging Face model folder, or 'tiny'")
+    p.add_argument(
+        "--model",
+        default="tiny",
+        help="local Hugging Face model folder, 'smollm2' (embedded) or 'tiny'",
+    )
     p.add_argument("--iterations", type=int, help="co-evolution iterations (default: Table 4)")
     p.add_argument("--seeds-per-iteration", type=int, default=2, help="training seeds (groups)")
     p.add_argument("--group-size", type=int, default=4, help="rollouts per training seed")
