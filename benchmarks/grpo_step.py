@@ -133,7 +133,10 @@ def main() -> None:
     p.add_argument("--prompts", type=int, default=4)
     p.add_argument("--group", type=int, default=4)
     p.add_argument("--tokens", type=int, default=32)
-    p.add_argument("--threads", type=int, default=2)
+    # One thread by default: on a 2-core machine with anything else running, two torch threads
+    # spin-wait on each other around the many small ops of a tiny model's decode loop and the
+    # step becomes 10-16x slower for either library (measured), which measures the machine.
+    p.add_argument("--threads", type=int, default=1)
     p.add_argument("--impl", choices=("ours", "trl"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.impl:
