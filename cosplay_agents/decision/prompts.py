@@ -9,10 +9,18 @@ The action prompt holds, in this order: the state summary (with change and urgen
 current intention, the active skill's protocol with a ``>>`` marker on the current plan step
 and the contract literals done and pending, the last few actions with their rewards, the
 env's text view (cut to a budget), and the numbered legal actions.
+
+Where the view has one line per legal action (Tetris's placements with their lines, holes and
+height; Candy Crush's swaps with the candies they clear; 2048's moves with their merge score),
+that line is moved onto the action's numbered entry instead of being shown twice
+(:func:`annotate_options`). The prompt keeps every fact of the view, the per-action facts are
+no longer lost when a long view is cut, no env-internal id competes with the list number, and
+the prompt is shorter: a local model's time per decision is mostly the prompt's prefill.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -23,6 +31,7 @@ from cosplay_agents.skills.bank import Skill
 __all__ = [
     "GAME_TITLES",
     "action_messages",
+    "annotate_options",
     "intention_messages",
     "numbered",
     "orders_messages",
@@ -74,6 +83,57 @@ def skill_block(skill: Skill, progress: Mapping[str, Any], max_plan: int = 7) ->
     if proto.abort_criteria:
         lines.append("Abort if: " + "; ".join(proto.abort_criteria[:5]))
     return "\n".join(lines)
+
+
+#: What may follow an action's name on a view line that describes that action.
+_ANNOTATION = re.compile(r"\s*(?::|->|=)")
+#: Shown in the view where per-action lines were moved onto the numbered list.
+MOVED_NOTE = "  (one line per legal action: shown with the legal actions below)"
+
+
+def annotate_options(view: str, options: Sequence[str]) -> tuple[str, list[str]]:
+    """Move the view's per-action lines onto the options; return (view, option labels).
+
+    A view line describes option ``o`` when, stripped and without a leading integer id, it
+    starts with ``o`` followed by ``:``, ``->`` or ``=`` (``rot0_col3: lines 0, new holes 0``,
+    ``9 ((1,1),(2,1)) -> 3``, ``up: legal, +0, 14 empty``); the longest such option wins and
+    the first line per option counts. Such lines leave the view (one note marks where they
+    were) and the option's label becomes the line from the option's name on. Options without
+    a line keep their bare name; a view without such lines is returned unchanged.
+    """
+    labels = {o: o for o in options}
+    described: set[str] = set()
+    kept: list[str] = []
+    for line in view.splitlines():
+        text = line.strip()
+        option = _described_option(text, options, described)
+        if option is None:
+            kept.append(line)
+            continue
+        body = text[text.index(option) :]
+        labels[option] = body
+        described.add(option)
+        if not kept or kept[-1] != MOVED_NOTE:
+            kept.append(MOVED_NOTE)
+    if not described:
+        return view, list(options)
+    return "\n".join(kept), [labels[o] for o in options]
+
+
+def _described_option(text: str, options: Sequence[str], taken: set[str]) -> str | None:
+    """The option ``text`` describes (see :func:`annotate_options`), or None."""
+    starts = [text]
+    match = re.match(r"^\d+\s+", text)
+    if match:
+        starts.append(text[match.end() :])
+    best = None
+    for start in starts:
+        for option in options:
+            if option in taken or not start.startswith(option):
+                continue
+            if _ANNOTATION.match(start, len(option)) and (best is None or len(option) > len(best)):
+                best = option
+    return best
 
 
 def _recent(history: Sequence[tuple[str, float]]) -> str:
@@ -130,8 +190,9 @@ def action_messages(
     answer = "ACTION: <number of the chosen action>"
     if templates:
         answer += " (or a line in one of the free forms below)"
+    view, labels = annotate_options(view, options)
     parts = _context(summary, intention, skill_text, history, view, max_view_chars)
-    parts.append("Legal actions:\n" + numbered(options))
+    parts.append("Legal actions:\n" + numbered(labels))
     if templates:
         parts.append("Free forms (write the whole line): " + " | ".join(templates))
     parts.append("Your answer:")

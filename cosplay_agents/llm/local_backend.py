@@ -11,9 +11,10 @@ Sampling is reproducible: each call draws under a forked torch RNG seeded with t
 reads nor disturbs the global torch RNG and the same seed gives the same text in any process.
 
 Constrained choice does not generate: it scores each allowed string's log-likelihood as the
-whole reply (its tokens plus the end-of-turn token) given the prompt, reusing the prompt's
-key/value cache for all choices, and takes the best (or samples from the softmax of the scores
-at ``temperature > 0``). The reply can therefore never be outside ``choices``.
+whole reply (its tokens plus the end-of-turn token) given the prompt, running all choices in
+one forward pass over the prompt's key/value cache (:mod:`cosplay_agents.llm.loglik`), and
+takes the best (or samples from the softmax of the scores at ``temperature > 0``). The reply
+can therefore never be outside ``choices``.
 
 torch, transformers and peft are imported only when a backend is built.
 """
@@ -21,7 +22,6 @@ torch, transformers and peft are imported only when a backend is built.
 from __future__ import annotations
 
 import asyncio
-import copy
 import inspect
 import os
 import threading
@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_agents.llm.loglik import score_batch, score_tree
 from cosplay_agents.llm.protocol import (
     BackendError,
     ChatResult,
@@ -116,6 +117,7 @@ class LocalBackend:
         # transformers 5 renamed the forward's ``past_key_values`` to ``cache``.
         params = inspect.signature(self.model.forward).parameters
         self._cache_kw = "cache" if "cache" in params else "past_key_values"
+        self._keep_logits = "logits_to_keep" in params
         self._peft = False
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
@@ -307,7 +309,10 @@ class LocalBackend:
         torch = _torch()
         ids = self.tokenizer(prompt, add_special_tokens=False)["input_ids"]
         prompt_ids = torch.tensor([ids], device=self.device)
-        out = self.model(input_ids=prompt_ids, use_cache=True)
+        # Only the last position's logits are needed: a full (prompt x vocab) logits tensor
+        # would cost a fifth of a small model's prefill and hundreds of MB for a long prompt.
+        keep = {"logits_to_keep": 1} if self._keep_logits else {}
+        out = self.model(input_ids=prompt_ids, use_cache=True, **keep)
         first = torch.log_softmax(out.logits[0, -1].float(), dim=-1)
         cache = getattr(out, "cache", None)
         if cache is None:
@@ -316,15 +321,17 @@ class LocalBackend:
             self.tokenizer(c, add_special_tokens=False)["input_ids"] + [self._end_id]
             for c in choices
         ]
-        scores: list[float] = []
         if getattr(cache, "is_croppable", False):
-            # Extend the one prompt cache by each tail and crop it back: no copy of the cache,
-            # which for a long prompt and a batch of choices would cost hundreds of MB a call.
-            scores = [self._score_in_place(cache, first, tail, len(ids)) for tail in tails]
+            # All choices in one pass over the one prompt cache, cropped back afterwards.
+            raw = score_tree(self.model, cache, first, tails, len(ids), self._cache_kw)
         else:
-            for start in range(0, len(tails), self.max_batch):
-                chunk = tails[start : start + self.max_batch]
-                scores.extend(self._score_chunk(prompt_ids, cache, first, chunk))
+            raw = score_batch(
+                self.model, cache, first, tails, len(ids), self._cache_kw,
+                self.tokenizer.pad_token_id, max_batch=self.max_batch,
+            )  # fmt: skip
+        if self.choice_scoring == "mean":
+            raw = [v / len(t) for v, t in zip(raw, tails, strict=True)]
+        scores = [float(v) for v in raw]
         values = torch.tensor(scores)
         if opts["temperature"] > 0:
             gen = torch.Generator().manual_seed(seed)
@@ -335,49 +342,3 @@ class LocalBackend:
         texts = [choices[p] for p in picks]
         scored = sum(len(t) for t in tails)
         return texts, ["stop"] * opts["n"], len(ids), scored, list(texts), scores
-
-    def _score_in_place(self, cache: Any, first: Any, tail: list[int], prompt_len: int) -> float:
-        """Log-likelihood of one tail after the cached prompt; the cache is cropped back after."""
-        torch = _torch()
-        score = first[tail[0]]  # the first tail token is predicted by the prompt's last
-        if len(tail) > 1:
-            batch = torch.tensor([tail], device=self.device)
-            try:
-                out = self.model(input_ids=batch[:, :-1], use_cache=True, **{self._cache_kw: cache})
-            finally:
-                extra = cache.get_seq_length() - prompt_len
-                if extra > 0:  # a negative crop removes that many tokens, in every version
-                    cache.crop(-extra)
-            logp = torch.log_softmax(out.logits[0].float(), dim=-1)
-            score = score + logp.gather(1, batch[0, 1:, None])[:, 0].sum()
-        if self.choice_scoring == "mean":
-            score = score / len(tail)
-        return float(score)
-
-    def _score_chunk(
-        self, prompt_ids: Any, cache: Any, first: Any, tails: list[list[int]]
-    ) -> list[float]:
-        """Log-likelihood of each tail after the cached prompt (right-padded batch)."""
-        torch = _torch()
-        width = max(len(t) for t in tails)
-        pad = self.tokenizer.pad_token_id
-        batch = torch.tensor([t + [pad] * (width - len(t)) for t in tails], device=self.device)
-        mask = torch.tensor([[1] * len(t) + [0] * (width - len(t)) for t in tails])
-        scores = first[batch[:, 0]]  # the first tail token is predicted by the prompt's last
-        if width > 1:
-            past = copy.deepcopy(cache)
-            past.batch_repeat_interleave(len(tails))
-            full_mask = torch.cat([torch.ones(len(tails), prompt_ids.shape[1]), mask], dim=1)
-            out = self.model(
-                input_ids=batch[:, :-1],
-                attention_mask=full_mask[:, :-1].to(self.device),
-                use_cache=True,
-                **{self._cache_kw: past},
-            )
-            logp = torch.log_softmax(out.logits.float(), dim=-1)
-            rest = logp.gather(2, batch[:, 1:, None])[..., 0] * mask[:, 1:].to(logp.device)
-            scores = scores + rest.sum(dim=1)
-        lengths = mask.sum(dim=1).to(scores.device)
-        if self.choice_scoring == "mean":
-            scores = scores / lengths
-        return [float(s) for s in scores]

@@ -184,3 +184,44 @@ def test_stop_strings_and_async(backend):
     assert cut.finish_reasons == ["stop"]
     result = asyncio.run(backend.achat(MSG, **opts))
     assert result.texts == free.texts
+
+
+def _exact_scores(backend, messages, choices):
+    """Each choice's log-likelihood from a plain forward pass over prompt + choice."""
+    tok, model = backend.tokenizer, backend.model
+    prompt = tok.apply_chat_template(messages, add_generation_prompt=True, tokenize=False)
+    prompt_ids = tok(prompt, add_special_tokens=False)["input_ids"]
+    out = []
+    with torch.inference_mode(), model.disable_adapter():
+        for choice in choices:
+            tail = tok(choice, add_special_tokens=False)["input_ids"] + [tok.eos_token_id]
+            logp = torch.log_softmax(
+                model(input_ids=torch.tensor([prompt_ids + tail])).logits[0], -1
+            )
+            out.append(sum(float(logp[len(prompt_ids) - 1 + j, t]) for j, t in enumerate(tail)))
+    return prompt_ids, out
+
+
+def test_multi_token_choices_scored_in_one_pass_match_plain_forwards(backend):
+    from cosplay_agents.llm.loglik import score_batch, score_tree
+
+    choices = ["move left to merge 4 tiles", "up", "move down", "right to merge 2 tiles on"]
+    prompt_ids, expected = _exact_scores(backend, MSG, choices)
+    assert max(len(backend.tokenizer(c)["input_ids"]) for c in choices) >= 4  # real tails
+    result = backend.chat(MSG, choices=choices)
+    assert result.scores == pytest.approx(expected, abs=1e-4)
+    tok, model = backend.tokenizer, backend.model
+    tails = [tok(c, add_special_tokens=False)["input_ids"] + [tok.eos_token_id] for c in choices]
+    with torch.inference_mode(), model.disable_adapter():
+        out = model(input_ids=torch.tensor([prompt_ids]), use_cache=True)
+        first = torch.log_softmax(out.logits[0, -1].float(), dim=-1)
+        cache = getattr(out, "cache", None) or out.past_key_values
+        kw = backend._cache_kw  # the forward's name for the cache in this transformers
+        # A tiny per-pass budget forces several passes; the cache is cropped back after each.
+        grouped = score_tree(model, cache, first, tails, len(prompt_ids), kw,
+                             max_tokens=3)  # fmt: skip
+        assert cache.get_seq_length() == len(prompt_ids)
+        batched = score_batch(model, cache, first, tails, len(prompt_ids), kw,
+                              tok.pad_token_id, max_batch=2)  # fmt: skip
+    assert grouped == pytest.approx(expected, abs=1e-4)
+    assert batched == pytest.approx(expected, abs=1e-4)
