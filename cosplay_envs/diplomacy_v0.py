@@ -138,7 +138,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self._scs = sorted(board_map.scs)
         self._homes = {p: sorted(board_map.homes[p]) for p in dt.POWERS}
         self._neighbours = board.province_graph(board_map.loc_abut)
-        self._home_rows = {p: [self._row[h] for h in self._homes[p]] for p in dt.POWERS}
+        self._home_rows = {
+            p: np.array([self._row[h] for h in self._homes[p]], np.intp) for p in dt.POWERS
+        }
         box = spaces.Box(0, 127, (len(self._locations) + 1, board.CHANNELS), np.int8)
         obs_space = spaces.Dict({"observation": box, "text": text_space(TEXT_LENGTH)})
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
@@ -378,9 +380,10 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     def _board(self, power: str) -> np.ndarray:
         """The numeric observation of ``power`` (see Observation), a fresh copy each call."""
         stage = _STAGE_CODE.get(self.infos.get(power.lower(), {}).get("stage"), 2)
-        key, rows = ("board", power, stage, self._round), self._home_rows[power]
-        args = (self._base_board, power, rows, stage, self._round, self.phases_processed)
-        return self._phase_cached(key, board.player_board, *args).copy()
+        rows = self._home_rows[power]
+        return board.player_board(
+            self._base_board, power, rows, stage, self._round, self.phases_processed
+        )
 
     def observe(self, agent: str) -> dict[str, Any]:
         """``agent``'s numeric board and text view."""

@@ -81,27 +81,68 @@ def phase_facts(
 ) -> tuple[dict[str, dict[str, bool | int | str]], dict[str, list[str]]]:
     """:func:`power_predicates` and :func:`threatened_homes` of every power at once.
 
-    The unit map is built once for the seven powers instead of twice per power.
-    Returns ``(predicates, threatened)``, each keyed by power.
+    The same facts, computed the way seven calls would share them: the unit map, the phase
+    parts and the centre counts once, and each power's neighbourhood as set operations
+    (the union of its frontier's neighbours meets the provinces foreign units stand in)
+    instead of a lookup per neighbour. ``test_phase_facts_match_the_per_power_helpers``
+    holds it to the per-power helpers. Returns ``(predicates, threatened)``, keyed by power.
     """
-    owners = unit_owners(units)
-    threatened = {
-        p: threatened_homes(p, units, centres, homes[p], neighbours, owners) for p in POWERS
-    }
-    facts = {
-        p: power_predicates(
-            p,
-            phase,
-            units,
-            centres,
-            homes[p],
-            previous_centres.get(p, 0),
-            neighbours,
-            threatened[p],
-            owners,
-        )
-        for p in POWERS
-    }
+    locations = {p: [unit_location(u) for u in units.get(p, ())] for p in POWERS}
+    owners = {loc: p for p in POWERS for loc in locations[p]}  # = unit_owners(units)
+    held_by: dict[str, set[str]] = {p: set() for p in POWERS}
+    for loc, p in owners.items():
+        held_by[p].add(loc)
+    season, year, kind = phase_parts(phase)
+    counts = {p: len(centres.get(p, ())) for p in POWERS}
+    top = max(counts.values())
+    leaders = sum(1 for c in counts.values() if c == top)
+    occupied = set(owners)
+    facts: dict[str, dict[str, bool | int | str]] = {}
+    threatened: dict[str, list[str]] = {}
+    for power in POWERS:
+        mine = set(centres.get(power, ()))
+        my_units = units.get(power, ())
+        my_home = homes[power]
+        foreign = occupied - held_by[power]
+        threats = [
+            h
+            for h in my_home
+            if h in mine
+            and owners.get(h) != power
+            and not foreign.isdisjoint(neighbours.get(h, ()))
+        ]
+        frontier = mine.union(locations[power])
+        adjacent = foreign.intersection(set().union(*(neighbours.get(f, ()) for f in frontier)))
+        touching = {owners[n] for n in adjacent}
+        strengths = {p: counts[p] for p in touching}
+        strongest = max(sorted(strengths), key=strengths.__getitem__) if strengths else ""
+        held = sum(1 for h in my_home if h in mine)
+        kinds = [u[:1] for u in my_units]  # u.startswith(k) == (u[:1] == k) for one letter
+        fleets, armies = kinds.count("F"), kinds.count("A")
+        builds = len(mine) - len(my_units) if kind == "A" else 0
+        threatened[power] = threats
+        facts[power] = {
+            "phase_type": kind,
+            "season": season,
+            "year": year,
+            "centres": len(mine),
+            "centre_change": len(mine) - previous_centres.get(power, 0),
+            "units": len(my_units),
+            "fleets": fleets,
+            "armies": armies,
+            "home_centres_held": held,
+            "home_centres_lost": len(my_home) - held,
+            "threatened_home_centres": len(threats),
+            "enemy_units_adjacent": len(adjacent),
+            "neighbour_powers": len(touching),
+            "strongest_neighbour": strongest.lower(),
+            "strongest_neighbour_centres": strengths.get(strongest, 0),
+            "builds_pending": max(builds, 0),
+            "disbands_pending": max(-builds, 0),
+            "is_leader": len(mine) == top and leaders == 1,
+            "eliminated": not mine and not my_units,
+            "solo_win": len(mine) >= VICTORY_CENTRES,
+        }
     return facts, threatened
 
 
@@ -185,29 +226,28 @@ def common_board(
     type (0 M, 1 R, 2 A), year - 1901, then (filled per observer) stage, observer, round,
     phases processed.
     """
-    # One fancy-indexed write per channel pair: a numpy write per unit costs more than the
-    # list work that gathers them.
-    board = np.zeros((len(rows) + 1, CHANNELS), np.int8)
+    # The board is filled as a flat byte buffer (row * CHANNELS + channel) and viewed as an
+    # array at the end: one Python store per unit costs less than numpy's per-call overhead.
+    width = CHANNELS
+    flat = bytearray((len(rows) + 1) * width)
     for column, table in ((0, units), (2, retreats)):
-        placed = [
-            (rows[u[2:]], index, 1 if u[0] == "A" else 2)
-            for index, power in enumerate(POWERS, start=1)
-            for u in table.get(power, ())
-        ]
-        if placed:
-            at, owner, kind = zip(*placed, strict=True)
-            board[list(at), column] = owner
-            board[list(at), column + 1] = kind
-    owned = [(rows[c], i) for i, p in enumerate(POWERS, start=1) for c in centres.get(p, ())]
-    if owned:
-        at, owner = zip(*owned, strict=True)
-        board[list(at), 4] = owner
-    board[[rows[c] for c in supply_centres], 5] = 1
+        for index, power in enumerate(POWERS, start=1):
+            for u in table.get(power, ()):
+                at = rows[u[2:]] * width + column
+                flat[at] = index
+                flat[at + 1] = 1 if u[0] == "A" else 2
+    for index, power in enumerate(POWERS, start=1):
+        for c in centres.get(power, ()):
+            flat[rows[c] * width + 4] = index
+    for c in supply_centres:
+        flat[rows[c] * width + 5] = 1
     season, year, phase_type = phase_parts(phase)
     if phase_type:
-        meta = ("SFW".index(season), "MRA".index(phase_type), min(max(year - 1901, 0), 127))
-        board[-1, 0:3] = meta
-    return board
+        meta = len(rows) * width
+        flat[meta] = "SFW".index(season)
+        flat[meta + 1] = "MRA".index(phase_type)
+        flat[meta + 2] = min(max(year - 1901, 0), 127)
+    return np.frombuffer(flat, np.int8).reshape(len(rows) + 1, width)
 
 
 def player_board(
@@ -222,7 +262,7 @@ def player_board(
     board = common.copy()
     index = POWERS.index(power) + 1
     board[:-1, 7] = board[:-1, 0] == index
-    board[list(home_rows), 6] = 1
+    board[np.asarray(home_rows, np.intp), 6] = 1  # an index array: no list conversion per call
     board[-1, 3:7] = (stage, index, min(round_index, 127), min(processed, 127))
     return board
 
