@@ -5,7 +5,8 @@ Everything here talks to the optional ``diplomacy`` engine (AGPLv3, the extra
 actions give the same game whatever the string-hash seed (the engine keeps sets and dicts
 whose order follows the hash). The engine is read through its public ``Power`` attributes
 (``units``, ``centers``, ``retreats``) rather than the ``get_*`` helpers, which copy and
-re-split the same lists once per call; the content is the same.
+re-split the same lists once per call; the content is the same. It also holds the
+order-enforcing wrapper ``env()`` returns, which forwards ``last()`` in one call.
 """
 
 from __future__ import annotations
@@ -17,11 +18,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gymnasium.error import DependencyNotInstalled
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from cosplay_envs.games import diplomacy_text as dt
 from cosplay_envs.games.diplomacy_board import phase_parts
 
 __all__ = [
+    "OrderEnforcing",
     "PhaseBoard",
     "flat_orders",
     "load_engine",
@@ -51,6 +54,25 @@ def load_engine() -> Any:
             return importlib.import_module("diplomacy")
     except ImportError as exc:  # tested by hiding the module (test_missing_engine_...)
         raise DependencyNotInstalled(_INSTALL_HINT) from exc
+
+
+class OrderEnforcing(OrderEnforcingWrapper):
+    """PettingZoo's order-enforcing wrapper with ``last()`` answered by the env in one call.
+
+    The inherited ``last()`` runs on the wrapper and reaches five env attributes through
+    ``__getattr__`` (each a failed lookup first), some 40-60 us of every phase; the checks
+    are the same (before ``reset`` it raises the same AttributeError).
+    """
+
+    def last(self, observe: bool = True) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """``(observation, cumulative reward, terminated, truncated, info)`` of the mover."""
+        if not self._has_reset:
+            raise AttributeError("agent_selection cannot be accessed before reset")
+        return self.env.last(observe)
+
+    def __str__(self) -> str:
+        """The env's name, as PettingZoo prints an order-enforced env."""
+        return str(self.env)
 
 
 @dataclass
@@ -88,7 +110,8 @@ def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
     units = {p: sorted(powers[p].units) for p in dt.POWERS}
     centres = {p: sorted(powers[p].centers) for p in dt.POWERS}
     retreats = {p: sorted(powers[p].retreats) for p in dt.POWERS}
-    alive = [p for p in dt.POWERS if not powers[p].is_eliminated()]
+    # The engine's Power.is_eliminated() test, on the lists just copied.
+    alive = [p for p in dt.POWERS if units[p] or centres[p] or retreats[p]]
     builds = {p: len(centres[p]) - len(units[p]) for p in dt.POWERS}
     board = PhaseBoard(
         game.get_current_phase(),

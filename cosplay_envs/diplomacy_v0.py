@@ -16,7 +16,6 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import AECEnv
-from pettingzoo.utils import wrappers
 
 from cosplay_envs import diplomacy_engine as de
 from cosplay_envs.core import text_space
@@ -35,7 +34,7 @@ _STAGE_CODE = {"negotiation": 0, "orders": 1}
 
 def env(**kwargs: Any) -> AECEnv:
     """The Diplomacy env wrapped in PettingZoo's order-enforcing wrapper."""
-    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
+    return de.OrderEnforcing(raw_env(**kwargs))
 
 
 class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
@@ -245,7 +244,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             power = game.powers[agent.upper()]
             # "+=": a phase where nobody has an order is resolved within the same step.
             self.rewards[agent] += len(power.centers) / dt.VICTORY_CENTRES
-            if power.is_eliminated() or game.is_game_done:
+            if not (power.units or power.centers or power.retreats) or game.is_game_done:
                 self.terminations[agent] = True
             elif finished:
                 self.truncations[agent] = True
@@ -348,10 +347,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     def _board_text(self) -> str:
         """The text every power shares this phase: centres, units, the previous phase."""
-        owned = {c for cs in self._centres.values() for c in cs}
-        neutral = [c for c in self._scs if c not in owned]
-        view = {"centres": self._centres, "units": self._units, "neutral_centres": neutral}
-        text = dt.render_board({**view, "previous": self._previous})
+        text = dt.shared_board(self._centres, self._units, self._scs, self._previous)
         return dt.clean_text(text, TEXT_LENGTH)
 
     def _text(self, power: str) -> str:

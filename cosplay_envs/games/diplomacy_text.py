@@ -31,6 +31,7 @@ __all__ = [
     "render_board",
     "render_orders",
     "render_view",
+    "shared_board",
     "unit_location",
     "visible_messages",
 ]
@@ -230,6 +231,19 @@ def render_board(view: Mapping[str, Any]) -> str:
                 ]
                 out += _wrap(f"  {p:<8}: ", shown)
     return "\n".join(out)
+
+
+def shared_board(
+    centres: Mapping[str, Sequence[str]],
+    units: Mapping[str, Sequence[str]],
+    scs: Sequence[str],
+    previous: Mapping[str, Any] | None,
+) -> str:
+    """:func:`render_board` of a phase: ``scs`` (sorted) not in ``centres`` are neutral."""
+    owned = {c for cs in centres.values() for c in cs}
+    neutral = [c for c in scs if c not in owned]
+    view = {"centres": centres, "units": units, "neutral_centres": neutral, "previous": previous}
+    return render_board(view)
 
 
 def render_orders(legal: Mapping[str, Sequence[str]]) -> str:

@@ -13,7 +13,9 @@ import pytest
 
 pytest.importorskip("diplomacy")
 
+from pettingzoo import AECEnv  # noqa: E402
 from pettingzoo.test import api_test, seed_test  # noqa: E402
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper  # noqa: E402
 
 from cosplay_envs import diplomacy_v0  # noqa: E402
 
@@ -90,3 +92,20 @@ def test_infos_are_json_safe_and_deterministic() -> None:
         hashlib.sha256(a.observe("france")["text"].encode()).hexdigest()
         == hashlib.sha256(b.observe("france")["text"].encode()).hexdigest()
     )
+
+
+def test_wrapper_last_matches_pettingzoo_and_checks_reset() -> None:
+    """``env()``'s one-call ``last()`` returns what PettingZoo's inherited one does."""
+    wrapped = diplomacy_v0.env(max_phases=2)
+    assert isinstance(wrapped, OrderEnforcingWrapper)
+    assert str(wrapped) == "diplomacy_v0"
+    with pytest.raises(AttributeError, match="agent_selection cannot be accessed before reset"):
+        wrapped.last()
+    wrapped.reset(seed=3)
+    for _agent in wrapped.agent_iter():
+        mine, theirs = wrapped.last(), AECEnv.last(wrapped)
+        assert mine[0]["text"] == theirs[0]["text"]
+        assert (mine[0]["observation"] == theirs[0]["observation"]).all()
+        assert mine[1:] == theirs[1:]
+        assert wrapped.last(observe=False)[0] is None
+        wrapped.step(None if mine[2] or mine[3] else "PASS")
