@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from cosplay_envs import diplomacy_v0
+from cosplay_envs.diplomacy_engine import validate_orders
 
 #: One game's orders: engine phase name (``"S1901M"``) -> power -> order lines, in order.
 Script = dict[str, dict[str, list[str]]]
@@ -41,10 +42,13 @@ def record_script(env: object, seed: int) -> Script:
         if term or trunc:
             env.step(None)
             continue
-        orders = [str(rng.choice(o)) for o in info["legal_orders"].values()]
-        phase = env.unwrapped._game.get_current_phase()
-        script.setdefault(phase, {})[info["power"]] = orders
-        env.step("\n".join(orders))
+        picks = "\n".join(str(rng.choice(o)) for o in info["legal_orders"].values())
+        raw = env.unwrapped
+        # Record what the env will accept (e.g. no builds beyond the allowed count), so the
+        # bare engine is given exactly the orders the env passes on and both boards agree.
+        accepted, _ = validate_orders(raw._game, raw._snapshot, info["power"], picks)
+        script.setdefault(raw._game.get_current_phase(), {})[info["power"]] = accepted
+        env.step(picks)
     return script
 
 
@@ -79,7 +83,7 @@ def env_game(env: object, seed: int, script: Script) -> tuple[float, float, int]
             action = None
         else:
             phase = env.unwrapped._game.get_current_phase()
-            action = "\n".join(script[phase].get(info["power"], []))
+            action = "\n".join(script.get(phase, {}).get(info["power"], []))
         env.step(action)
     return time.perf_counter() - start, time.process_time() - cpu, env.unwrapped.phases_processed
 
