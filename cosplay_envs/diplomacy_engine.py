@@ -139,10 +139,13 @@ def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
     return board
 
 
-def phase_long(game: Any, over: bool) -> str:
-    """The long phase name (``SPRING 1901 MOVEMENT``), or the short one once it is over."""
-    phase = game.get_current_phase()
-    if over or not phase_parts(phase)[2]:
+def phase_long(game: Any, phase: str, stage: str) -> str:
+    """The long name of ``phase`` (``SPRING 1901 MOVEMENT``), or the short one once over.
+
+    ``phase`` is the engine's current short name, read once per phase by :func:`read_phase`
+    (asking the engine again rebuilds it); the game is over when ``stage`` is ``"done"``.
+    """
+    if stage == "done" or not phase_parts(phase)[2]:
         return phase
     return dt.clean_text(game.map.phase_long(phase), 200)
 

@@ -262,7 +262,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             )
         power = agent.upper()
         self._cumulative_rewards[agent] = 0.0
-        self.rewards = {a: 0.0 for a in self.agents}
+        self.rewards = dict.fromkeys(self.agents, 0.0)
         if self._stage == "negotiation":
             sent, rejected = dt.parse_messages(action, power, self._alive, self._round, self._phase)
             self._pending += sent
@@ -297,12 +297,6 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             self._resolve()
 
     # ------------------------------------------------------------------ views
-    def _phase_cached(self, key: Any, make: Any, *args: Any) -> Any:
-        """``make(*args)``, computed once per phase under ``key``."""
-        if key not in self._cache:
-            self._cache[key] = make(*args)
-        return self._cache[key]
-
     def _refresh_infos(self, only: list[str] | None = None) -> None:
         """Rebuild the infos of ``only`` (default: every agent) from sorted engine data."""
         acting = self._queue[0] if self._queue else None
@@ -315,8 +309,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             legal = self._legal[power] if mine and self._stage == "orders" else {}
             if mine and self._stage == "negotiation":
                 valid = dt.message_templates(power, self._alive)
-            elif legal:
-                valid = list(self._phase_cached(("valid", power), de.flat_orders, legal))
+            elif legal:  # the flat list is built once per phase, copied for each info
+                flat = self._cache.get(("valid", power)) or de.flat_orders(legal)
+                valid = list(self._cache.setdefault(("valid", power), flat))
             else:
                 valid = []
             facts, feedback = self._facts[power], self._feedback[power]
@@ -356,11 +351,20 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         Every part is printable already: the per-phase parts are cleaned when rendered and
         message bodies when parsed, so only the length cap is applied here.
         """
-        cached = self._phase_cached
+        cache = self._cache
+        long_name = cache.get("phase_long")
+        if long_name is None:
+            long_name = cache["phase_long"] = de.phase_long(self._game, self._phase, self._stage)
+        board_text = cache.get("board_text")
+        if board_text is None:
+            board_text = cache["board_text"] = self._board_text()
+        orders = cache.get(("orders", power))
+        if orders is None:
+            orders = cache[("orders", power)] = dt.render_orders(self._legal[power])
         view = {
             "power": power,
             "phase": self._phase,
-            "phase_long": cached("phase_long", de.phase_long, self._game, self._stage == "done"),
+            "phase_long": long_name,
             "phase_index": min(self.phases_processed, self.max_phases - 1),
             "max_phases": self.max_phases,
             "stage": self.infos.get(power.lower(), {}).get("stage", "done"),
@@ -370,8 +374,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             "messages": dt.visible_messages(self._messages, power),
             "predicates": self._facts[power],
         }
-        orders = cached(("orders", power), dt.render_orders, self._legal[power])
-        return dt.render_view(view, cached("board_text", self._board_text), orders)[:TEXT_LENGTH]
+        return dt.render_view(view, board_text, orders)[:TEXT_LENGTH]
 
     def _board(self, power: str) -> np.ndarray:
         """The numeric observation of ``power`` (see Observation), a fresh copy each call."""
