@@ -26,7 +26,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
-__all__ = ["ChatBackend", "GroupSampler", "Message", "ask_json", "choose"]
+__all__ = ["ChatBackend", "GroupSampler", "Message", "ask_json", "choose", "parse_json_object"]
 
 #: One chat message: ``{"role": "system" | "user" | "assistant", "content": "..."}``.
 Message = Mapping[str, str]
@@ -121,7 +121,15 @@ def ask_json(
     The first ``{`` to the last ``}`` of the reply is parsed, which tolerates the prose and code
     fences models put around JSON.
     """
-    reply = _reply(backend, messages, adapter, None, context)
+    return parse_json_object(_reply(backend, messages, adapter, None, context))
+
+
+def parse_json_object(reply: str) -> dict[str, Any] | None:
+    """The JSON object spanning the first ``{`` to the last ``}`` of ``reply``, or ``None``.
+
+    Shared by the hooks and by training's reward functions, so a reply scores exactly as the
+    stage that would act on it reads it.
+    """
     lo, hi = reply.find("{"), reply.rfind("}")
     if lo < 0 or hi <= lo:
         return None

@@ -21,10 +21,10 @@ reward is a weighted sum of terms in ``[-1, 1]`` with weights summing to at most
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from cosplay_agents.skills.backend import parse_json_object
 from cosplay_agents.skills.segmentation import NEW
 from cosplay_agents.training.reward_parts import CuratorDecision, SegmentAssignment
 from cosplay_agents.training.rewards import (
@@ -58,17 +58,6 @@ def parse_option(reply: str, options: Sequence[str]) -> str | None:
     first = reply.strip().splitlines()[0] if reply.strip() else ""
     cleaned = first.strip().strip("\"'`. ")
     return next((o for o in options if reply == o or cleaned == o), None)
-
-
-def _json_object(reply: str) -> dict[str, Any] | None:
-    lo, hi = reply.find("{"), reply.rfind("}")
-    if lo < 0 or hi <= lo:
-        return None
-    try:
-        value = json.loads(reply[lo : hi + 1])
-    except json.JSONDecodeError:
-        return None
-    return value if isinstance(value, dict) else None
 
 
 def skill_quality(pass_rate: float, support: int, min_support: int = 5) -> float:
@@ -112,7 +101,7 @@ def score_contract(texts: Sequence[str], context: Mapping[str, Any]) -> list[flo
     train, held = (pool[:-k], pool[-k:]) if k else (pool, [])
     out = []
     for text in texts:
-        reply = _json_object(text)
+        reply = parse_json_object(text)
         if reply is None:
             out.append(INVALID_REWARD)
             continue

@@ -82,8 +82,8 @@ def test_seed_list_syntax():
 )  # fmt: skip
 def test_play_single_player_games_show_the_agent_text(game, env_id):
     spec = game_spec(game)
-    if availability(spec) is not None:
-        pytest.skip(availability(spec))  # mario needs the optional extra
+    if game == "mario" and sys.version_info < (3, 13):
+        pytest.skip("the mario extra needs Python >= 3.13")  # elsewhere a missing extra fails
     env = gym.make(env_id)
     first = env.reset(seed=2)[0]["text"]
     env.close()
@@ -95,8 +95,7 @@ def test_play_single_player_games_show_the_agent_text(game, env_id):
 
 def test_play_diplomacy_with_bots_in_the_other_seats():
     spec = game_spec("diplomacy")
-    if availability(spec) is not None:
-        pytest.skip(availability(spec))
+    assert availability(spec) is None, availability(spec)  # CI installs the extra
     out, err = io.StringIO(), io.StringIO()
     rc = play(spec, seed=0, seat="france", inp=io.StringIO("PASS\nquit\n"), out=out, err=err)
     assert rc == 0
