@@ -73,8 +73,17 @@ def raw_game(engine: object, script: Script, phases: int) -> tuple[float, float,
     return time.perf_counter() - start, time.process_time() - cpu, done
 
 
-def env_game(env: object, seed: int, script: Script) -> tuple[float, float, int]:
-    """Replay ``script`` through the env's AEC loop; returns (wall s, CPU s, phases)."""
+def action_texts(script: Script) -> dict[str, dict[str, str]]:
+    """The script as the text actions the env takes (joined before timing: choosing and
+    writing orders is the agent's work, kept out of both sides like the choice itself)."""
+    return {phase: {p: "\n".join(o) for p, o in orders.items()} for phase, orders in script.items()}
+
+
+def env_game(env: object, seed: int, texts: dict[str, dict[str, str]]) -> tuple[float, float, int]:
+    """Replay :func:`action_texts` through the env's AEC loop; returns (wall s, CPU s, phases).
+
+    The agent reads the phase from its ``info``, as a real agent would.
+    """
     start, cpu = time.perf_counter(), time.process_time()
     env.reset(seed=seed)
     for _agent in env.agent_iter():
@@ -82,8 +91,7 @@ def env_game(env: object, seed: int, script: Script) -> tuple[float, float, int]
         if term or trunc:
             action = None
         else:
-            phase = env.unwrapped._game.get_current_phase()
-            action = "\n".join(script.get(phase, {}).get(info["power"], []))
+            action = texts.get(info["phase"], {}).get(info["power"], "")
         env.step(action)
     return time.perf_counter() - start, time.process_time() - cpu, env.unwrapped.phases_processed
 
@@ -99,8 +107,9 @@ def main() -> None:
     engine = env.unwrapped._engine
     total = args.games * args.burst
     scripts = {seed: record_script(env, seed) for seed in range(total + 1)}
+    texts = {seed: action_texts(script) for seed, script in scripts.items()}
     raw_game(engine, scripts[total], args.phases)  # warm both: map load, convoy cache
-    env_game(env, total, scripts[total])
+    env_game(env, total, texts[total])
     # side -> (wall, cpu) -> seconds per phase of each round
     times: dict[str, tuple[list[float], list[float]]] = {"env": ([], []), "raw": ([], [])}
     phases = {"env": 0, "raw": 0}
@@ -109,7 +118,7 @@ def main() -> None:
         seeds = range(round_index * args.burst, (round_index + 1) * args.burst)
         for side in ("env", "raw"):  # ours, raw, ours, raw, ...
             if side == "env":
-                runs = [env_game(env, seed, scripts[seed]) for seed in seeds]
+                runs = [env_game(env, seed, texts[seed]) for seed in seeds]
             else:
                 runs = [raw_game(engine, scripts[seed], args.phases) for seed in seeds]
             count = sum(n for _, _, n in runs)

@@ -15,6 +15,7 @@ import importlib
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any
 
 from gymnasium.error import DependencyNotInstalled
@@ -150,16 +151,18 @@ def phase_long(game: Any, phase: str, stage: str) -> str:
     return dt.clean_text(game.map.phase_long(phase), 200)
 
 
-def previous_phase(game: Any, phase: str) -> dict[str, Any]:
-    """The orders and results of the phase ``game`` just processed, sorted.
+def previous_phase(processed: Any) -> dict[str, Any]:
+    """The orders and results of a phase, from what ``game.process()`` returned, sorted.
 
-    Reads the latest history entries directly: ``get_phase_history()`` rebuilds it all.
+    ``process()`` hands back the phase it resolved (a ``GamePhaseData``); reading it costs
+    nothing, while the engine's history lookups compare phase names the slow way. Units whose
+    orders succeeded have no result entry (the text shows them as ``ok``).
     """
-    orders, results = game.order_history.last_value(), game.result_history.last_value()
+    orders, results = processed.orders, processed.results
     return {
-        "phase": phase,
+        "phase": processed.name,
         "orders": {p: sorted(orders.get(p) or []) for p in dt.POWERS},
-        "results": {u: sorted(str(r) for r in rs) for u, rs in sorted(results.items())},
+        "results": {u: sorted(map(str, rs)) for u, rs in results.items() if rs},
     }
 
 
@@ -229,4 +232,4 @@ def _why_illegal(board: PhaseBoard, power: str, order: str) -> str:
 
 def flat_orders(legal: Mapping[str, Sequence[str]]) -> list[str]:
     """Every legal order of one power in one sorted list (its ``valid_actions``)."""
-    return sorted(o for orders in legal.values() for o in orders)
+    return sorted(chain.from_iterable(legal.values()))

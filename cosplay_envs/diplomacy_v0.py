@@ -136,10 +136,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self._row = {loc: i for i, loc in enumerate(self._locations)}
         self._scs = sorted(board_map.scs)
         self._homes = {p: sorted(board_map.homes[p]) for p in dt.POWERS}
-        self._neighbours = board.province_graph(board_map.loc_abut)
-        self._home_rows = {
-            p: np.array([self._row[h] for h in self._homes[p]], np.intp) for p in dt.POWERS
-        }
+        self._bits = board.province_bits(board.province_graph(board_map.loc_abut))
+        self._home_rows = {p: [self._row[h] for h in self._homes[p]] for p in dt.POWERS}
         box = spaces.Box(0, 127, (len(self._locations) + 1, board.CHANNELS), np.int8)
         obs_space = spaces.Dict({"observation": box, "text": text_space(TEXT_LENGTH)})
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
@@ -209,7 +207,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self._counts = {p: len(self._centres[p]) for p in dt.POWERS}
         self._facts, self._threatened = board.phase_facts(
             self._phase, self._units, self._centres, self._homes, self._centre_history,
-            self._neighbours,
+            self._bits,
         )  # fmt: skip
         self._cache: dict[Any, Any] = {}
         self._base_board = board.common_board(
@@ -235,9 +233,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         for power in sorted(self._orders):
             game.set_orders(power, self._orders[power])
         before = dict(self._counts)
-        game.process()
+        processed = game.process()
         self.phases_processed += 1
-        self._previous = de.previous_phase(game, self._phase)
+        self._previous = de.previous_phase(processed)
         self._centre_history = before
         finished = game.is_game_done or self.phases_processed >= self.max_phases
         for agent in self.agents:
@@ -379,10 +377,11 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     def _board(self, power: str) -> np.ndarray:
         """The numeric observation of ``power`` (see Observation), a fresh copy each call."""
         stage = _STAGE_CODE.get(self.infos.get(power.lower(), {}).get("stage"), 2)
-        rows = self._home_rows[power]
+        unit_rows = [self._row[u[2:]] for u in self._units[power]]
         return board.player_board(
-            self._base_board, power, rows, stage, self._round, self.phases_processed
-        )
+            self._base_board, power, unit_rows, self._home_rows[power], stage, self._round,
+            self.phases_processed,
+        )  # fmt: skip
 
     def observe(self, agent: str) -> dict[str, Any]:
         """``agent``'s numeric board and text view."""

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -18,12 +20,14 @@ from cosplay_envs.games.diplomacy_text import POWERS, VICTORY_CENTRES, unit_loca
 
 __all__ = [
     "CHANNELS",
+    "ProvinceBits",
     "common_board",
     "distances",
     "phase_facts",
     "phase_parts",
     "player_board",
     "power_predicates",
+    "province_bits",
     "province_graph",
     "threatened_homes",
     "unit_owners",
@@ -33,11 +37,16 @@ __all__ = [
 #: Channels of the numeric board: one row per location (coasts included) plus a meta row.
 CHANNELS = 8
 _PHASE = re.compile(r"^([SFW])([0-9]{4})([MRA])$")
+_INT8 = np.dtype(np.int8)
 _SCENARIO_PHASE = re.compile(r"^[SF][0-9]{4}M$|^W[0-9]{4}A$")
 
 
+@cache
 def phase_parts(phase: str) -> tuple[str, int, str]:
-    """``"F1901R"`` -> ``("F", 1901, "R")``; ``("", 0, "")`` once the game is ``COMPLETED``."""
+    """``"F1901R"`` -> ``("F", 1901, "R")``; ``("", 0, "")`` once the game is ``COMPLETED``.
+
+    Cached: a game has three phases a year, and every view of a phase asks.
+    """
     match = _PHASE.match(phase)
     return (match.group(1), int(match.group(2)), match.group(3)) if match else ("", 0, "")
 
@@ -71,51 +80,80 @@ def threatened_homes(
     ]
 
 
+@dataclass(frozen=True)
+class ProvinceBits:
+    """The province graph as bit masks, so a power's neighbourhood is a few integer ops.
+
+    Attributes:
+        bit: province -> its own bit (``1 << index`` in sorted province order).
+        around: province -> the bits of its adjacent provinces.
+    """
+
+    bit: dict[str, int]
+    around: dict[str, int]
+
+
+def province_bits(graph: Mapping[str, Sequence[str]]) -> ProvinceBits:
+    """:class:`ProvinceBits` of a :func:`province_graph` (built once per map)."""
+    provinces = sorted({*graph, *(n for ns in graph.values() for n in ns)})
+    bit = {p: 1 << i for i, p in enumerate(provinces)}
+    around = {p: sum(bit[n] for n in set(ns)) for p, ns in graph.items()}
+    return ProvinceBits(bit, around)
+
+
 def phase_facts(
     phase: str,
     units: Mapping[str, Sequence[str]],
     centres: Mapping[str, Sequence[str]],
     homes: Mapping[str, Sequence[str]],
     previous_centres: Mapping[str, int],
-    neighbours: Mapping[str, Sequence[str]],
+    bits: ProvinceBits,
 ) -> tuple[dict[str, dict[str, bool | int | str]], dict[str, list[str]]]:
     """:func:`power_predicates` and :func:`threatened_homes` of every power at once.
 
     The same facts, computed the way seven calls would share them: the unit map, the phase
-    parts and the centre counts once, and each power's neighbourhood as set operations
-    (the union of its frontier's neighbours meets the provinces foreign units stand in)
-    instead of a lookup per neighbour. ``test_phase_facts_match_the_per_power_helpers``
-    holds it to the per-power helpers. Returns ``(predicates, threatened)``, keyed by power.
+    parts and the centre counts once, and each power's neighbourhood on bit masks
+    (:class:`ProvinceBits`: the provinces around its frontier, masked by those foreign units
+    stand in) instead of a set lookup per neighbour; this runs for every phase of every
+    game. ``test_phase_facts_match_the_per_power_helpers`` holds it to the per-power helpers.
+    Returns ``(predicates, threatened)``, keyed by power.
     """
+    bit, around = bits.bit, bits.around
     locations = {p: [unit_location(u) for u in units.get(p, ())] for p in POWERS}
     owners = {loc: p for p in POWERS for loc in locations[p]}  # = unit_owners(units)
-    held_by: dict[str, set[str]] = {p: set() for p in POWERS}
-    for loc, p in owners.items():
-        held_by[p].add(loc)
+    # A province holds one unit, so a power's unit bits are distinct and sum to their OR.
+    unit_bits = {p: sum(bit.get(loc, 0) for loc in locations[p]) for p in POWERS}
+    occupied = sum(unit_bits.values())
     season, year, kind = phase_parts(phase)
     counts = {p: len(centres.get(p, ())) for p in POWERS}
     top = max(counts.values())
     leaders = sum(1 for c in counts.values() if c == top)
-    occupied = set(owners)
     facts: dict[str, dict[str, bool | int | str]] = {}
     threatened: dict[str, list[str]] = {}
     for power in POWERS:
-        mine = set(centres.get(power, ()))
+        my_centres = centres.get(power, ())
+        mine = set(my_centres)
         my_units = units.get(power, ())
         my_home = homes[power]
-        foreign = occupied - held_by[power]
+        foreign = occupied & ~unit_bits[power]
         threats = [
             h
             for h in my_home
-            if h in mine
-            and owners.get(h) != power
-            and not foreign.isdisjoint(neighbours.get(h, ()))
+            if h in mine and owners.get(h) != power and foreign & around.get(h, 0)
         ]
-        frontier = mine.union(locations[power])
-        adjacent = foreign.intersection(set().union(*(neighbours.get(f, ()) for f in frontier)))
-        touching = {owners[n] for n in adjacent}
-        strengths = {p: counts[p] for p in touching}
-        strongest = max(sorted(strengths), key=strengths.__getitem__) if strengths else ""
+        reach = 0
+        for province in (*my_centres, *locations[power]):
+            reach |= around.get(province, 0)
+        adjacent = foreign & reach
+        # POWERS is sorted, so the first power with the most centres wins a tie, as in
+        # power_predicates' max over the sorted names.
+        strongest, strongest_centres = "", -1
+        touching = 0
+        for other in POWERS:
+            if unit_bits[other] & adjacent:
+                touching += 1
+                if counts[other] > strongest_centres:
+                    strongest, strongest_centres = other, counts[other]
         held = sum(1 for h in my_home if h in mine)
         kinds = [u[:1] for u in my_units]  # u.startswith(k) == (u[:1] == k) for one letter
         fleets, armies = kinds.count("F"), kinds.count("A")
@@ -133,10 +171,10 @@ def phase_facts(
             "home_centres_held": held,
             "home_centres_lost": len(my_home) - held,
             "threatened_home_centres": len(threats),
-            "enemy_units_adjacent": len(adjacent),
-            "neighbour_powers": len(touching),
+            "enemy_units_adjacent": adjacent.bit_count(),
+            "neighbour_powers": touching,
             "strongest_neighbour": strongest.lower(),
-            "strongest_neighbour_centres": strengths.get(strongest, 0),
+            "strongest_neighbour_centres": max(strongest_centres, 0),
             "builds_pending": max(builds, 0),
             "disbands_pending": max(-builds, 0),
             "is_leader": len(mine) == top and leaders == 1,
@@ -216,18 +254,18 @@ def common_board(
     retreats: Mapping[str, Sequence[str]],
     centres: Mapping[str, Sequence[str]],
     supply_centres: Sequence[str],
-) -> np.ndarray:
-    """The numeric board every power shares; :func:`player_board` adds the observer's part.
+) -> bytes:
+    """The numeric board every power shares, as a flat buffer for :func:`player_board`.
 
-    One row per location (``rows``: location -> row, coasts included) plus a meta row.
-    Channels: unit owner (0 none, 1..7 = AUSTRIA..TURKEY), unit type (1 army, 2 fleet),
-    dislodged owner, dislodged type, supply-centre owner, is a supply centre, is the
-    observer's home centre, is the observer's unit. Meta row: season (0 S, 1 F, 2 W), phase
-    type (0 M, 1 R, 2 A), year - 1901, then (filled per observer) stage, observer, round,
-    phases processed.
+    One row per location (``rows``: location -> row, coasts included) plus a meta row,
+    stored row-major (``row * CHANNELS + channel``). Channels: unit owner (0 none, 1..7 =
+    AUSTRIA..TURKEY), unit type (1 army, 2 fleet), dislodged owner, dislodged type,
+    supply-centre owner, is a supply centre, is the observer's home centre, is the
+    observer's unit. Meta row: season (0 S, 1 F, 2 W), phase type (0 M, 1 R, 2 A),
+    year - 1901, then (filled per observer) stage, observer, round, phases processed.
     """
-    # The board is filled as a flat byte buffer (row * CHANNELS + channel) and viewed as an
-    # array at the end: one Python store per unit costs less than numpy's per-call overhead.
+    # Filled as bytes, not with numpy: one Python store per unit costs less than numpy's
+    # per-call overhead on a board of 83 x 8 cells.
     width = CHANNELS
     flat = bytearray((len(rows) + 1) * width)
     for column, table in ((0, units), (2, retreats)):
@@ -247,24 +285,35 @@ def common_board(
         flat[meta] = "SFW".index(season)
         flat[meta + 1] = "MRA".index(phase_type)
         flat[meta + 2] = min(max(year - 1901, 0), 127)
-    return np.frombuffer(flat, np.int8).reshape(len(rows) + 1, width)
+    return bytes(flat)
 
 
 def player_board(
-    common: np.ndarray,
+    common: bytes,
     power: str,
+    unit_rows: Sequence[int],
     home_rows: Sequence[int],
     stage: int,
     round_index: int,
     processed: int,
 ) -> np.ndarray:
-    """``power``'s numeric observation: the common board plus its own channels and meta."""
-    board = common.copy()
-    index = POWERS.index(power) + 1
-    board[:-1, 7] = board[:-1, 0] == index
-    board[np.asarray(home_rows, np.intp), 6] = 1  # an index array: no list conversion per call
-    board[-1, 3:7] = (stage, index, min(round_index, 127), min(processed, 127))
-    return board
+    """``power``'s numeric observation: the :func:`common_board` plus its own channels.
+
+    ``unit_rows`` are the rows of ``power``'s units (channel 7), ``home_rows`` those of its
+    home centres (channel 6). The array owns a fresh, writable buffer.
+    """
+    width = CHANNELS
+    flat = bytearray(common)
+    for row in unit_rows:
+        flat[row * width + 7] = 1
+    for row in home_rows:
+        flat[row * width + 6] = 1
+    meta = len(flat) - width
+    flat[meta + 3] = stage
+    flat[meta + 4] = POWERS.index(power) + 1
+    flat[meta + 5] = min(round_index, 127)
+    flat[meta + 6] = min(processed, 127)
+    return np.ndarray((len(flat) // width, width), _INT8, flat)
 
 
 def validate_scenario(

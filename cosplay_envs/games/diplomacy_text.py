@@ -84,12 +84,14 @@ _BULLET = re.compile(r"^\s*(?:[-*\u2022]|\d+[.)]|\[\d+\])\s+")
 _COAST = re.compile(r"\b([A-Z]{3})\s*[(/]\s*([NESW]C)(?:\s*\))?")
 _PLAUSIBLE = re.compile(r"^(?:[AF] [A-Z]{3}(?:/[NESW]C)?(?: [A-Z0-9/-]+)*|WAIVE)$")
 _UNPRINTABLE = re.compile(f"[^{re.escape(string.printable)}]")
+_ORDER_SEPARATORS = re.compile(r"[\n\r;\x0b\x0c]+")
+_MESSAGE_SEPARATORS = re.compile(r"[\n\r\x0b\x0c]+")
 _MESSAGE = re.compile(r"^\s*to\s+([A-Za-z]+)\s*:\s*(.*)$", re.IGNORECASE)
 
 
 def order_lines(action: str) -> list[str]:
     """Split a text action into its non-empty lines (``;`` also separates orders)."""
-    parts = re.split(r"[\n\r;\x0b\x0c]+", action)
+    parts = _ORDER_SEPARATORS.split(action)
     return [p.strip() for p in parts if p.strip()]
 
 
@@ -155,7 +157,7 @@ def parse_messages(
     messages: list[dict[str, Any]] = []
     rejected: list[dict[str, str]] = []
     allowed = set(recipients) - {sender}
-    for line in (x for x in re.split(r"[\n\r\x0b\x0c]+", action) if x.strip()):
+    for line in (x for x in _MESSAGE_SEPARATORS.split(action) if x.strip()):
         if line.strip().upper() == PASS:
             continue
         match = _MESSAGE.match(line)

@@ -190,7 +190,9 @@ def test_phase_facts_match_the_per_power_helpers() -> None:
     assert board.unit_owners(units) == {
         "PIC": "FRANCE", "BUR": "GERMANY", "KIE": "GERMANY", "STP": "GERMANY",
     }  # fmt: skip
-    facts, threatened = board.phase_facts("F1901M", units, centres, homes, previous, GRAPH)
+    facts, threatened = board.phase_facts(
+        "F1901M", units, centres, homes, previous, board.province_bits(GRAPH)
+    )
     assert threatened["FRANCE"] == ["PAR"] and threatened["GERMANY"] == []
     for p in dt.POWERS:
         assert threatened[p] == board.threatened_homes(p, units, centres, homes[p], GRAPH)
@@ -213,13 +215,15 @@ def test_boards_encode_units_centres_and_observer() -> None:
     rows = {loc: i for i, loc in enumerate(sorted(GRAPH))}
     retreats = {p: [] for p in dt.POWERS}
     retreats["FRANCE"] = ["A GAS"]
-    common = board.common_board(rows, "F1903R", units, retreats, centres, ["MUN", "PAR", "KIE"])
+    flat = board.common_board(rows, "F1903R", units, retreats, centres, ["MUN", "PAR", "KIE"])
+    common = np.frombuffer(flat, np.int8).reshape(-1, board.CHANNELS)
     assert common.shape == (len(rows) + 1, board.CHANNELS) and common.dtype == np.int8
     assert common[rows["BUR"]].tolist() == [4, 1, 0, 0, 4, 0, 0, 0]
     assert common[rows["KIE"]].tolist() == [4, 2, 0, 0, 4, 1, 0, 0]
     assert common[rows["GAS"]].tolist() == [0, 0, 3, 1, 3, 0, 0, 0]
     assert common[-1].tolist() == [1, 1, 2, 0, 0, 0, 0, 0]
-    mine = board.player_board(common, "FRANCE", [rows["PAR"]], 1, 2, 7)
+    mine = board.player_board(flat, "FRANCE", [rows["PIC"]], [rows["PAR"]], 1, 2, 7)
+    assert mine.flags.writeable and mine.dtype == np.int8
     assert mine[rows["PIC"]].tolist() == [3, 1, 0, 0, 0, 0, 0, 1]
     assert mine[rows["PAR"], 6] == 1 and mine[rows["BUR"], 7] == 0
     assert mine[-1].tolist() == [1, 1, 2, 1, 3, 2, 7, 0]
