@@ -128,15 +128,14 @@ def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
         return board
     possible = game.get_all_possible_orders()
     for power in alive:
-        at = {dt.unit_location(u): u for u in [*units[power], *retreats[power]]}
-        legal, keys = board.legal[power], board.order_key[power]
+        # Engine unit strings are "A PAR" / "F STP/SC": the province is characters 2..4.
+        at = {u[2:5]: u for u in (*units[power], *retreats[power])}
+        legal = board.legal[power]
         for loc in sorted(game.get_orderable_locations(power)):
             orders = possible.get(loc)
             if orders:
-                orders = sorted(orders)
-                key = at.get(loc[:3], loc)
-                legal[key] = orders
-                keys.update(dict.fromkeys(orders, key))
+                legal[at.get(loc[:3], loc)] = sorted(orders)
+        board.order_key[power] = {o: key for key, orders in legal.items() for o in orders}
     return board
 
 

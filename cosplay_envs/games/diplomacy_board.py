@@ -119,67 +119,63 @@ def phase_facts(
     Returns ``(predicates, threatened)``, keyed by power.
     """
     bit, around = bits.bit, bits.around
-    locations = {p: [unit_location(u) for u in units.get(p, ())] for p in POWERS}
+    # Engine unit strings are "A PAR" / "F STP/SC": the province is characters 2..4.
+    locations = {p: [u[2:5] for u in units.get(p, ())] for p in POWERS}
     owners = {loc: p for p in POWERS for loc in locations[p]}  # = unit_owners(units)
     # A province holds one unit, so a power's unit bits are distinct and sum to their OR.
-    unit_bits = {p: sum(bit.get(loc, 0) for loc in locations[p]) for p in POWERS}
+    unit_bits = {p: sum([bit.get(loc, 0) for loc in locations[p]]) for p in POWERS}
     occupied = sum(unit_bits.values())
     season, year, kind = phase_parts(phase)
     counts = {p: len(centres.get(p, ())) for p in POWERS}
     top = max(counts.values())
-    leaders = sum(1 for c in counts.values() if c == top)
+    single_leader = list(counts.values()).count(top) == 1
     facts: dict[str, dict[str, bool | int | str]] = {}
     threatened: dict[str, list[str]] = {}
     for power in POWERS:
         my_centres = centres.get(power, ())
-        mine = set(my_centres)
         my_units = units.get(power, ())
         my_home = homes[power]
+        held_homes = [h for h in my_home if h in my_centres]
         foreign = occupied & ~unit_bits[power]
-        threats = [
-            h
-            for h in my_home
-            if h in mine and owners.get(h) != power and foreign & around.get(h, 0)
-        ]
+        threats = [h for h in held_homes if owners.get(h) != power and foreign & around.get(h, 0)]
         reach = 0
         for province in (*my_centres, *locations[power]):
             reach |= around.get(province, 0)
         adjacent = foreign & reach
         # POWERS is sorted, so the first power with the most centres wins a tie, as in
         # power_predicates' max over the sorted names.
-        strongest, strongest_centres = "", -1
-        touching = 0
-        for other in POWERS:
-            if unit_bits[other] & adjacent:
-                touching += 1
-                if counts[other] > strongest_centres:
-                    strongest, strongest_centres = other, counts[other]
-        held = sum(1 for h in my_home if h in mine)
-        kinds = [u[:1] for u in my_units]  # u.startswith(k) == (u[:1] == k) for one letter
-        fleets, armies = kinds.count("F"), kinds.count("A")
-        builds = len(mine) - len(my_units) if kind == "A" else 0
+        strongest, strongest_centres, touching = "", 0, 0
+        if adjacent:
+            for other in POWERS:
+                if unit_bits[other] & adjacent:
+                    touching += 1
+                    if not strongest or counts[other] > strongest_centres:
+                        strongest, strongest_centres = other, counts[other]
+        fleets = sum([u[0] == "F" for u in my_units])
+        centre_count, unit_count, held = len(my_centres), len(my_units), len(held_homes)
+        builds = centre_count - unit_count if kind == "A" else 0
         threatened[power] = threats
         facts[power] = {
             "phase_type": kind,
             "season": season,
             "year": year,
-            "centres": len(mine),
-            "centre_change": len(mine) - previous_centres.get(power, 0),
-            "units": len(my_units),
+            "centres": centre_count,
+            "centre_change": centre_count - previous_centres.get(power, 0),
+            "units": unit_count,
             "fleets": fleets,
-            "armies": armies,
+            "armies": unit_count - fleets,
             "home_centres_held": held,
             "home_centres_lost": len(my_home) - held,
             "threatened_home_centres": len(threats),
             "enemy_units_adjacent": adjacent.bit_count(),
             "neighbour_powers": touching,
             "strongest_neighbour": strongest.lower(),
-            "strongest_neighbour_centres": max(strongest_centres, 0),
+            "strongest_neighbour_centres": strongest_centres,
             "builds_pending": max(builds, 0),
             "disbands_pending": max(-builds, 0),
-            "is_leader": len(mine) == top and leaders == 1,
-            "eliminated": not mine and not my_units,
-            "solo_win": len(mine) >= VICTORY_CENTRES,
+            "is_leader": centre_count == top and single_leader,
+            "eliminated": not my_centres and not my_units,
+            "solo_win": centre_count >= VICTORY_CENTRES,
         }
     return facts, threatened
 

@@ -378,3 +378,40 @@ def test_loaded_adjustment_with_nothing_to_order_is_resolved_at_reset() -> None:
     # that phase eliminated the six empty powers: France is alone, so nobody to talk to
     assert [a for a, done in env.terminations.items() if not done] == ["france"]
     assert env.agent_selection == "france" and env.infos["france"]["stage"] == "orders"
+
+
+def test_phase_predicates_match_the_per_power_helpers_on_the_real_map() -> None:
+    """The env's one-pass predicates (bit masks) agree with the readable per-power helpers
+    on every power of every phase of seeded random games, centre changes included."""
+    import numpy as np
+
+    from cosplay_envs.games import diplomacy_board as board
+
+    env = make(max_phases=14, negotiation_rounds=0)
+    raw = env.unwrapped
+    graph = board.province_graph(raw._game.map.loc_abut)
+    checked = 0
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        env.reset(seed=seed)
+        seen_phase = None
+        for _agent in env.agent_iter():
+            _, _, term, trunc, info = env.last()
+            if info["phase"] != seen_phase and info["phase"] != "COMPLETED":
+                seen_phase = info["phase"]
+                for other, other_info in env.infos.items():
+                    power = other.upper()
+                    homes = raw._homes[power]
+                    args = (info["units"], info["centers"], homes)
+                    expected = board.power_predicates(
+                        power, seen_phase, *args, raw._centre_history[power], graph
+                    )
+                    assert other_info["predicates"] == expected, (seed, seen_phase, power)
+                    assert other_info["threatened_homes"] == board.threatened_homes(
+                        power, *args, graph
+                    )
+                    checked += 1
+            legal = info["legal_orders"]
+            action = "\n".join(str(rng.choice(o)) for o in legal.values())
+            env.step(None if term or trunc else action)
+    assert checked > 200
