@@ -88,7 +88,6 @@ class PhaseBoard:
         alive: the powers not eliminated, in :data:`~diplomacy_text.POWERS` order.
         builds: power -> centres minus units (adjustments: > 0 builds, < 0 disbands).
         legal: power -> unit or build site -> sorted legal orders (empty if nothing to order).
-        order_key: power -> legal order -> the unit or build site it is for.
     """
 
     phase: str
@@ -98,7 +97,26 @@ class PhaseBoard:
     alive: list[str]
     builds: dict[str, int]
     legal: dict[str, dict[str, list[str]]] = field(default_factory=dict)
-    order_key: dict[str, dict[str, str]] = field(default_factory=dict)
+    _keys: dict[str, dict[str, str]] = field(default_factory=dict, repr=False)
+
+    def key_of(self, power: str, order: str) -> str | None:
+        """The unit or build site a legal order of ``power`` is for; None if not legal.
+
+        An order names its unit first (``A PAR - BUR`` is for ``A PAR``), so it is found
+        in that unit's list. Builds and ``WAIVE`` are listed under their build site; they
+        (and illegal lines) are looked up in a full order -> key map, built on first need:
+        most phases never need it, and it is the largest thing a phase would build.
+        """
+        legal = self.legal[power]
+        space = order.find(" ", 2)
+        unit = order[:space] if space > 0 else order
+        orders = legal.get(unit)
+        if orders is not None and order in orders:
+            return unit
+        keys = self._keys.get(power)
+        if keys is None:
+            keys = self._keys[power] = {o: k for k, os in legal.items() for o in os}
+        return keys.get(order)
 
 
 def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
@@ -122,7 +140,6 @@ def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
         alive,
         builds,
         {p: {} for p in dt.POWERS},
-        {p: {} for p in dt.POWERS},
     )
     if not with_orders or game.is_game_done:
         return board
@@ -135,7 +152,6 @@ def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
             orders = possible.get(loc)
             if orders:
                 legal[at.get(loc[:3], loc)] = sorted(orders)
-        board.order_key[power] = {o: key for key, orders in legal.items() for o in orders}
     return board
 
 
@@ -175,7 +191,6 @@ def validate_orders(
     spelled by the engine (aliases such as ``MID``). Returns the accepted orders sorted by
     unit and the rejected lines as ``{"line", "reason"}``.
     """
-    keys = board.order_key[power]
     accepted: dict[str, str] = {}
     rejected: list[dict[str, str]] = []
     builds = max(board.builds[power], 0) if board.phase.endswith("A") else None
@@ -183,10 +198,13 @@ def validate_orders(
         if line.upper() == dt.PASS:
             continue
         # An exact legal order is its own normal form: normalising it changes nothing.
-        order = line if line in keys else dt.normalise_order(line)
-        if order not in keys and dt.plausible_order(order):
+        order, key = line, board.key_of(power, line)
+        if key is None:
+            order = dt.normalise_order(line)
+            key = board.key_of(power, order)
+        if key is None and dt.plausible_order(order):
             order = _engine_spelling(game, power, order)
-        key = keys.get(order)
+            key = board.key_of(power, order)
         if key is None:
             rejected.append({"line": line[:80], "reason": _why_illegal(board, power, order)})
         elif key in accepted:

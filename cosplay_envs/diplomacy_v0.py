@@ -199,7 +199,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self._snapshot = snap = de.read_phase(self._game, with_orders=not finished)
         self._phase, self._units, self._centres = snap.phase, snap.units, snap.centres
         self._retreats, self._alive, self._builds = snap.retreats, snap.alive, snap.builds
-        self._legal, self._order_key = snap.legal, snap.order_key
+        self._legal = snap.legal
         self._messages: list[dict[str, Any]] = []
         self._pending: list[dict[str, Any]] = []
         self._orders: dict[str, list[str]] = {}
@@ -307,9 +307,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             legal = self._legal[power] if mine and self._stage == "orders" else {}
             if mine and self._stage == "negotiation":
                 valid = dt.message_templates(power, self._alive)
-            elif legal:  # the flat list is built once per phase, copied for each info
-                flat = self._cache.get(("valid", power)) or de.flat_orders(legal)
-                valid = list(self._cache.setdefault(("valid", power), flat))
+            elif legal:  # a power's acting info is built once per phase: no cache needed
+                valid = de.flat_orders(legal)
             else:
                 valid = []
             facts, feedback = self._facts[power], self._feedback[power]

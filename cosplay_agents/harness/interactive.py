@@ -8,7 +8,6 @@ eye (and by the tests). The other seats of Avalon and Diplomacy are filled by bo
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -16,6 +15,7 @@ from typing import IO, Any
 from cosplay_agents.harness.agents import derive_seed, make_agent
 from cosplay_agents.harness.episode import decide, make_env
 from cosplay_agents.harness.games import GameSpec
+from cosplay_agents.llm.protocol import run_owning_loop
 from cosplay_agents.trajectory import read_mcap
 
 __all__ = ["parse_discrete", "play", "replay"]
@@ -68,7 +68,7 @@ def play(
     try:
         if spec.kind == "gym":
             return _play_gym(env, seed, inp, out, err)
-        return asyncio.run(
+        return run_owning_loop(
             _play_aec(env, spec, seed, seat or spec.seats[0], opponents, inp, out, err)
         )
     finally:

@@ -19,7 +19,9 @@ import re
 import threading
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
+
+_T = TypeVar("_T")
 
 __all__ = [
     "AuthenticationError",
@@ -36,6 +38,7 @@ __all__ = [
     "match_choice",
     "on_loop_close",
     "resolve_options",
+    "run_owning_loop",
 ]
 
 #: A chat message: ``{"role": "system" | "user" | "assistant", "content": str}``.
@@ -60,6 +63,22 @@ async def close_loop_resources() -> None:
     """Run and forget every closer registered for the running loop."""
     for closer in _LOOP_CLOSERS.pop(asyncio.get_running_loop(), []):
         await closer()
+
+
+def run_owning_loop(coro: Awaitable[_T]) -> _T:
+    """``asyncio.run(coro)``, as the loop's owner: its LLM clients are closed before it ends.
+
+    Use it wherever a fresh loop plays episodes with backends that may speak HTTP (a bare
+    ``asyncio.run`` would leave their sockets to the garbage collector, which warns).
+    """
+
+    async def owned() -> _T:
+        try:
+            return await coro
+        finally:
+            await close_loop_resources()
+
+    return asyncio.run(owned())
 
 
 class BackendError(RuntimeError):

@@ -20,7 +20,6 @@ replies GRPO then samples.
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.llm.protocol import ChatResult, Usage, UsageMeter
+from cosplay_agents.llm.protocol import ChatResult, Usage, UsageMeter, run_owning_loop
 from cosplay_agents.training.grpo import Sample
 from cosplay_agents.training.reward_parts import satisfied_effects
 from cosplay_agents.training.rewards import (
@@ -83,7 +82,7 @@ def play_episodes(
         policy.reset(seed=None)
         env = make_env(spec, max_steps, {})
         try:
-            out.append(Episode(seed, policy, asyncio.run(play_gym(env, policy, seed))))
+            out.append(Episode(seed, policy, run_owning_loop(play_gym(env, policy, seed))))
         finally:
             env.close()
     return out

@@ -198,14 +198,18 @@ def visible_messages(messages: Sequence[Mapping[str, Any]], power: str) -> list[
 
 
 def _wrap(prefix: str, items: Sequence[str], width: int = 96) -> list[str]:
-    """Lay ``items`` out after ``prefix`` on as many indented lines as they need."""
-    lines, current = [], prefix
+    """Lay ``items`` out after ``prefix``, two spaces apart, on as many indented lines as
+    they need (a line holds at least one item)."""
+    lines: list[str] = []
+    line: list[str] = []
+    lead, used = prefix, len(prefix)
     for item in items:
-        if len(current) + len(item) + 2 > width and current != prefix:
-            lines.append(current.rstrip())
-            current = " " * len(prefix)
-        current += item + "  "
-    lines.append(current.rstrip())
+        if line and used + len(item) + 2 > width:
+            lines.append(lead + "  ".join(line))
+            lead, line, used = " " * len(prefix), [], len(prefix)
+        line.append(item)
+        used += len(item) + 2
+    lines.append((lead + "  ".join(line)).rstrip())
     return lines
 
 

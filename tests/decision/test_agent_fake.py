@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 import subprocess
 import sys
@@ -17,6 +16,7 @@ import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.decision import SkillAgent
 from cosplay_agents.harness.episode import play_aec, play_gym
 from cosplay_agents.llm import AuthenticationError, make_backend
+from cosplay_agents.llm.protocol import run_owning_loop
 from cosplay_agents.policy import RandomPolicy
 
 RECORD_KEYS = {
@@ -34,7 +34,7 @@ def _system(messages: list[dict]) -> str:
 def _run_gym(env_id: str, agent: SkillAgent, seed: int, steps: int):
     env = gym.make(env_id, max_episode_steps=steps)
     try:
-        return asyncio.run(play_gym(env, agent, seed))
+        return run_owning_loop(play_gym(env, agent, seed))
     finally:
         env.close()
 
@@ -182,7 +182,7 @@ def test_avalon_llm_vs_llm() -> None:
         seats = [f"player_{i}" for i in range(5)]
         agents = {s: SkillAgent(backend, "avalon", seed=i) for i, s in enumerate(seats)}
         env = avalon_v0.env()
-        result = asyncio.run(play_aec(env, agents, seed=4, max_decisions=80))
+        result = run_owning_loop(play_aec(env, agents, seed=4, max_decisions=80))
         env.close()
     finally:
         backend.close()
@@ -221,7 +221,7 @@ def test_diplomacy_orders_every_unit() -> None:
         policies = {s: RandomPolicy(seed=i) for i, s in enumerate(seats)}
         agent = SkillAgent(backend, "diplomacy", seed=0)
         policies["austria"] = agent
-        result = asyncio.run(play_aec(env, policies, seed=0))
+        result = run_owning_loop(play_aec(env, policies, seed=0))
         env.close()
     finally:
         backend.close()
@@ -238,13 +238,14 @@ def test_diplomacy_orders_every_unit() -> None:
 
 _SUBPROCESS = textwrap.dedent(
     """
-    import asyncio, json, gymnasium as gym, cosplay_envs
+    import json, gymnasium as gym, cosplay_envs
     from cosplay_agents.decision import SkillAgent
     from cosplay_agents.harness.episode import play_gym
     from cosplay_agents.llm import make_backend
+    from cosplay_agents.llm.protocol import run_owning_loop
     b = make_backend("fake", script=["ACTION: 3", "ACTION: up", "bad"])
     a = SkillAgent(b, "2048", seed=5)
-    r = asyncio.run(play_gym(gym.make("cosplay/2048-v0", max_episode_steps=6), a, 11))
+    r = run_owning_loop(play_gym(gym.make("cosplay/2048-v0", max_episode_steps=6), a, 11))
     b.close()
     print(json.dumps([[s.action, s.reward, s.extras] for s in r.steps], sort_keys=True))
     """

@@ -17,6 +17,7 @@ from cosplay_agents.llm import (
     ModelNotFoundError,
     OpenAIBackend,
 )
+from cosplay_agents.llm.protocol import run_owning_loop
 
 MSG = [{"role": "user", "content": "which way"}]
 FAST = {"backoff_base": 0.01, "backoff_max": 0.05}
@@ -180,8 +181,23 @@ def test_async_retries_on_500():
     with FakeChatServer("ok", models=["m"]) as s:
         s.fail_next(502, 2)
         backend = OpenAIBackend("m", base_url=s.base_url, **FAST)
-        assert asyncio.run(backend.achat(MSG)).text == "ok"
+        assert run_owning_loop(backend.achat(MSG)).text == "ok"
         assert len(s.requests) == 3
+        backend.close()
+
+
+def test_run_owning_loop_closes_the_loops_async_client():
+    with FakeChatServer("ok", models=["m"]) as s:
+        backend = OpenAIBackend("m", base_url=s.base_url)
+
+        async def two_calls():
+            first = await backend.achat(MSG)
+            ((client, _sem),) = backend._async.values()
+            return first.text, (await backend.achat(MSG)).text, client
+
+        first, second, client = run_owning_loop(two_calls())
+        assert (first, second) == ("ok", "ok")
+        assert client.is_closed and backend._async == {}  # closed before the loop ended
         backend.close()
 
 
@@ -198,7 +214,7 @@ def test_streaming_sync_and_async(server):
         async def collect():
             return [p async for p in backend.astream(MSG)]
 
-        assert asyncio.run(collect()) == ["three ", "three ", "three"]
+        assert run_owning_loop(collect()) == ["three ", "three ", "three"]
         with pytest.raises(ValueError, match="n=1"):
             list(backend.stream(MSG, n=2))
 
