@@ -108,6 +108,12 @@ def main() -> None:
     total = args.games * args.burst
     scripts = {seed: record_script(env, seed) for seed in range(total + 1)}
     texts = {seed: action_texts(script) for seed, script in scripts.items()}
+    # The raw side gets the same orders as new strings split from those texts, like the
+    # env's: the recorded ones already had their hashes computed during recording.
+    fresh = {
+        seed: {ph: {p: t.split("\n") if t else [] for p, t in by.items()} for ph, by in tx.items()}
+        for seed, tx in texts.items()
+    }
     raw_game(engine, scripts[total], args.phases)  # warm both: map load, convoy cache
     env_game(env, total, texts[total])
     # side -> (wall, cpu) -> seconds per phase of each round
@@ -120,7 +126,7 @@ def main() -> None:
             if side == "env":
                 runs = [env_game(env, seed, texts[seed]) for seed in seeds]
             else:
-                runs = [raw_game(engine, scripts[seed], args.phases) for seed in seeds]
+                runs = [raw_game(engine, fresh[seed], args.phases) for seed in seeds]
             count = sum(n for _, _, n in runs)
             phases[side] += count
             times[side][0].append(sum(w for w, _, _ in runs) / count)

@@ -147,11 +147,15 @@ def read_phase(game: Any, with_orders: bool = True) -> PhaseBoard:
     for power in alive:
         # Engine unit strings are "A PAR" / "F STP/SC": the province is characters 2..4.
         at = {u[2:5]: u for u in (*units[power], *retreats[power])}
-        legal = board.legal[power]
-        for loc in sorted(game.get_orderable_locations(power)):
+        found = []
+        for loc in game.get_orderable_locations(power):
             orders = possible.get(loc)
             if orders:
-                legal[at.get(loc[:3], loc)] = sorted(orders)
+                found.append((at.get(loc[:3], loc), sorted(orders)))
+        # Keyed in sorted order: a unit's orders all start with the unit, so in movement and
+        # retreat phases the lists, read in this order, are already one sorted run.
+        found.sort()
+        board.legal[power] = dict(found)
     return board
 
 
@@ -248,5 +252,9 @@ def _why_illegal(board: PhaseBoard, power: str, order: str) -> str:
 
 
 def flat_orders(legal: Mapping[str, Sequence[str]]) -> list[str]:
-    """Every legal order of one power in one sorted list (its ``valid_actions``)."""
+    """Every legal order of one power in one sorted list (its ``valid_actions``).
+
+    With ``legal`` keyed in sorted order (as :func:`read_phase` builds it) the chained lists
+    are one sorted run outside adjustments, which ``sorted`` checks in a single pass.
+    """
     return sorted(chain.from_iterable(legal.values()))

@@ -338,15 +338,20 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             self.infos[agent] = info
 
     def _board_text(self) -> str:
-        """The text every power shares this phase: centres, units, the previous phase."""
+        """The text every power shares this phase: centres, units, the previous phase.
+
+        Every word in it is the engine's (map names, unit types, result codes; scenarios
+        are held to the map by ``validate_scenario``), so it is printable as rendered.
+        """
         text = dt.shared_board(self._centres, self._units, self._scs, self._previous)
-        return dt.clean_text(text, TEXT_LENGTH)
+        return text[:TEXT_LENGTH]
 
     def _text(self, power: str) -> str:
         """``power``'s text view, assembled from parts rendered (and cleaned) once per phase.
 
-        Every part is printable already: the per-phase parts are cleaned when rendered and
-        message bodies when parsed, so only the length cap is applied here.
+        Every part is printable already: the per-phase parts are the engine's words or
+        cleaned when rendered, message bodies are cleaned when parsed, so only the length
+        cap is applied here.
         """
         cache = self._cache
         long_name = cache.get("phase_long")

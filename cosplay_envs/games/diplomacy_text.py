@@ -198,8 +198,10 @@ def visible_messages(messages: Sequence[Mapping[str, Any]], power: str) -> list[
 
 
 def _wrap(prefix: str, items: Sequence[str], width: int = 96) -> list[str]:
-    """Lay ``items`` out after ``prefix``, two spaces apart, on as many indented lines as
-    they need (a line holds at least one item)."""
+    """Lay ``items`` out after ``prefix``, two apart, on as many indented lines as needed.
+
+    A line holds at least one item, however long.
+    """
     lines: list[str] = []
     line: list[str] = []
     lead, used = prefix, len(prefix)
@@ -231,8 +233,11 @@ def render_board(view: Mapping[str, Any]) -> str:
         for p in POWERS:
             orders = previous["orders"].get(p, [])
             if orders:
+                results = previous["results"]  # only units with a result are listed
                 shown = [
-                    f"{o} [{', '.join(previous['results'].get(_order_unit(o), [])) or 'ok'}]"
+                    f"{o} [{', '.join(results.get(_order_unit(o), ())) or 'ok'}]"
+                    if results
+                    else f"{o} [ok]"
                     for o in orders
                 ]
                 out += _wrap(f"  {p:<8}: ", shown)
@@ -303,9 +308,13 @@ def clean_text(text: str, max_length: int) -> str:
 
 
 def _order_unit(order: str) -> str:
-    """The unit (or build site) an order string is about, as the engine keys its results."""
-    parts = order.split()
-    return " ".join(parts[:2]) if len(parts) >= 2 else order
+    """The unit (or build site) an order is about, as the engine keys its results.
+
+    That is its first two words (``A PAR - BUR`` -> ``A PAR``): the engine's orders are
+    single-spaced.
+    """
+    second = order.find(" ", order.find(" ") + 1) if " " in order else -1
+    return order[:second] if second > 0 else order
 
 
 def _asked(view: Mapping[str, Any]) -> list[str]:
