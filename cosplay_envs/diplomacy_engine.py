@@ -199,7 +199,7 @@ def validate_orders(
     rejected: list[dict[str, str]] = []
     builds = max(board.builds[power], 0) if board.phase.endswith("A") else None
     for line in dt.order_lines(action):
-        if line.upper() == dt.PASS:
+        if len(line) == len(dt.PASS) and line.upper() == dt.PASS:
             continue
         # An exact legal order is its own normal form: normalising it changes nothing.
         order, key = line, board.key_of(power, line)

@@ -142,7 +142,24 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         obs_space = spaces.Dict({"observation": box, "text": text_space(TEXT_LENGTH)})
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: text_space(ACTION_LENGTH) for a in self.possible_agents}
-        self.np_random, self._seed = seeding.np_random(None)
+        self._np_random: np.random.Generator | None = None
+        self._reset_seed: int | None = None
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's generator, seeded by the last ``reset(seed=...)``.
+
+        The game has no chance element, so nothing here draws from it; it exists so that
+        seeding works as everywhere else, and is made on first use, since making one costs
+        more than a whole phase.
+        """
+        if self._np_random is None:
+            self._np_random, _ = seeding.np_random(self._reset_seed)
+        return self._np_random
+
+    @np_random.setter
+    def np_random(self, generator: np.random.Generator) -> None:
+        self._np_random = generator
 
     def observation_space(self, agent: str) -> spaces.Space:
         """The (cached) observation space of ``agent``."""
@@ -155,8 +172,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     # ------------------------------------------------------------------ reset and scenarios
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
         """Start a new game, or load ``options["state"]`` (see Scenario format)."""
-        # The game has no chance element; the generator exists so seeding is uniform.
-        self.np_random, self._seed = seeding.np_random(seed)
+        self._np_random, self._reset_seed = None, seed  # made on first use: see np_random
         self._game = self._engine.Game()
         self.phases_processed = 0
         state = (options or {}).get("state")

@@ -119,12 +119,17 @@ def phase_facts(
     Returns ``(predicates, threatened)``, keyed by power.
     """
     bit, around = bits.bit, bits.around
+    # Each power's unit provinces as bits, and the bits of the provinces around them.
     # Engine unit strings are "A PAR" / "F STP/SC": the province is characters 2..4.
-    locations = {p: [u[2:5] for u in units.get(p, ())] for p in POWERS}
-    owners = {loc: p for p in POWERS for loc in locations[p]}  # = unit_owners(units)
-    # A province holds one unit, so a power's unit bits are distinct and sum to their OR.
-    unit_bits = {p: sum([bit.get(loc, 0) for loc in locations[p]]) for p in POWERS}
-    occupied = sum(unit_bits.values())
+    unit_bits: dict[str, int] = {}
+    unit_reach: dict[str, int] = {}
+    for p in POWERS:
+        here = near = 0
+        for u in units.get(p, ()):
+            here |= bit.get(u[2:5], 0)
+            near |= around.get(u[2:5], 0)
+        unit_bits[p], unit_reach[p] = here, near
+    occupied = sum(unit_bits.values())  # a province holds one unit: the bits are disjoint
     season, year, kind = phase_parts(phase)
     counts = {p: len(centres.get(p, ())) for p in POWERS}
     top = max(counts.values())
@@ -136,10 +141,14 @@ def phase_facts(
         my_units = units.get(power, ())
         my_home = homes[power]
         held_homes = [h for h in my_home if h in my_centres]
-        foreign = occupied & ~unit_bits[power]
-        threats = [h for h in held_homes if owners.get(h) != power and foreign & around.get(h, 0)]
-        reach = 0
-        for province in (*my_centres, *locations[power]):
+        mine = unit_bits[power]
+        foreign = occupied & ~mine
+        # Held, not garrisoned by the power itself, and next to a foreign unit.
+        threats = [
+            h for h in held_homes if not mine & bit.get(h, 0) and foreign & around.get(h, 0)
+        ]
+        reach = unit_reach[power]
+        for province in my_centres:
             reach |= around.get(province, 0)
         adjacent = foreign & reach
         # POWERS is sorted, so the first power with the most centres wins a tie, as in

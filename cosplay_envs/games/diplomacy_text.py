@@ -85,14 +85,17 @@ _COAST = re.compile(r"\b([A-Z]{3})\s*[(/]\s*([NESW]C)(?:\s*\))?")
 _PLAUSIBLE = re.compile(r"^(?:[AF] [A-Z]{3}(?:/[NESW]C)?(?: [A-Z0-9/-]+)*|WAIVE)$")
 _UNPRINTABLE = re.compile(f"[^{re.escape(string.printable)}]")
 _ORDER_SEPARATORS = re.compile(r"[\n\r;\x0b\x0c]+")
+_RARE_SEPARATORS = re.compile(r"[\r;\x0b\x0c]")  # absent, plain newlines suffice
 _MESSAGE_SEPARATORS = re.compile(r"[\n\r\x0b\x0c]+")
 _MESSAGE = re.compile(r"^\s*to\s+([A-Za-z]+)\s*:\s*(.*)$", re.IGNORECASE)
 
 
 def order_lines(action: str) -> list[str]:
     """Split a text action into its non-empty lines (``;`` also separates orders)."""
-    parts = _ORDER_SEPARATORS.split(action)
-    return [p.strip() for p in parts if p.strip()]
+    parts = (
+        _ORDER_SEPARATORS.split(action) if _RARE_SEPARATORS.search(action) else action.split("\n")
+    )
+    return [p.strip() for p in parts if p and not p.isspace()]
 
 
 def normalise_order(line: str) -> str:
