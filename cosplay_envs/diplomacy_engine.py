@@ -97,15 +97,18 @@ class PhaseBoard:
     alive: list[str]
     builds: dict[str, int]
     legal: dict[str, dict[str, list[str]]] = field(default_factory=dict)
-    _keys: dict[str, dict[str, str]] = field(default_factory=dict, repr=False)
+    _keys: dict[str, dict[str, str]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def key_of(self, power: str, order: str) -> str | None:
         """The unit or build site a legal order of ``power`` is for; None if not legal.
 
         An order names its unit first (``A PAR - BUR`` is for ``A PAR``), so it is found
-        in that unit's list. Builds and ``WAIVE`` are listed under their build site; they
-        (and illegal lines) are looked up in a full order -> key map, built on first need:
-        most phases never need it, and it is the largest thing a phase would build.
+        in that unit's list. Builds and ``WAIVE`` are listed under their build site; they,
+        and any line not in the engine's exact spelling, are looked up in a full order ->
+        key map built on first need: agents that write the engine's spelling in movement
+        and retreat phases never need it, and it is the largest thing a phase would build.
         """
         legal = self.legal[power]
         space = order.find(" ", 2)
@@ -171,11 +174,12 @@ def phase_long(game: Any, phase: str, stage: str) -> str:
 
 
 def previous_phase(processed: Any) -> dict[str, Any]:
-    """The orders and results of a phase, from what ``game.process()`` returned, sorted.
+    """The orders and results of a phase, from what ``game.process()`` returned.
 
     ``process()`` hands back the phase it resolved (a ``GamePhaseData``); reading it costs
-    nothing, while the engine's history lookups compare phase names the slow way. Units whose
-    orders succeeded have no result entry (the text shows them as ``ok``).
+    nothing, while the engine's history lookups compare phase names the slow way. Each
+    power's orders and each unit's results are sorted; units whose orders succeeded (an
+    empty result list) are left out, and the text shows them as ``ok``.
     """
     orders, results = processed.orders, processed.results
     return {
@@ -199,7 +203,7 @@ def validate_orders(
     rejected: list[dict[str, str]] = []
     builds = max(board.builds[power], 0) if board.phase.endswith("A") else None
     for line in dt.order_lines(action):
-        if len(line) == len(dt.PASS) and line.upper() == dt.PASS:
+        if line.upper() == dt.PASS:
             continue
         # An exact legal order is its own normal form: normalising it changes nothing.
         order, key = line, board.key_of(power, line)

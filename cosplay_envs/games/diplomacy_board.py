@@ -36,8 +36,8 @@ __all__ = [
 
 #: Channels of the numeric board: one row per location (coasts included) plus a meta row.
 CHANNELS = 8
-_PHASE = re.compile(r"^([SFW])([0-9]{4})([MRA])$")
 _INT8 = np.dtype(np.int8)
+_PHASE = re.compile(r"^([SFW])([0-9]{4})([MRA])$")
 _SCENARIO_PHASE = re.compile(r"^[SF][0-9]{4}M$|^W[0-9]{4}A$")
 
 
@@ -129,7 +129,9 @@ def phase_facts(
             here |= bit.get(u[2:5], 0)
             near |= around.get(u[2:5], 0)
         unit_bits[p], unit_reach[p] = here, near
-    occupied = sum(unit_bits.values())  # a province holds one unit: the bits are disjoint
+    occupied = 0
+    for here in unit_bits.values():
+        occupied |= here
     season, year, kind = phase_parts(phase)
     counts = {p: len(centres.get(p, ())) for p in POWERS}
     top = max(counts.values())
@@ -144,9 +146,7 @@ def phase_facts(
         mine = unit_bits[power]
         foreign = occupied & ~mine
         # Held, not garrisoned by the power itself, and next to a foreign unit.
-        threats = [
-            h for h in held_homes if not mine & bit.get(h, 0) and foreign & around.get(h, 0)
-        ]
+        threats = [h for h in held_homes if not mine & bit.get(h, 0) and foreign & around.get(h, 0)]
         reach = unit_reach[power]
         for province in my_centres:
             reach |= around.get(province, 0)
@@ -305,7 +305,8 @@ def player_board(
     """``power``'s numeric observation: the :func:`common_board` plus its own channels.
 
     ``unit_rows`` are the rows of ``power``'s units (channel 7), ``home_rows`` those of its
-    home centres (channel 6). The array owns a fresh, writable buffer.
+    home centres (channel 6). The array is writable and views a buffer of its own (a new
+    ``bytearray``), so changing it changes nothing else.
     """
     width = CHANNELS
     flat = bytearray(common)
@@ -348,11 +349,12 @@ def validate_scenario(
         for power, items in raw.items():
             if str(power).upper() not in table or not isinstance(items, list | tuple):
                 raise ScenarioError(f"field {field!r} has a bad entry {power!r}: {accepted}")
-            table[str(power).upper()] = sorted(str(x).upper() for x in items)
+            # One space between words: the engine's own spelling ("a  par" -> "A PAR").
+            table[str(power).upper()] = sorted(" ".join(str(x).upper().split()) for x in items)
         tables[field] = table
     seen: set[str] = set()
     for unit in (u for us in tables["units"].values() for u in us):
-        if not is_valid_unit(unit) or unit_location(unit) in seen:
+        if not _is_unit(is_valid_unit, unit) or unit_location(unit) in seen:
             raise ScenarioError(f"field 'units' has an invalid or doubled unit {unit!r}")
         seen.add(unit_location(unit))
     owned = [c for cs in tables["centers"].values() for c in cs]
@@ -365,6 +367,14 @@ def validate_scenario(
     if not 0 <= processed < max_phases:
         raise ScenarioError(f"field 'phases_processed' must be in [0, {max_phases})")
     return phase.upper(), tables, processed
+
+
+def _is_unit(is_valid_unit: Callable[[str], Any], unit: str) -> bool:
+    """The map's unit check, counting a string its parser raises on (``"A"``) as invalid."""
+    try:
+        return bool(is_valid_unit(unit))
+    except (ValueError, KeyError, IndexError, AttributeError):
+        return False
 
 
 def province_graph(loc_abut: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:

@@ -255,6 +255,12 @@ def test_scenario_loading_sets_the_exact_position() -> None:
     assert env.unwrapped.phases_processed == 20
     with pytest.raises(ScenarioError, match="'units'"):
         env.reset(options=scenario("S1901M", {"FRANCE": ["F PAR"]}, {}))
+    for malformed in ("A", "", "A PAR B"):  # the engine's parser raises on some of these
+        with pytest.raises(ScenarioError, match="'units' has an invalid"):
+            env.reset(options=scenario("S1901M", {"FRANCE": [malformed]}, {}))
+    env.reset(options=scenario("S1901M", {"france": ["a  par"]}, {"france": [" par "]}))
+    assert env.infos["france"]["units"]["FRANCE"] == ["A PAR"]
+    assert env.infos["france"]["centers"]["FRANCE"] == ["PAR"]
 
 
 def test_non_text_action_is_a_clear_error() -> None:
