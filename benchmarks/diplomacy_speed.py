@@ -7,13 +7,16 @@ raw side does only the engine work a caller of the engine needs (``get_all_possi
 ``get_orderable_locations``, ``set_orders``, ``process``); the env side runs the full AEC loop
 with press off (``negotiation_rounds=0``) with a replaying agent: observations, text views,
 infos, predicates and order validation included. Replaying keeps the boards, and so the
-engine's own cost, identical on both sides, and keeps agent cost (choosing orders) out of
-both, so the ratio is the wrapper's overhead alone. Rounds alternate (ours, raw, ours, raw,
-...) so that machine noise hits both sides alike; the figure reported is the median over
-rounds of the per-round ratio of seconds per phase. Both wall-clock and CPU
+engine's own cost, identical on both sides, and keeps agent cost (choosing and writing
+orders) out of both, so the ratio is the wrapper's overhead alone: before timing, each
+script becomes the text actions the env takes and, for the raw side, new strings split from
+those texts (what an agent hands the engine is a new string each game; the recorded ones
+already had their hashes computed, which made the engine ~2% faster). Rounds alternate
+(ours, raw, ours, raw, ...) so that machine noise hits both sides alike; the figure reported
+is the median over rounds of the per-round ratio of seconds per phase. Both wall-clock and CPU
 (``process_time``) seconds are reported. Target: the env adds at most 20% (median <= 1.20).
 
-Run: ``python benchmarks/diplomacy_speed.py --games 20 --burst 3 --phases 20``.
+Run: ``python benchmarks/diplomacy_speed.py --games 40 --burst 3 --phases 20``.
 """
 
 from __future__ import annotations
@@ -99,7 +102,7 @@ def env_game(env: object, seed: int, texts: dict[str, dict[str, str]]) -> tuple[
 def main() -> None:
     """Run alternating rounds and print per-phase times and the median per-round ratio."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--games", type=int, default=20, help="rounds")
+    parser.add_argument("--games", type=int, default=40, help="rounds")
     parser.add_argument("--burst", type=int, default=3, help="games per side in a round")
     parser.add_argument("--phases", type=int, default=20)
     args = parser.parse_args()
