@@ -81,6 +81,8 @@ class FakeChatServer:
         self.requests: list[dict[str, Any]] = []
         self.in_flight = 0
         self.max_in_flight = 0
+        #: Requests whose client hung up before the answer was written (e.g. it timed out).
+        self.abandoned = 0
         self._lock = threading.Lock()
         self._faults: list[_Fault] = []
         self._stop = threading.Event()
@@ -206,7 +208,9 @@ class FakeChatServer:
         try:
             self._respond(handler, body)
         except (BrokenPipeError, ConnectionResetError):
-            pass  # the client gave up (timed out) while we slept: exactly the point
+            # The client gave up (timed out) while we slept: what a delay fault is for.
+            with self._lock:
+                self.abandoned += 1
         finally:
             with self._lock:
                 self.in_flight -= 1

@@ -92,6 +92,7 @@ def test_timeouts_are_retried_then_raise_backend_timeout(server):
         with pytest.raises(BackendTimeout, match="gave up after 3 attempts; last: timed out"):
             backend.chat(MSG)
         assert isinstance(BackendTimeout("x"), TimeoutError)
+    assert len(server.requests) == 5  # 1 + 1 retry, then 3 attempts
 
 
 def test_429_honours_retry_after(server):
