@@ -20,7 +20,9 @@ from cosplay_envs.core import ScenarioError
 
 ROLES = ["Merlin", "Servant", "Servant", "Minion", "Assassin"]
 
-# api_test warns on every non-Box/Discrete space and on dict observations, by design.
+# api_test may warn on non-Box/Discrete spaces and on dict observations, by design; which of
+# these it emits changes between PettingZoo releases (1.28 dropped two), so this is an
+# allow-list: any other warning fails the test.
 API_TEST_TEXT_WARNINGS = {
     "Observation is not a NumPy array",
     "Observation space for each agent probably should be gymnasium.spaces.box or "
@@ -47,7 +49,8 @@ def test_api_test_passes_with_only_the_text_warnings():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         api_test(avalon_v0.env(), num_cycles=300)
-    assert {str(w.message) for w in caught} == API_TEST_TEXT_WARNINGS
+    unexpected = {str(w.message) for w in caught} - API_TEST_TEXT_WARNINGS
+    assert not unexpected, f"api_test warned beyond the allowed text-space notes: {unexpected}"
 
 
 def test_seed_test_passes_without_warnings():

@@ -42,7 +42,11 @@ def test_check_env_without_warnings(env_id: str) -> None:
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_check_env_through_make_warns_only_that_it_is_wrapped(env_id: str) -> None:
-    """``check_env(gym.make(id))`` runs every check; its one warning is about the wrappers."""
+    """``check_env(gym.make(id))`` runs every check; it may only warn that the env is wrapped.
+
+    Whether that note is emitted is Gymnasium's choice and varies by release, so its absence
+    is not a failure; any other warning is.
+    """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         for render_mode in (None, "ansi"):
@@ -50,7 +54,6 @@ def test_check_env_through_make_warns_only_that_it_is_wrapped(env_id: str) -> No
             check_env(env, skip_render_check=render_mode is None)
             env.close()
     messages = [str(w.message) for w in caught]
-    assert messages, "check_env always notes that a made env is wrapped"
     unexpected = [m for m in messages if "different from the unwrapped version" not in m]
     assert not unexpected, unexpected
 
