@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
+from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.harness.agents import register_agent
 from cosplay_agents.harness.runner import arun_suite
 from cosplay_agents.harness.suite import parse_suite
-from cosplay_agents.policy import legal_action_ids
 
 
 class LatencyPolicy:

@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 
+from cosplay_agents.core.trajectory import Step, Trajectory
 from cosplay_agents.skills import EffectContract, Instance, Skill, SkillBank, SkillBankAgent
 from cosplay_agents.skills.effects import sequences
-from cosplay_agents.trajectory import Step, Trajectory
 
 
 def make_bank(n_skills: int, rng: np.random.Generator) -> tuple[SkillBank, list[list[str]]]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from cosplay_agents.policy import Policy, RandomPolicy
+from cosplay_agents.core.policy import Policy, RandomPolicy
 
 __all__ = ["BASELINE_NAMES", "GAME_ALIASES", "SCRIPTED", "canonical_game", "make_baseline"]
 

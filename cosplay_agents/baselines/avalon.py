@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.policy import Policy, RandomPolicy
+from cosplay_agents.core.policy import Policy, RandomPolicy
 
 __all__ = ["ScriptedAvalonPolicy", "merlin_scores", "play_game", "suspicion", "win_rates"]
 

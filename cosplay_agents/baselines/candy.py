@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.policy import legal_action_ids
+from cosplay_agents.core.policy import legal_action_ids
 from cosplay_envs.games import candy
 
 __all__ = ["GreedyCascadePolicy"]

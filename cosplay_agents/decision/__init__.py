@@ -8,7 +8,8 @@ recording everything training needs per step. :func:`make_cosplay_agent` builds 
 options for the harness (agent name ``"cosplay"``).
 """
 
-from cosplay_agents.decision.agent import DEFAULT_ADAPTERS, SKILL_MODES, ChatRequest, SkillAgent
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
+from cosplay_agents.decision.agent import SKILL_MODES, ChatRequest, SkillAgent
 from cosplay_agents.decision.factory import (
     close_shared_backends,
     make_cosplay_agent,

@@ -11,6 +11,9 @@ from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from cosplay_agents.core.chat import ChatResult
+from cosplay_agents.core.policy import legal_action_ids
+from cosplay_agents.core.records import CallRecord, SampledTokens
 from cosplay_agents.decision.parsing import (
     Parsed,
     parse_choice,
@@ -18,8 +21,6 @@ from cosplay_agents.decision.parsing import (
     parse_message_action,
 )
 from cosplay_agents.decision.prompts import action_messages, orders_messages
-from cosplay_agents.llm.protocol import ChatResult
-from cosplay_agents.policy import legal_action_ids
 
 __all__ = ["ChatRequest", "call_record", "choose_action", "served_adapters"]
 
@@ -40,7 +41,7 @@ def choose_action(
     observation: Any,
     info: Mapping[str, Any],
     context: dict[str, Any],
-    calls: list[dict[str, Any]],
+    calls: list[CallRecord],
     *,
     adapter: str | None,
     constrained: bool,
@@ -130,24 +131,22 @@ def _parse_constrained(result: ChatResult, names: list[str]) -> Parsed | None:
     return None
 
 
-def call_record(request: ChatRequest, result: ChatResult) -> dict[str, Any]:
-    """One call as the step record keeps it (tokens, not latency: records stay clock-free).
+def call_record(request: ChatRequest, result: ChatResult) -> CallRecord:
+    """One call as the decision record keeps it (tokens, not latency: records stay clock-free).
 
-    A result that carries a ``training`` mapping (the training backend's sampled token ids,
-    their sampling log-probabilities, adapter and adapter version) keeps it under
-    ``"training"``, so GRPO trains on exactly the completion the agent acted on.
+    A result that carries ``training`` (the training backend's sampled token ids, their
+    sampling log-probabilities, adapter and adapter version) keeps it, so GRPO trains on
+    exactly the completion the agent acted on.
     """
-    record = {
-        "purpose": request.purpose,
-        "messages": request.messages,
-        "completion": result.text,
-        "adapter": request.adapter,
-        "model": result.model,
-        "constraint": result.constraint,
-        "prompt_tokens": result.usage.prompt_tokens,
-        "completion_tokens": result.usage.completion_tokens,
-    }
     training = getattr(result, "training", None)
-    if isinstance(training, Mapping):
-        record["training"] = dict(training)
-    return record
+    return CallRecord(
+        purpose=request.purpose,
+        messages=request.messages,
+        completion=result.text,
+        adapter=request.adapter,
+        model=result.model,
+        constraint=result.constraint,
+        prompt_tokens=result.usage.prompt_tokens,
+        completion_tokens=result.usage.completion_tokens,
+        training=training if isinstance(training, SampledTokens) else None,
+    )

@@ -12,12 +12,15 @@ One :class:`SkillAgent` plays one seat of any of the six games. Per decision it:
    the deterministic fallback (the first legal action; for Diplomacy, hold for each unit not
    ordered), which is counted and recorded, never hidden.
 
-Everything training needs is recorded per step in :attr:`SkillAgent.last_extras` (the harness
-copies it into ``Step.extras``) and kept for the episode in :attr:`SkillAgent.records`:
-prompts, completions, the chosen skill and why, the intention, the adapter of each call, the
-parse rule and whether the fallback was used. Token usage and latency go to the agent's own
-:class:`~cosplay_agents.llm.protocol.UsageMeter` (:meth:`SkillAgent.drain_usage`), never into
-env infos or step extras, since latencies are clock readings.
+Everything training needs is one typed, versioned
+:class:`~cosplay_agents.core.records.DecisionRecord` per decision, kept for the episode in
+:attr:`SkillAgent.records` and offered to the harness as :attr:`SkillAgent.last_extras` (its
+JSON form, which the harness copies into ``Step.extras``): prompts, completions, the chosen
+skill and why, the intention, the adapter of each call, the parse rule and whether the
+fallback was used. Training reads it back with ``DecisionRecord.from_extras``. Token usage
+and latency go to the agent's own :class:`~cosplay_agents.core.chat.UsageMeter`
+(:meth:`SkillAgent.drain_usage`), never into env infos or step extras, since latencies are
+clock readings.
 
 Decisions are written once as a generator that yields chat requests; :meth:`act` serves them
 with ``backend.chat`` and :meth:`aact` with ``await backend.achat``, so the sync and async
@@ -31,6 +34,9 @@ from collections.abc import Generator, Mapping
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.chat import ChatBackend, ChatResult, UsageMeter
+from cosplay_agents.core.records import CallRecord, DecisionRecord
 from cosplay_agents.decision.actions import (
     ChatRequest,
     call_record,
@@ -52,16 +58,9 @@ from cosplay_agents.decision.state import (
     tag_of,
 )
 from cosplay_agents.decision.switching import SkillTracker, SwitchConfig
-from cosplay_agents.llm.protocol import ChatBackend, ChatResult, UsageMeter
 from cosplay_agents.skills.bank import SkillBank
 
-__all__ = ["DEFAULT_ADAPTERS", "SKILL_MODES", "ChatRequest", "SkillAgent"]
-
-#: Adapter names per function, as the training loop names its LoRA adapters.
-DEFAULT_ADAPTERS: dict[str, str] = {
-    "action": "action_taking",
-    "skill": "skill_retrieval",
-}
+__all__ = ["SKILL_MODES", "ChatRequest", "SkillAgent"]
 
 #: ``"bank"``: use the bank (a path is re-read at every reset, so a co-evolving bank is seen);
 #: ``"fixed"``: a frozen copy taken once; ``"none"``: no skills at all (the ablation).
@@ -86,7 +85,8 @@ class SkillAgent:
             it does not serve is an error); False asks the base model for everything (the
             adapters-off ablation); ``"auto"`` passes only the adapters the backend serves
             (its ``adapters``, else its ``list_models()``), so an untrained model still runs.
-        adapters: function -> adapter name (default :data:`DEFAULT_ADAPTERS`).
+        adapters: which adapter serves each function (this agent asks for ``retrieval`` and
+            ``action``); default: the paper's one adapter per function.
         intention: ``"reply"`` (the model states it in the action reply; one call per step),
             ``"llm"`` (a separate base-model call, as in the paper), or ``"rules"``.
         constrained: send the action options as ``choices`` so the backend constrains the
@@ -110,7 +110,7 @@ class SkillAgent:
         bank: SkillBank | str | Path | None = None,
         skills: str = "bank",
         use_adapters: bool | str = "auto",
-        adapters: Mapping[str, str] | None = None,
+        adapters: AdapterMap = DEFAULT_ADAPTERS,
         intention: str = "reply",
         constrained: bool = False,
         top_k: int = 3,
@@ -133,7 +133,9 @@ class SkillAgent:
         self.game = game
         self.skills_mode = skills
         self.use_adapters = use_adapters
-        self.adapters = dict(DEFAULT_ADAPTERS if adapters is None else adapters)
+        if not isinstance(adapters, AdapterMap):
+            raise TypeError(f"adapters must be an AdapterMap, got {type(adapters).__name__}")
+        self.adapters = adapters
         self.intention_mode = intention
         self.constrained = constrained
         self.top_k = top_k
@@ -152,7 +154,7 @@ class SkillAgent:
             self._bank = copy.deepcopy(self._read_bank(bank))
         self.retriever: Retriever | None = None
         self.meter = UsageMeter()
-        self.records: list[dict[str, Any]] = []
+        self.records: list[DecisionRecord] = []
         self.last_extras: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.tracker = SkillTracker(self.switch_config)
@@ -264,7 +266,7 @@ class SkillAgent:
         return result
 
     def _adapter(self, function: str) -> str | None:
-        name = self.adapters.get(function)
+        name = self.adapters.adapter_for(function)
         if not self.use_adapters or name is None:
             return None
         if self.use_adapters == "auto":
@@ -283,8 +285,8 @@ class SkillAgent:
         score = score if isinstance(score, int | float) and not isinstance(score, bool) else None
         summary = summarize(game, predicates, self._summary, score=score)
         self._summary = summary
-        calls: list[dict[str, Any]] = []
-        extras: dict[str, Any] = {"agent": self.name, "game": game, "decision": len(self.records)}
+        calls: list[CallRecord] = []
+        selection: dict[str, Any] = {}
 
         # 1. intention for this decision
         source = "reply" if self._intention else "rules"
@@ -312,7 +314,7 @@ class SkillAgent:
             reason = self.tracker.switch_reason(predicates, tag)
             if reason is not None:
                 yield from self._select_skill(
-                    game, summary, intention, view, predicates, tag, reason, calls, extras
+                    game, summary, intention, view, predicates, tag, reason, calls, selection
                 )
         skill = self.tracker.skill
         progress = self.tracker.progress(predicates)
@@ -346,8 +348,11 @@ class SkillAgent:
         self.counts["fallbacks"] += fallback
         self._history.append((action_name, 0.0))
         self._awaiting_outcome = True
-        action_call = calls[-1] if calls and calls[-1]["purpose"] == "action" else {}
-        extras.update(
+        action_call = calls[-1] if calls and calls[-1].purpose == "action" else None
+        record = DecisionRecord(
+            agent=self.name,
+            game=game,
+            decision=len(self.records),
             summary=summary.text,
             intention=intention,
             intention_source=source,
@@ -356,19 +361,19 @@ class SkillAgent:
             skill_step=progress.get("steps", 0) if skill is not None else 0,
             skill_contract=list(self.tracker.contract),
             switch_reason=reason or "",
-            switched=bool(extras.get("switched", False)),
-            prompt=action_call.get("messages", []),
-            completion=action_call.get("completion", ""),
-            adapter=action_call.get("adapter"),
+            prompt=action_call.messages if action_call is not None else [],
+            completion=action_call.completion if action_call is not None else "",
+            adapter=action_call.adapter if action_call is not None else None,
             parse=parse,
             fallback=bool(fallback),
             action_text=action_name,
             skills_mode=self.skills_mode,
             adapters_mode=str(self.use_adapters),
             calls=calls,
+            **selection,
         )
-        self.last_extras = extras
-        self.records.append(extras)
+        self.last_extras = record.as_dict()
+        self.records.append(record)
         return action
 
     def _select_skill(
@@ -380,13 +385,14 @@ class SkillAgent:
         predicates: dict[str, Any],
         tag: str,
         reason: str,
-        calls: list[dict[str, Any]],
-        extras: dict[str, Any],
+        calls: list[CallRecord],
+        selection: dict[str, Any],
     ) -> Generator[ChatRequest, ChatResult, None]:
+        """Rank the bank's skills, let the model pick, start the pick; note it in ``selection``."""
         assert self.retriever is not None
         query = f"{game} {intention} {summary.text} {view[:1500]}"
         candidates: list[Candidate] = self.retriever.rank(query, predicates)
-        extras["candidates"] = [c.as_dict() for c in candidates]
+        selection["candidates"] = [c.as_dict() for c in candidates]
         if not candidates:
             self.tracker.clear()
             return
@@ -396,7 +402,7 @@ class SkillAgent:
             messages = skill_messages(
                 game, summary=summary.text, intention=intention, candidates=candidates
             )
-            request = ChatRequest("skill_selection", messages, self._adapter("skill"))
+            request = ChatRequest("skill_selection", messages, self._adapter("retrieval"))
             result = yield request
             calls.append(call_record(request, result))
             parsed = parse_choice(result.text, names, label="SKILL")
@@ -411,7 +417,7 @@ class SkillAgent:
         self.retriever.note_selected(chosen.skill.skill_id)
         switched = previous is None or previous.skill_id != chosen.skill.skill_id
         self.counts["switches"] += switched
-        extras.update(
+        selection.update(
             switched=switched,
             skill_parse=method,
             retrieval_confidence=round(chosen.confidence, 6),

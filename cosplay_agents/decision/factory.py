@@ -29,10 +29,10 @@ import threading
 from collections.abc import Mapping
 from typing import Any
 
+from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.decision.agent import _INTENTION_MODES, SKILL_MODES, SkillAgent
 from cosplay_agents.decision.switching import SwitchConfig
 from cosplay_agents.llm.factory import SPEC_FORMS
-from cosplay_agents.llm.protocol import ChatBackend
 
 __all__ = [
     "CosplayOptionError",

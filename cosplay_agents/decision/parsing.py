@@ -25,8 +25,8 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from cosplay_agents.core.replies import match_choice
 from cosplay_agents.decision.state import INTENTION_TAGS, format_intention
-from cosplay_agents.llm.protocol import match_choice
 
 __all__ = [
     "Parsed",

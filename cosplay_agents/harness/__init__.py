@@ -10,7 +10,8 @@ The one place in the project that runs episodes (training collects rollouts thro
 Agents are named in suites; register new ones with :func:`register_agent`.
 """
 
-from cosplay_agents.harness.agents import derive_seed, make_agent, register_agent
+from cosplay_agents.core.seeding import derive_seed
+from cosplay_agents.harness.agents import make_agent, register_agent
 from cosplay_agents.harness.games import GAMES, GameSpec, game_spec
 from cosplay_agents.harness.report import Report, build_report, build_tables
 from cosplay_agents.harness.runner import RunSummary, arun_suite, run_episode, run_suite

@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping
 from importlib import import_module
 from typing import Any
 
-from cosplay_agents.policy import Policy
+from cosplay_agents.core.policy import Policy
 
 __all__ = [
     "AgentFactory",

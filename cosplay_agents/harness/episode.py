@@ -14,9 +14,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from cosplay_agents.core.policy import Policy
+from cosplay_agents.core.trajectory import Step
 from cosplay_agents.harness.games import GameSpec
-from cosplay_agents.policy import Policy
-from cosplay_agents.trajectory import Step
 
 __all__ = ["EpisodeResult", "decide", "play_aec", "play_gym"]
 

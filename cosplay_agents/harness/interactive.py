@@ -12,11 +12,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, Any
 
-from cosplay_agents.harness.agents import derive_seed, make_agent
+from cosplay_agents.core.loops import run_owning_loop
+from cosplay_agents.core.seeding import derive_seed
+from cosplay_agents.core.trajectory import read_mcap
+from cosplay_agents.harness.agents import make_agent
 from cosplay_agents.harness.episode import decide, make_env
 from cosplay_agents.harness.games import GameSpec
-from cosplay_agents.llm.protocol import run_owning_loop
-from cosplay_agents.trajectory import read_mcap
 
 __all__ = ["parse_discrete", "play", "replay"]
 

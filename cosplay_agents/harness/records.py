@@ -4,7 +4,7 @@ Run folder layout (the caller names the folder)::
 
     RUN_DIR/
       records/<episode_id>.json       one per finished (or failed) episode
-      trajectories/<episode_id>.mcap  the episode's steps (see cosplay_agents.trajectory)
+      trajectories/<episode_id>.mcap  the episode's steps (see cosplay_agents.core.trajectory)
       skipped.json                    games that could not run here, with the reason
       report/                         tables and plots written by ``cosplay report``
 
@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.atomic import write_text_atomic
+from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_envs.core import json_safe
 
 __all__ = [

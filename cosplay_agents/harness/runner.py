@@ -26,7 +26,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.harness.agents import agent_availability, derive_seed, make_agent
+from cosplay_agents.core.loops import close_loop_resources
+from cosplay_agents.core.seeding import derive_seed
+from cosplay_agents.core.trajectory import Trajectory, write_mcap
+from cosplay_agents.harness.agents import agent_availability, make_agent
 from cosplay_agents.harness.episode import make_env, play_aec, play_gym
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.progress import NullProgress, Progress
@@ -38,8 +41,6 @@ from cosplay_agents.harness.records import (
     write_json_atomic,
 )
 from cosplay_agents.harness.suite import EpisodeSpec, Suite
-from cosplay_agents.llm.protocol import close_loop_resources
-from cosplay_agents.trajectory import Trajectory, write_mcap
 
 __all__ = ["RunSummary", "arun_suite", "run_episode", "run_suite"]
 

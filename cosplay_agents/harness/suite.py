@@ -39,7 +39,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.harness.agents import OptionError, check_agent_options, derive_seed
+from cosplay_agents.core.seeding import derive_seed
+from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.suite_entries import (
     AgentEntry,

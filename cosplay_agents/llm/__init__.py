@@ -17,9 +17,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from cosplay_agents.llm.factory import SPEC_FORMS, make_backend
-from cosplay_agents.llm.fake_server import FakeChatServer
-from cosplay_agents.llm.protocol import (
+from cosplay_agents.core.chat import (
     AuthenticationError,
     BackendError,
     BackendTimeout,
@@ -29,8 +27,10 @@ from cosplay_agents.llm.protocol import (
     ModelNotFoundError,
     Usage,
     UsageMeter,
-    match_choice,
 )
+from cosplay_agents.core.replies import match_choice
+from cosplay_agents.llm.factory import SPEC_FORMS, make_backend
+from cosplay_agents.llm.fake_server import FakeChatServer
 
 if TYPE_CHECKING:
     from cosplay_agents.llm.local_backend import LocalBackend

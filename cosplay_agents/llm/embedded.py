@@ -24,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cosplay_agents.llm.protocol import BackendError
+from cosplay_agents.core.chat import BackendError
 
 __all__ = ["cache_root", "embedded_gguf", "ensure_embedded_model"]
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
-from cosplay_agents.llm.protocol import ChatBackend
+from cosplay_agents.core.chat import ChatBackend
 
 __all__ = ["SPEC_FORMS", "make_backend"]
 

@@ -32,8 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.llm.loglik import score_batch, score_tree
-from cosplay_agents.llm.protocol import (
+from cosplay_agents.core.chat import (
     BackendError,
     ChatResult,
     Message,
@@ -43,6 +42,7 @@ from cosplay_agents.llm.protocol import (
     check_options,
     resolve_options,
 )
+from cosplay_agents.llm.loglik import score_batch, score_tree
 
 __all__ = ["LocalBackend"]
 
@@ -60,7 +60,7 @@ def _torch() -> Any:
 
 
 class LocalBackend:
-    """A :class:`~cosplay_agents.llm.protocol.ChatBackend` running a local model in-process.
+    """A :class:`~cosplay_agents.core.chat.ChatBackend` running a local model in-process.
 
     Args:
         model_path: a Hugging Face model folder (config, weights, tokenizer with a chat template).

@@ -23,7 +23,7 @@ default; vLLM, SGLang, llama.cpp and OpenAI accept it) the body also carries::
 ``"structured_outputs": {"choice": [...]}`` (old and new vLLM spellings). If the server answers
 a structured request with HTTP 400/422, the same call is resent without those fields, with an
 instruction listing the choices appended to the last user message, and the free reply is
-matched with :func:`~cosplay_agents.llm.protocol.match_choice`; the backend remembers and sends
+matched with :func:`~cosplay_agents.core.replies.match_choice`; the backend remembers and sends
 plain requests from then on. That is parsing, not a fallback: the same server and model answer.
 
 Errors: 401/403 raise :class:`AuthenticationError` and 404 :class:`ModelNotFoundError` at once;
@@ -45,7 +45,7 @@ from typing import Any
 
 import httpx
 
-from cosplay_agents.llm.protocol import (
+from cosplay_agents.core.chat import (
     AuthenticationError,
     BackendError,
     BackendTimeout,
@@ -55,10 +55,10 @@ from cosplay_agents.llm.protocol import (
     Usage,
     UsageMeter,
     check_options,
-    match_choice,
-    on_loop_close,
     resolve_options,
 )
+from cosplay_agents.core.loops import on_loop_close
+from cosplay_agents.core.replies import match_choice
 from cosplay_agents.llm.wire import (
     SSEParser,
     build_body,
@@ -86,7 +86,7 @@ class _StructuredRejected(Exception):
 
 
 class OpenAIBackend:
-    """A :class:`~cosplay_agents.llm.protocol.ChatBackend` for any OpenAI-compatible server.
+    """A :class:`~cosplay_agents.core.chat.ChatBackend` for any OpenAI-compatible server.
 
     Args:
         model: the served model name (``--served-model-name`` in vLLM); else

@@ -12,7 +12,7 @@ from typing import Any
 
 import httpx
 
-from cosplay_agents.llm.protocol import BackendError
+from cosplay_agents.core.chat import BackendError
 
 __all__ = [
     "CHOICE_INSTRUCTION",

@@ -7,7 +7,7 @@ contract learning and verification, maintenance. :mod:`cosplay_agents.skills.sta
 the paper's reusability table and the bank's growth.
 """
 
-from cosplay_agents.skills.backend import ChatBackend
+from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.skills.bank import (
     SCHEMA_VERSION,
     BankFormatError,

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.atomic import write_text_atomic
+from cosplay_agents.core.atomic import write_text_atomic
 
 __all__ = [
     "SCHEMA_VERSION",

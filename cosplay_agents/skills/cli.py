@@ -49,7 +49,7 @@ def _game_trajectories(run_dir: Path, game: str) -> list[Any]:
     Raises:
         ValueError: ``game`` is empty and the run holds several games, or none match.
     """
-    from cosplay_agents.trajectory import iter_trajectories
+    from cosplay_agents.core.trajectory import iter_trajectories
 
     found = [t for t in iter_trajectories(run_dir) if not game or t.game == game]
     games = sorted({t.game for t in found})

@@ -19,8 +19,8 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
-from cosplay_agents.skills.backend import ChatBackend, ask_json
 from cosplay_agents.skills.bank import EffectContract, Instance, Skill, SkillBank, VersionRecord
+from cosplay_agents.skills.llm_hooks import StageLLM, ask_json
 
 __all__ = [
     "ContractConfig",
@@ -126,7 +126,7 @@ def learn_contracts(
     bank: SkillBank,
     skills: Iterable[Skill],
     cfg: ContractConfig,
-    summariser: ChatBackend | None = None,
+    summariser: StageLLM | None = None,
 ) -> list[str]:
     """Relearn the contracts of ``skills``; return the ids whose contract was refined.
 
@@ -170,7 +170,7 @@ def learn_contracts(
 
 
 def _enrich(
-    backend: ChatBackend,
+    backend: StageLLM,
     skill: Skill,
     learned: EffectContract,
     pool: Sequence[Instance],
@@ -194,7 +194,7 @@ def _enrich(
         "current": sorted(learned.literals()),
     }
     messages = [{"role": "user", "content": prompt}]
-    reply = ask_json(backend, messages, adapter="contract", context=context)
+    reply = ask_json(backend, messages, function="contract", context=context)
     if reply is None:
         return None
     proposed = set(learned.literals())

@@ -1,6 +1,6 @@
 """From recorded trajectories to the per-seat sequences and predicate literals the stages use.
 
-A :class:`~cosplay_agents.trajectory.Step` carries ``info["predicates"]`` as the acting seat
+A :class:`~cosplay_agents.core.trajectory.Step` carries ``info["predicates"]`` as the acting seat
 saw them *before* its action, so the state a segment ``[i, j)`` ends in is the predicates of
 step ``j`` (the next decision). After the last step there is no next decision; the harness may
 record the final predicates in ``meta["final_predicates"]`` (per seat, or flat), and otherwise
@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from cosplay_agents.trajectory import Step, Trajectory
+from cosplay_agents.core.trajectory import Step, Trajectory
 
 __all__ = [
     "SeatSequence",

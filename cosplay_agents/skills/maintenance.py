@@ -25,9 +25,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from cosplay_agents.skills.backend import ChatBackend, choose
 from cosplay_agents.skills.bank import Instance, Skill, SkillBank
 from cosplay_agents.skills.contracts import ContractConfig, consensus, pass_rate, set_contract
+from cosplay_agents.skills.llm_hooks import StageLLM, choose
 from cosplay_agents.skills.protocol_text import skill_category, skill_name
 
 __all__ = ["MaintenanceConfig", "Proposal", "cluster", "jaccard", "maintain"]
@@ -118,7 +118,7 @@ def cluster(instances: Sequence[Instance], similarity: float) -> list[list[Insta
     return groups
 
 
-def _approved(curator: ChatBackend | None, bank: SkillBank, prop: Proposal) -> bool:
+def _approved(curator: StageLLM | None, bank: SkillBank, prop: Proposal) -> bool:
     if curator is None:
         return True
     prompt = (
@@ -132,7 +132,7 @@ def _approved(curator: ChatBackend | None, bank: SkillBank, prop: Proposal) -> b
         "evidence": dict(prop.evidence),
     }
     messages = [{"role": "user", "content": prompt}]
-    verdict = choose(curator, messages, ["approve", "veto"], adapter="curator", context=context)
+    verdict = choose(curator, messages, ["approve", "veto"], function="curator", context=context)
     if verdict == "veto":
         bank.log("veto", prop.skills, f"curator vetoed {prop.op}: {prop.reason}", **prop.evidence)
         return False
@@ -160,7 +160,7 @@ def maintain(
     bank: SkillBank,
     cfg: MaintenanceConfig,
     ccfg: ContractConfig,
-    curator: ChatBackend | None = None,
+    curator: StageLLM | None = None,
 ) -> dict[str, list[str]]:
     """Run materialise, merge, split and retire once; return op -> skill ids touched."""
     done: dict[str, list[str]] = {"materialise": [], "merge": [], "split": [], "retire": []}
@@ -175,7 +175,7 @@ def _materialise(
     bank: SkillBank,
     cfg: MaintenanceConfig,
     ccfg: ContractConfig,
-    curator: ChatBackend | None,
+    curator: StageLLM | None,
     done: dict[str, list[str]],
 ) -> None:
     """Turn consistent, well-supported groups of buffered segments into skills."""
@@ -232,7 +232,7 @@ def _merge(
     bank: SkillBank,
     cfg: MaintenanceConfig,
     ccfg: ContractConfig,
-    curator: ChatBackend | None,
+    curator: StageLLM | None,
     done: dict[str, list[str]],
 ) -> None:
     """Fold near-duplicate skills into the better-supported one."""
@@ -279,7 +279,7 @@ def _split(
     bank: SkillBank,
     cfg: MaintenanceConfig,
     ccfg: ContractConfig,
-    curator: ChatBackend | None,
+    curator: StageLLM | None,
     done: dict[str, list[str]],
 ) -> None:
     """Divide skills whose contract no longer verifies on their own instances."""
@@ -318,7 +318,7 @@ def _retire(
     bank: SkillBank,
     cfg: MaintenanceConfig,
     ccfg: ContractConfig,
-    curator: ChatBackend | None,
+    curator: StageLLM | None,
     done: dict[str, list[str]],
 ) -> None:
     """Stop using skills that recent trajectories no longer exhibit or support."""

@@ -10,7 +10,7 @@ Re-decoding an episode already in the bank replaces its earlier segments, so pas
 accumulated rollout set again (as the co-evolution loop does) never double-counts evidence.
 Everything is deterministic without an LLM; the optional backends are a segment re-ranker, a
 contract summariser, a protocol writer and a curator, all through
-:class:`~cosplay_agents.skills.backend.ChatBackend`.
+:class:`~cosplay_agents.core.chat.ChatBackend`.
 """
 
 from __future__ import annotations
@@ -19,16 +19,18 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from cosplay_agents.skills.backend import ChatBackend
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.chat import ChatBackend, GroupSampler
+from cosplay_agents.core.trajectory import Trajectory
 from cosplay_agents.skills.bank import GrowthPoint, Instance, SkillBank
 from cosplay_agents.skills.boundaries import BoundaryConfig, propose_boundaries
 from cosplay_agents.skills.contracts import ContractConfig, learn_contracts
 from cosplay_agents.skills.effects import SeatSequence, sequences
+from cosplay_agents.skills.llm_hooks import stage_model
 from cosplay_agents.skills.maintenance import MaintenanceConfig, maintain
 from cosplay_agents.skills.protocol_text import skill_category, skill_name, write_protocol
 from cosplay_agents.skills.segmentation import NEW, Segment, SegmentationConfig, SkillIndex
 from cosplay_agents.skills.segmentation import segment_sequence as _decode
-from cosplay_agents.trajectory import Trajectory
 
 __all__ = ["SequenceReport", "SkillBankAgent", "UpdateReport"]
 
@@ -91,10 +93,15 @@ class SkillBankAgent:
         segmentation: stage-2 settings.
         contracts: stage-3 settings.
         maintenance: stage-4 settings.
-        reranker: optional LLM re-ranking low-margin segment labels (adapter ``"segmentation"``).
-        summariser: optional LLM proposing contract literals (adapter ``"contract"``).
-        protocol_writer: optional LLM writing protocol prose (adapter ``"contract"``).
-        curator: optional LLM approving or vetoing each mutation (adapter ``"curator"``).
+        reranker: optional LLM re-ranking low-margin segment labels (function
+            ``segmentation``).
+        summariser: optional LLM proposing contract literals (function ``contract``).
+        protocol_writer: optional LLM writing protocol prose (function ``contract``).
+        curator: optional LLM approving or vetoing each mutation (function ``curator``).
+        adapters: which adapter serves each function (default: one per function).
+
+    Each LLM is any :class:`~cosplay_agents.core.chat.ChatBackend` (an OpenAI-compatible
+    server, the local model, the fake server) or training's group sampler.
     """
 
     def __init__(
@@ -105,20 +112,22 @@ class SkillBankAgent:
         segmentation: SegmentationConfig | None = None,
         contracts: ContractConfig | None = None,
         maintenance: MaintenanceConfig | None = None,
-        reranker: ChatBackend | None = None,
-        summariser: ChatBackend | None = None,
-        protocol_writer: ChatBackend | None = None,
-        curator: ChatBackend | None = None,
+        reranker: ChatBackend | GroupSampler | None = None,
+        summariser: ChatBackend | GroupSampler | None = None,
+        protocol_writer: ChatBackend | GroupSampler | None = None,
+        curator: ChatBackend | GroupSampler | None = None,
+        adapters: AdapterMap = DEFAULT_ADAPTERS,
     ) -> None:
         self.bank = bank if bank is not None else SkillBank()
         self.boundary = boundary or BoundaryConfig()
         self.segmentation = segmentation or SegmentationConfig()
         self.contracts = contracts or ContractConfig()
         self.maintenance = maintenance or MaintenanceConfig()
-        self.reranker = reranker
-        self.summariser = summariser
-        self.protocol_writer = protocol_writer
-        self.curator = curator
+        self.adapters = adapters
+        self.reranker = stage_model(reranker, adapters, "segmentation")
+        self.summariser = stage_model(summariser, adapters, "contract")
+        self.protocol_writer = stage_model(protocol_writer, adapters, "contract")
+        self.curator = stage_model(curator, adapters, "curator")
 
     def decode(self, seq: SeatSequence, index: SkillIndex | None = None) -> SequenceReport:
         """Stages 1 and 2 on one sequence against the current bank (the bank is not changed)."""

@@ -13,9 +13,9 @@ from __future__ import annotations
 import statistics
 from collections import Counter
 
-from cosplay_agents.skills.backend import ChatBackend, ask_json
 from cosplay_agents.skills.bank import EffectContract, Skill, SkillProtocol
 from cosplay_agents.skills.effects import dominant
+from cosplay_agents.skills.llm_hooks import StageLLM, ask_json
 
 __all__ = ["skill_category", "skill_name", "template_protocol", "write_protocol"]
 
@@ -88,7 +88,7 @@ def template_protocol(
     )
 
 
-def write_protocol(skill: Skill, writer: ChatBackend | None = None) -> SkillProtocol:
+def write_protocol(skill: Skill, writer: StageLLM | None = None) -> SkillProtocol:
     """The protocol for ``skill``: the LLM's if it gives a well-formed one, else the template."""
     base = template_protocol(skill)
     if writer is None:
@@ -99,7 +99,7 @@ def write_protocol(skill: Skill, writer: ChatBackend | None = None) -> SkillProt
         'Reply with JSON {"summary": str, "preconditions": [str], "plan": [str], '
         '"success_criteria": [str], "abort_criteria": [str]}.'
     )
-    reply = ask_json(writer, [{"role": "user", "content": prompt}], adapter="contract")
+    reply = ask_json(writer, [{"role": "user", "content": prompt}], function="contract")
     if reply is None or not isinstance(reply.get("summary"), str) or not reply["summary"]:
         return base
     fields = {}

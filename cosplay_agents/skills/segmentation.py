@@ -24,7 +24,7 @@ Only skills sharing at least one literal with a segment are scored, found throug
 index literal -> skills, so decoding cost grows with how many skills *overlap* a segment rather
 than with the bank size. Each segment reports a confidence (softmax probability of its label
 among the scored labels) and a margin (best minus runner-up score); low-margin segments can be
-re-ranked by an LLM through :class:`~cosplay_agents.skills.backend.ChatBackend`.
+re-ranked by an LLM through any :class:`~cosplay_agents.core.chat.ChatBackend`.
 """
 
 from __future__ import annotations
@@ -35,10 +35,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from cosplay_agents.skills.backend import ChatBackend, choose
 from cosplay_agents.skills.bank import Skill
 from cosplay_agents.skills.boundaries import Candidate
 from cosplay_agents.skills.effects import SeatSequence, dominant, intention_tag, segment_effects
+from cosplay_agents.skills.llm_hooks import StageLLM, choose
 
 __all__ = [
     "DURATION_PRIORS",
@@ -203,7 +203,7 @@ def segment_sequence(
     index: SkillIndex,
     flicker: frozenset[str] = frozenset(),
     config: SegmentationConfig | None = None,
-    reranker: ChatBackend | None = None,
+    reranker: StageLLM | None = None,
 ) -> list[Segment]:
     """Decode ``seq`` into labelled segments covering every step exactly once."""
     cfg = config or SegmentationConfig()
@@ -257,7 +257,7 @@ def _build(
     delete: frozenset[str],
     flicker: frozenset[str],
     cfg: SegmentationConfig,
-    reranker: ChatBackend | None,
+    reranker: StageLLM | None,
 ) -> Segment:
     top_score, label = scored[0]
     margin = top_score - scored[1][0] if len(scored) > 1 else math.inf
@@ -303,7 +303,7 @@ def _build(
 
 
 def _rerank(
-    backend: ChatBackend,
+    backend: StageLLM,
     seq: SeatSequence,
     start: int,
     end: int,
@@ -321,4 +321,4 @@ def _rerank(
         f"Options: {', '.join(options)}. Answer with one option only."
     )
     messages = [{"role": "user", "content": prompt}]
-    return choose(backend, messages, options, adapter="segmentation", context=context)
+    return choose(backend, messages, options, function="segmentation", context=context)

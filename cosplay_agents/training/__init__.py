@@ -5,6 +5,7 @@ that need them (:mod:`.adapters`, :mod:`.grpo`, :mod:`.sft`, :mod:`.checkpoint`,
 :mod:`.loop`), so the rewards can be used and tested without the ``train`` extra.
 """
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
 from cosplay_agents.training.rewards import (
     ActionTakingWeights,
     ContractInstance,
@@ -22,14 +23,8 @@ from cosplay_agents.training.rewards import (
     skill_retrieval_reward,
 )
 
-ADAPTER_NAMES: tuple[str, ...] = (
-    "skill_retrieval",
-    "action_taking",
-    "segmentation",
-    "contract",
-    "curator",
-)
-"""The five LoRA adapters: two of the decision agent, three of the skill-bank agent."""
+ADAPTER_NAMES: tuple[str, ...] = DEFAULT_ADAPTERS.names()
+"""The five LoRA adapters of the default map: two of the decision agent, three of the bank's."""
 
 __all__ = [
     "ADAPTER_NAMES",

@@ -27,6 +27,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+
 __all__ = ["ROWS", "ablation_suite", "ablation_table", "run_ablations", "trained_agent"]
 
 ROWS: dict[str, str] = {
@@ -39,21 +41,28 @@ ROWS: dict[str, str] = {
     "full": "COS-PLAY (full co-evolution)",
 }
 
-_CACHE: dict[tuple[str, str, str], Any] = {}
+_CACHE: dict[tuple[str, str, str, AdapterMap], Any] = {}
 
 
 def _trainer(
-    model: str, lora: dict[str, Any], checkpoint: str | None, dtype: str = "float32"
+    model: str,
+    lora: dict[str, Any],
+    checkpoint: str | None,
+    dtype: str = "float32",
+    adapters: AdapterMap = DEFAULT_ADAPTERS,
 ) -> Any:
     """A trainer over ``model`` with ``checkpoint``'s adapters (cached per process)."""
     from cosplay_agents.training.adapters import AdapterModel, LoraSettings
     from cosplay_agents.training.checkpoint import load_checkpoint
     from cosplay_agents.training.grpo import GRPOTrainer
 
-    key = (model, str(checkpoint), dtype)
+    key = (model, str(checkpoint), dtype, adapters)
     if key not in _CACHE:
         settings = LoraSettings(**{**lora, "target_modules": tuple(lora["target_modules"])})
-        trainer = GRPOTrainer(AdapterModel.from_pretrained(model, settings=settings, dtype=dtype))
+        base = AdapterModel.from_pretrained(
+            model, names=adapters.names(), settings=settings, dtype=dtype
+        )
+        trainer = GRPOTrainer(base)
         if checkpoint is not None:
             load_checkpoint(checkpoint, trainer.model, trainer)
         _CACHE[key] = trainer
@@ -81,10 +90,11 @@ def trained_agent(
     from cosplay_agents.decision.agent import SkillAgent
     from cosplay_agents.skills.bank import SkillBank
     from cosplay_agents.training.chat import TrainerChatBackend
-    from cosplay_agents.training.rollout import DECISION_ADAPTERS
 
     cfg = json.loads((Path(run_dir) / "config.json").read_text())
-    trainer = _trainer(cfg["model"], cfg["lora"], checkpoint, str(cfg.get("dtype", "float32")))
+    adapters = AdapterMap.from_mapping(cfg.get("adapters") or {})
+    dtype = str(cfg.get("dtype", "float32"))
+    trainer = _trainer(cfg["model"], cfg["lora"], checkpoint, dtype, adapters)
     skill_bank = None
     if bank is not None and (Path(bank) / "bank.json").is_file():
         skill_bank = SkillBank.from_dict(json.loads((Path(bank) / "bank.json").read_text()))
@@ -95,7 +105,7 @@ def trained_agent(
         bank=skill_bank,
         skills="fixed" if skill_bank is not None else "none",
         use_adapters=checkpoint is not None,
-        adapters=DECISION_ADAPTERS,
+        adapters=adapters,
         max_tokens=int(cfg["max_new_tokens"]),
         max_view_chars=int(cfg["max_view_chars"]),
         history=3,

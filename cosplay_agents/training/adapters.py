@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.training import ADAPTER_NAMES
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
 
 __all__ = ["MANIFEST", "AdapterModel", "LoraSettings", "atomic_directory"]
 
@@ -106,7 +106,7 @@ class AdapterModel:
         self,
         model: Any,
         tokenizer: Any,
-        names: Sequence[str] = ADAPTER_NAMES,
+        names: Sequence[str] = DEFAULT_ADAPTERS.names(),
         settings: LoraSettings = LoraSettings(),  # noqa: B008 (frozen)
         *,
         _peft: Any = None,
@@ -133,7 +133,7 @@ class AdapterModel:
     def from_pretrained(
         cls,
         spec: str,
-        names: Sequence[str] = ADAPTER_NAMES,
+        names: Sequence[str] = DEFAULT_ADAPTERS.names(),
         settings: LoraSettings = LoraSettings(),  # noqa: B008
         dtype: str = "float32",
     ) -> AdapterModel:

@@ -1,7 +1,7 @@
 """Scoring the skill-bank agent's sampled groups with the Appendix D reward functions.
 
 Each :class:`~cosplay_agents.training.chat.SampledGroup` holds ``G`` completions of one stage
-prompt and the numbers the stage passed (:mod:`cosplay_agents.skills.backend`'s ``context``).
+prompt and the numbers the stage passed (:mod:`cosplay_agents.skills.llm_hooks`'s ``context``).
 Every completion is parsed the way the stage parses its reply and scored with the tested
 reward of :mod:`cosplay_agents.training.rewards`:
 
@@ -24,7 +24,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from cosplay_agents.skills.backend import parse_json_object
+from cosplay_agents.core.replies import match_choice, parse_json_object
 from cosplay_agents.skills.segmentation import NEW
 from cosplay_agents.training.reward_parts import CuratorDecision, SegmentAssignment
 from cosplay_agents.training.rewards import (
@@ -37,7 +37,6 @@ from cosplay_agents.training.rewards import (
 __all__ = [
     "INVALID_REWARD",
     "operation_quality",
-    "parse_option",
     "score_contract",
     "score_curator",
     "score_group",
@@ -53,13 +52,6 @@ NEW_LABEL = NEW
 _OPS = {"materialise": "materialize", "absorb": "merge"}
 
 
-def parse_option(reply: str, options: Sequence[str]) -> str | None:
-    """The option a reply names, by the rule of :func:`cosplay_agents.skills.backend.choose`."""
-    first = reply.strip().splitlines()[0] if reply.strip() else ""
-    cleaned = first.strip().strip("\"'`. ")
-    return next((o for o in options if reply == o or cleaned == o), None)
-
-
 def skill_quality(pass_rate: float, support: int, min_support: int = 5) -> float:
     """Quality in ``[0, 1]``: the contract pass rate, discounted while support is thin."""
     return max(0.0, min(1.0, float(pass_rate))) * min(1.0, support / max(min_support, 1))
@@ -71,7 +63,7 @@ def score_segmentation(texts: Sequence[str], context: Mapping[str, Any], bank: A
     labels = [label for label, _ in options]
     out = []
     for text in texts:
-        label = parse_option(text, labels)
+        label = match_choice(text, labels)
         if label is None:
             out.append(INVALID_REWARD)
             continue
@@ -155,7 +147,7 @@ def score_curator(texts: Sequence[str], context: Mapping[str, Any], bank: Any) -
     }
     out = []
     for text in texts:
-        verdict = parse_option(text, ["approve", "veto"])
+        verdict = match_choice(text, ["approve", "veto"])
         if verdict is None:
             out.append(INVALID_REWARD)
             continue

@@ -6,7 +6,7 @@ segment, the consensus contract of a skill, the approval of a maintenance operat
 statistics proposed. Before GRPO, the ``segmentation``, ``contract`` and ``curator`` adapters
 should start from that behaviour, not from a base model that cannot even answer in format.
 
-:class:`BankTeacher` is a group sampler (:class:`~cosplay_agents.skills.backend.GroupSampler`)
+:class:`BankTeacher` is a group sampler (:class:`~cosplay_agents.core.chat.GroupSampler`)
 that plugs into those hooks exactly where the training sampler does. For every prompt a hook
 sends, it answers with the deterministic decision written in the hook's own reply format
 (:func:`teacher_reply`) and records the exact messages and the reply as an
@@ -24,8 +24,10 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from cosplay_agents.core.adapters import BANK_FUNCTIONS
+from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
+from cosplay_agents.core.trajectory import Trajectory
 from cosplay_agents.training.sft import SFTExample
-from cosplay_agents.trajectory import Trajectory
 
 __all__ = ["BankTeacher", "bank_examples", "scripted_bank_examples", "teacher_reply"]
 
@@ -42,11 +44,11 @@ def teacher_reply(stage: str, context: Mapping[str, Any]) -> str:
     """The deterministic decision of a skill-bank hook, in the reply format the hook parses.
 
     * ``segmentation``: the Viterbi label (``context["default"]``), the exact option string
-      :func:`~cosplay_agents.skills.backend.choose` accepts.
+      :func:`~cosplay_agents.skills.llm_hooks.choose` accepts.
     * ``contract``: the consensus contract (``context["current"]``, signed literals) as the JSON
       ``{"add": [...], "delete": [...]}`` the summariser asks for (names without the sign).
     * ``curator``: ``approve`` (the core applies every operation it proposes) on the first line,
-      which is all :func:`~cosplay_agents.skills.backend.choose` reads, then the evidence
+      which is all :func:`~cosplay_agents.skills.llm_hooks.choose` reads, then the evidence
       numbers it rests on, which the curator reward credits as evidence-based reasons.
 
     Raises:
@@ -72,12 +74,14 @@ class BankTeacher:
 
     Attributes:
         examples: the recorded (adapter, messages, reply) examples, in call order.
-        usage: call counter (the backend protocol's ``usage``; no tokens are spent).
+        meter: call counter (the protocol's usage meter; no tokens are spent).
     """
+
+    name = "bank-teacher"
 
     def __init__(self) -> None:
         self.examples: list[SFTExample] = []
-        self.usage: dict[str, int] = {"calls": 0, "prompt_tokens": 0, "completion_tokens": 0}
+        self.meter = UsageMeter()
 
     def sample_group(
         self,
@@ -86,26 +90,16 @@ class BankTeacher:
         adapter: str | None,
         choices: Sequence[str] | None,
         context: Mapping[str, Any],
-    ) -> list[str]:
-        """Record and return the teacher's reply (``[]``, i.e. no answer, for unknown stages)."""
+    ) -> ChatResult:
+        """Record and return the teacher's reply (no texts, i.e. no answer, for unknown stages)."""
         stage = str(context.get("stage", adapter))
-        if adapter is None or stage not in ("segmentation", "contract", "curator"):
-            return []
+        if adapter is None or stage not in BANK_FUNCTIONS:
+            return ChatResult([], Usage(calls=0), self.name, adapter)
         reply = teacher_reply(stage, context)
         msgs = tuple((str(m["role"]), str(m["content"])) for m in messages)
         self.examples.append(SFTExample(adapter, msgs[-1][1], reply, messages=msgs))
-        self.usage["calls"] += 1
-        return [reply]
-
-    def chat(
-        self,
-        messages: Sequence[Mapping[str, str]],
-        *,
-        adapter: str | None = None,
-        choices: Sequence[str] | None = None,
-    ) -> str:
-        """Hooks always use :meth:`sample_group`; a context-free call gets no answer."""
-        return ""
+        self.meter.record(Usage(), adapter)
+        return ChatResult([reply], Usage(), self.name, adapter)
 
 
 def bank_examples(

@@ -2,14 +2,14 @@
 
 The real agents run unchanged during training; only their backend is the trainer's model:
 
-* :class:`TrainerChatBackend` is an ordinary :class:`~cosplay_agents.llm.protocol.ChatBackend`
+* :class:`TrainerChatBackend` is an ordinary :class:`~cosplay_agents.core.chat.ChatBackend`
   for :class:`~cosplay_agents.decision.agent.SkillAgent`. Each reply is sampled token by token
   by :meth:`~cosplay_agents.training.grpo.GRPOTrainer.sample` with the requested adapter, and
   the result carries ``training`` (prompt and completion token ids, the sampling policy's
   log-probabilities, adapter and adapter version). The agent copies it into the step's
   ``extras["calls"]``, so GRPO later trains on exactly the text the agent acted on.
 * :class:`BankSampler` is the skill-bank agent's group sampler
-  (:class:`~cosplay_agents.skills.backend.GroupSampler`): each LLM hook of the pipeline gets
+  (:class:`~cosplay_agents.core.chat.GroupSampler`): each LLM hook of the pipeline gets
   ``G`` completions of its prompt with its own adapter (``segmentation``, ``contract``,
   ``curator``); the pipeline acts on the first and the sampler keeps the whole group with the
   stage's context for :mod:`cosplay_agents.training.bank_rewards`.
@@ -25,7 +25,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from cosplay_agents.llm.protocol import ChatResult, Usage, UsageMeter
+from cosplay_agents.core.chat import ChatResult, ModelNotFoundError, Usage, UsageMeter
+from cosplay_agents.core.records import SampledTokens
 from cosplay_agents.training.grpo import GRPOTrainer, Sample
 
 __all__ = ["BankSampler", "SampledGroup", "SampledResult", "TrainerChatBackend", "prompt_ids"]
@@ -35,7 +36,7 @@ __all__ = ["BankSampler", "SampledGroup", "SampledResult", "TrainerChatBackend",
 class SampledResult(ChatResult):
     """A :class:`ChatResult` that also carries what training needs (``None`` for the base)."""
 
-    training: dict[str, Any] | None = None
+    training: SampledTokens | None = None
 
 
 def prompt_ids(tokenizer: Any, messages: Sequence[Mapping[str, str]], limit: int) -> list[int]:
@@ -105,8 +106,6 @@ class TrainerChatBackend:
     ) -> SampledResult:
         """Sample ``n`` replies; the first one's tokens go into ``training``."""
         if adapter is not None and adapter not in self.trainer.model.names:
-            from cosplay_agents.llm.protocol import ModelNotFoundError
-
             raise ModelNotFoundError(f"no adapter {adapter!r}; adapters: {self.adapters}")
         tok = self.trainer.model.tokenizer
         ids = prompt_ids(tok, messages, self.max_prompt_tokens)
@@ -117,13 +116,13 @@ class TrainerChatBackend:
         first = samples[0]
         training = None
         if adapter is not None:
-            training = {
-                "prompt_ids": first.prompt_ids,
-                "completion_ids": first.completion_ids,
-                "logprobs": [round(x, 7) for x in first.logprobs],
-                "adapter": adapter,
-                "version": first.version,
-            }
+            training = SampledTokens(
+                list(first.prompt_ids),
+                list(first.completion_ids),
+                [round(x, 7) for x in first.logprobs],
+                adapter,
+                first.version,
+            )
         return SampledResult(
             texts, usage, self.name, adapter, finish_reasons=["sampled"] * n, training=training
         )
@@ -150,6 +149,9 @@ class SampledGroup:
 class BankSampler:
     """Group sampler for the skill-bank agent's LLM hooks (see the module docstring).
 
+    A :class:`~cosplay_agents.core.chat.GroupSampler`: replies are ordinary
+    :class:`~cosplay_agents.core.chat.ChatResult` objects and usage goes to ``meter``.
+
     Args:
         trainer: the trainer whose model samples.
         group_size: completions per prompt (the G of GRPO).
@@ -158,7 +160,7 @@ class BankSampler:
             rest of the prompts get the deterministic answer), which bounds the cost.
     """
 
-    usage: dict[str, int]
+    name = "bank-sampler"
 
     def __init__(
         self,
@@ -172,7 +174,7 @@ class BankSampler:
         self.max_prompt_tokens = max_prompt_tokens
         self.max_groups = max_groups
         self.groups: list[SampledGroup] = []
-        self.usage = {"calls": 0, "prompt_tokens": 0, "completion_tokens": 0}
+        self.meter = UsageMeter()
 
     def sample_group(
         self,
@@ -181,15 +183,15 @@ class BankSampler:
         adapter: str | None,
         choices: Sequence[str] | None,
         context: Mapping[str, Any],
-    ) -> list[str]:
+    ) -> ChatResult:
         """Sample ``group_size`` completions with the stage's adapter; keep them; return them.
 
-        Past ``max_groups`` of a stage it returns ``[]``, which every stage reads as "no
-        usable answer" and so keeps its deterministic choice.
+        Past ``max_groups`` of a stage the result has no texts, which every stage reads as
+        "no usable answer" and so keeps its deterministic choice.
         """
         stage = str(context.get("stage", adapter))
         if adapter is None or sum(g.stage == stage for g in self.groups) >= self.max_groups:
-            return []
+            return ChatResult([], Usage(calls=0), self.name, adapter)
         tok = self.trainer.model.tokenizer
         ids = prompt_ids(tok, messages, self.max_prompt_tokens)
         samples = self.trainer.sample(
@@ -197,18 +199,6 @@ class BankSampler:
         )
         texts = [tok.decode(s.completion_ids, skip_special_tokens=True) for s in samples]
         self.groups.append(SampledGroup(stage, dict(context), texts, samples))
-        self.usage["calls"] += 1
-        self.usage["prompt_tokens"] += len(ids) * len(samples)
-        self.usage["completion_tokens"] += sum(len(s.completion_ids) for s in samples)
-        return texts
-
-    def chat(
-        self,
-        messages: Sequence[Mapping[str, str]],
-        *,
-        adapter: str | None = None,
-        choices: Sequence[str] | None = None,
-    ) -> str:
-        """A single reply (for callers that do not know about groups): the group's first."""
-        texts = self.sample_group(messages, adapter=adapter, choices=choices, context={})
-        return texts[0] if texts else ""
+        usage = Usage(len(ids) * len(samples), sum(len(s.completion_ids) for s in samples))
+        self.meter.record(usage, adapter)
+        return ChatResult(texts, usage, self.name, adapter, finish_reasons=["sampled"] * len(texts))

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.atomic import write_text_atomic
+from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.training.adapters import AdapterModel, atomic_directory
 from cosplay_agents.training.grpo import GRPOTrainer
 

@@ -35,28 +35,26 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_agents.core.adapters import BANK_FUNCTIONS, DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.trajectory import Trajectory, write_mcap
 from cosplay_agents.training.adapters import AdapterModel, LoraSettings
 from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from cosplay_agents.training.grpo import GRPOTrainer, Sample, group_advantages
 from cosplay_agents.training.grpo_config import GRPOConfig, game_schedule
 from cosplay_agents.training.rewards import ActionTakingWeights
 from cosplay_agents.training.rollout import (
-    DECISION_ADAPTERS,
     Episode,
     decision_samples,
     episode_reward,
     play_episodes,
     recorded_trajectories,
 )
-from cosplay_agents.trajectory import Trajectory, write_mcap
 
 __all__ = ["CoevolveConfig", "coevolve", "episode_reward", "play_episodes"]
 
-BANK_ADAPTERS = ("segmentation", "contract", "curator")
-
 
 def _seed(*parts: object) -> int:
-    from cosplay_agents.harness.agents import derive_seed
+    from cosplay_agents.core.seeding import derive_seed
 
     return derive_seed(*parts)
 
@@ -109,6 +107,7 @@ class CoevolveConfig:
     sft_epochs: int = 2
     seed: int = 0
     lora: LoraSettings = field(default_factory=LoraSettings)
+    adapters: AdapterMap = DEFAULT_ADAPTERS
     grpo: dict[str, Any] = field(default_factory=dict)
     max_new_tokens: int = 8
     max_prompt_tokens: int = 768
@@ -149,7 +148,9 @@ class _Run:
         grpo: GRPOConfig = schedule.grpo.with_overrides(
             group_size=cfg.group_size, max_new_tokens=cfg.max_new_tokens, **cfg.grpo
         )
-        self.model = AdapterModel.from_pretrained(cfg.model, settings=cfg.lora, dtype=cfg.dtype)
+        self.model = AdapterModel.from_pretrained(
+            cfg.model, names=cfg.adapters.names(), settings=cfg.lora, dtype=cfg.dtype
+        )
         self.trainer = GRPOTrainer(self.model, grpo, seed=cfg.seed)
         self.bank = SkillBank(game=cfg.game)
         self.metrics: list[dict[str, Any]] = []
@@ -169,7 +170,7 @@ class _Run:
             bank=bank,
             skills="bank" if bank is not None else "none",
             use_adapters=adapters,
-            adapters=DECISION_ADAPTERS,
+            adapters=self.cfg.adapters,
             max_tokens=cfg.max_new_tokens,
             max_view_chars=cfg.max_view_chars,
             history=3,
@@ -202,11 +203,11 @@ class _Run:
 
         def teacher(seed: int, k: int) -> Any:
             agent = SkillAgent(
-                TeacherBackend(),
+                TeacherBackend(cfg.adapters),
                 cfg.game,
                 skills="none",
                 use_adapters=True,
-                adapters=DECISION_ADAPTERS,
+                adapters=self.cfg.adapters,
                 max_view_chars=cfg.max_view_chars,
                 history=3,
                 name="teacher",
@@ -227,7 +228,7 @@ class _Run:
         return {
             "sft_examples": len(examples),
             "sft_examples_per_adapter": counts,
-            "sft_loss": history.get("action_taking", []),
+            "sft_loss": history.get(str(cfg.adapters.action), []),
             "sft_loss_per_adapter": history,
         }
 
@@ -244,13 +245,13 @@ class _Run:
             returns, [f"seed-{e.seed}" for e in eps], adv_clip=self.trainer.config.adv_clip
         )
         stats: dict[str, Any] = {}
-        if samples["action_taking"]:
+        if samples["action"]:
             per = [adv[e] for e in owner]
-            st = self.trainer.step(samples["action_taking"], advantages=per).as_dict()
+            st = self.trainer.step(samples["action"], advantages=per).as_dict()
             st["zero_spread_groups"] = flat  # counted over seeds (episodes), not samples
-            stats["action_taking"] = st
-        if len(samples["skill_retrieval"]) >= 2:
-            stats["skill_retrieval"] = self.trainer.step(samples["skill_retrieval"]).as_dict()
+            stats["action"] = st
+        if len(samples["retrieval"]) >= 2:
+            stats["retrieval"] = self.trainer.step(samples["retrieval"]).as_dict()
         return stats, returns
 
     def _bank_update(self, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
@@ -264,20 +265,27 @@ class _Run:
             max_prompt_tokens=self.cfg.max_prompt_tokens,
             max_groups=self.cfg.bank_groups,
         )
-        agent = SkillBankAgent(self.bank, reranker=sampler, summariser=sampler, curator=sampler)
+        agent = SkillBankAgent(
+            self.bank,
+            reranker=sampler,
+            summariser=sampler,
+            curator=sampler,
+            adapters=self.cfg.adapters,
+        )
         report = agent.update(trajs)
         stats: dict[str, Any] = {}
-        for adapter in BANK_ADAPTERS:
+        for function in BANK_FUNCTIONS:
+            adapter = self.cfg.adapters.adapter_for(function)
             batch: list[Sample] = []
-            for g in (g for g in sampler.groups if g.stage == adapter):
+            for g in (g for g in sampler.groups if g.stage == function):
                 g.rewards = score_group(g.stage, g.texts, g.context, self.bank)
                 for s, r in zip(g.samples, g.rewards, strict=True):
                     s.reward = float(r)
                     batch.append(s)
             if batch:
-                stats[adapter] = self.trainer.step(batch).as_dict()
+                stats[function] = self.trainer.step(batch).as_dict()
             else:
-                stats[adapter] = {"adapter": adapter, "samples": 0, "groups": 0}
+                stats[function] = {"adapter": adapter, "samples": 0, "groups": 0}
         return report, stats
 
     def iterate(self, it: int) -> dict[str, Any]:
@@ -305,7 +313,7 @@ class _Run:
             bank_summary = report.summary()
         validation = self.evaluate(cfg.validation_seeds)
         counts = [e.policy.counts for e in eps]
-        action = grpo.get("action_taking", {})
+        action = grpo.get("action", {})
         return {
             "iteration": it,
             "train_env_return": float(np.mean([e.result.returns["player"] for e in eps])),
@@ -373,9 +381,9 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
         log(
             f"iter {it}: train return {row['train_env_return']:.2f}, "
             f"validation {row['validation_return']:.2f}, skills {row['bank_skills']}, "
-            f"kl {row['grpo'].get('action_taking', {}).get('kl', 0.0):.4f}, "
+            f"kl {row['grpo'].get('action', {}).get('kl', 0.0):.4f}, "
             f"flat groups {row['zero_spread_seeds']}, "
-            f"bank groups {[row['grpo'].get(a, {}).get('groups', 0) for a in BANK_ADAPTERS]}"
+            f"bank groups {[row['grpo'].get(a, {}).get('groups', 0) for a in BANK_FUNCTIONS]}"
         )
     best_dir = run.run_dir / "checkpoints" / f"iter-{run.best['iteration']:04d}"
     ck = load_checkpoint(best_dir, run.model, run.trainer)

@@ -8,10 +8,13 @@ retrieval and switching trained on are exactly those the benchmark runs. Each de
 (``training``); :func:`decision_samples` reads them back as
 :class:`~cosplay_agents.training.grpo.Sample` objects:
 
-* ``action_taking``: one sample per action call, credited with its episode's action-taking
+* function ``action``: one sample per action call, credited with its episode's action-taking
   return (env reward + 0.1 x contract shaping + switching cost, Appendix D);
-* ``skill_retrieval``: one sample per skill-selection call, rewarded when that skill ends
+* function ``retrieval``: one sample per skill-selection call, rewarded when that skill ends
   (:func:`~cosplay_agents.training.rewards.skill_retrieval_reward`).
+
+Steps are read through the typed :class:`~cosplay_agents.core.records.DecisionRecord`, never
+by string keys, so the agent and training cannot drift apart silently.
 
 Cold start uses the same agent with a :class:`TeacherBackend`: a scripted baseline chooses the
 action and the reply is written in the agent's own reply format, so SFT teaches the prompts and
@@ -27,7 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.llm.protocol import ChatResult, Usage, UsageMeter, run_owning_loop
+from cosplay_agents.core.adapters import DECISION_FUNCTIONS, DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
+from cosplay_agents.core.loops import run_owning_loop
+from cosplay_agents.core.policy import legal_action_ids
+from cosplay_agents.core.records import DecisionRecord, SampledTokens
+from cosplay_agents.core.trajectory import Step, Trajectory, read_mcap
+from cosplay_agents.decision.state import rule_intention
+from cosplay_agents.harness.episode import make_env, play_gym
+from cosplay_agents.harness.games import game_spec
 from cosplay_agents.training.grpo import Sample
 from cosplay_agents.training.reward_parts import satisfied_effects
 from cosplay_agents.training.rewards import (
@@ -35,10 +46,8 @@ from cosplay_agents.training.rewards import (
     action_taking_reward,
     skill_retrieval_reward,
 )
-from cosplay_agents.trajectory import Step, Trajectory
 
 __all__ = [
-    "DECISION_ADAPTERS",
     "Episode",
     "TeacherAgent",
     "TeacherBackend",
@@ -48,8 +57,8 @@ __all__ = [
     "recorded_trajectories",
 ]
 
-#: SkillAgent function -> training adapter.
-DECISION_ADAPTERS: dict[str, str] = {"action": "action_taking", "skill": "skill_retrieval"}
+#: The call purposes of a decision record that train an adapter, and the function of each.
+_PURPOSE_FUNCTION = {"action": "action", "skill_selection": "retrieval"}
 
 
 @dataclass
@@ -68,9 +77,6 @@ def play_episodes(
     max_steps: int,
 ) -> list[Episode]:
     """Play one episode per seed through the harness loop (``policy_for(seed, k)`` builds it)."""
-    from cosplay_agents.harness.episode import make_env, play_gym
-    from cosplay_agents.harness.games import game_spec
-
     spec = game_spec(game)
     if spec.kind != "gym":
         raise ValueError(
@@ -100,13 +106,14 @@ def episode_reward(
 ) -> float:
     """Sum of per-step action-taking rewards (Appendix D) over one recorded episode.
 
-    A step's skill is ``extras["skill"]`` (a bank skill id, ``""`` for none); contract progress
-    is measured from the predicates where the skill became active to those after the step.
+    A step's skill is its decision record's ``skill`` (a bank skill id; none for ``""`` or a
+    step without a record); contract progress is measured from the predicates where the skill
+    became active to those after the step.
     """
     total, active, start = 0.0, None, None
     end = final if final is not None else (steps[-1].predicates if steps else {})
     for t, step in enumerate(steps):
-        skill = step.extras.get("skill") or None
+        skill = _skill_of(step) or None
         switched = skill is not None and active is not None and skill != active
         if skill != active:
             active, start = skill, step.predicates
@@ -119,35 +126,49 @@ def episode_reward(
     return total
 
 
-def _sample(call: Mapping[str, Any], group: str, reward: float = 0.0) -> Sample:
-    tr = call["training"]
+def _record(step: Step) -> DecisionRecord | None:
+    return DecisionRecord.from_extras(step.extras)
+
+
+def _skill_of(step: Step) -> str:
+    record = _record(step)
+    return record.skill if record is not None else ""
+
+
+def _sample(tokens: SampledTokens, group: str, reward: float = 0.0) -> Sample:
     return Sample(
-        list(tr["prompt_ids"]),
-        list(tr["completion_ids"]),
-        [float(x) for x in tr["logprobs"]],
+        list(tokens.prompt_ids),
+        list(tokens.completion_ids),
+        list(tokens.logprobs),
         group,
-        str(tr["adapter"]),
-        int(tr["version"]),
+        tokens.adapter,
+        tokens.version,
         reward,
     )
 
 
+def _selects(step: Step) -> bool:
+    record = _record(step)
+    return record is not None and any(c.purpose == "skill_selection" for c in record.calls)
+
+
 def _retrieval_reward(steps: Sequence[Step], t: int, bank: Any, final: Mapping[str, Any]) -> float:
     """Reward of the skill chosen at step ``t``, measured over the steps it stayed active."""
-    extras = steps[t].extras
-    sid = extras.get("skill") or ""
+    record = _record(steps[t])
+    assert record is not None  # only called for a step whose record holds a selection
+    sid = record.skill
     end = t
-    while end + 1 < len(steps) and steps[end + 1].extras.get("skill") == sid:
-        nxt = steps[end + 1].extras
-        if any(c.get("purpose") == "skill_selection" for c in nxt.get("calls", [])):
+    while end + 1 < len(steps) and _skill_of(steps[end + 1]) == sid:
+        if _selects(steps[end + 1]):
             break
         end += 1
     skill = bank.skills.get(sid) if bank is not None and sid else None
     contract = skill.contract.literals() if skill is not None else frozenset()
     done = satisfied_effects(contract, steps[t].predicates, _after(steps, end, final))
     fraction = len(done) / len(contract) if contract else 0.0
-    aborted = end + 1 < len(steps) and steps[end + 1].extras.get("switch_reason") == "abort"
-    confidence = float(min(1.0, max(0.0, extras.get("retrieval_confidence", 0.0))))
+    after = _record(steps[end + 1]) if end + 1 < len(steps) else None
+    aborted = after is not None and after.switch_reason == "abort"
+    confidence = float(min(1.0, max(0.0, record.retrieval_confidence)))
     return skill_retrieval_reward(
         float(sum(s.reward for s in steps[t : end + 1])),
         end - t + 1,
@@ -161,7 +182,7 @@ def _retrieval_reward(steps: Sequence[Step], t: int, bank: Any, final: Mapping[s
 def decision_samples(
     episodes: Sequence[Episode], bank: Any, weights: ActionTakingWeights
 ) -> tuple[dict[str, list[Sample]], list[float], list[int]]:
-    """GRPO samples per adapter, episode returns, and each action sample's episode index.
+    """GRPO samples per function, episode returns, and each action sample's episode index.
 
     Groups are seeds: the episodes of one seed share a starting point. Action samples carry
     their episode's return as reward (the trainer then normalises within the seed's episodes;
@@ -171,7 +192,7 @@ def decision_samples(
     contracts = (
         {} if bank is None else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
     )
-    out: dict[str, list[Sample]] = {a: [] for a in DECISION_ADAPTERS.values()}
+    out: dict[str, list[Sample]] = {f: [] for f in DECISION_FUNCTIONS}
     returns: list[float] = []
     owner: list[int] = []
     for e, ep in enumerate(episodes):
@@ -180,15 +201,17 @@ def decision_samples(
         ret = episode_reward(steps, contracts, weights, final)
         returns.append(ret)
         for t, step in enumerate(steps):
-            for call in step.extras.get("calls", []):
-                if "training" not in call:
+            record = _record(step)
+            for call in record.calls if record is not None else []:
+                function = _PURPOSE_FUNCTION.get(call.purpose)
+                if call.training is None or function is None:
                     continue
-                if call["purpose"] == "action":
-                    out["action_taking"].append(_sample(call, f"seed-{ep.seed}", ret))
+                if function == "action":
+                    out["action"].append(_sample(call.training, f"seed-{ep.seed}", ret))
                     owner.append(e)
-                elif call["purpose"] == "skill_selection":
+                else:
                     r = _retrieval_reward(steps, t, bank, final)
-                    out["skill_retrieval"].append(_sample(call, f"seed-{ep.seed}", r))
+                    out["retrieval"].append(_sample(call.training, f"seed-{ep.seed}", r))
     return out, returns, owner
 
 
@@ -198,8 +221,6 @@ def recorded_trajectories(paths: Sequence[str], game: str) -> list[Trajectory]:
     Raises:
         FileNotFoundError: a path that does not exist, or one with no trajectory of ``game``.
     """
-    from cosplay_agents.trajectory import read_mcap
-
     out: list[Trajectory] = []
     for raw in paths:
         path = Path(raw)
@@ -218,11 +239,10 @@ class TeacherBackend:
 
     name = "teacher"
 
-    def __init__(self) -> None:
+    def __init__(self, adapters: AdapterMap = DEFAULT_ADAPTERS) -> None:
         self.meter = UsageMeter()
         self.replies: dict[str, str] = {}
-
-    adapters = list(DECISION_ADAPTERS.values())
+        self.adapters = list(adapters.names(DECISION_FUNCTIONS))
 
     def chat(self, messages: Sequence[Mapping[str, str]], **options: Any) -> ChatResult:
         """The reply queued for this call's purpose (action by default)."""
@@ -268,9 +288,6 @@ class TeacherAgent:
 
     def act(self, observation: Any, info: Mapping[str, Any]) -> Any:
         """Teacher's action, replayed through the agent so its prompt is recorded."""
-        from cosplay_agents.decision.state import rule_intention
-        from cosplay_agents.policy import legal_action_ids
-
         action = int(np.asarray(self.teacher.act(observation, info)))
         ids = [int(i) for i in legal_action_ids(observation)]
         k = ids.index(action) + 1 if action in ids else 1

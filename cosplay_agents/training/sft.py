@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.records import DecisionRecord
+from cosplay_agents.core.trajectory import Trajectory
 from cosplay_agents.training.adapters import AdapterModel
-from cosplay_agents.trajectory import Trajectory
 
 SYSTEM = "You play a game. Follow the answer format the user asks for."
 
@@ -78,26 +80,30 @@ def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[i
 
 
 def examples_from_trajectories(
-    trajectories: Iterable[Trajectory], adapter: str = "action_taking"
+    trajectories: Iterable[Trajectory],
+    adapter: str = str(DEFAULT_ADAPTERS.action),
+    adapters: AdapterMap = DEFAULT_ADAPTERS,
 ) -> list[SFTExample]:
     """Every recorded (prompt, completion) of the trajectories, as SFT examples.
 
-    Decision-agent steps (``extras["calls"]``) give one example per model call, for the
-    adapter of its purpose (``action`` -> ``action_taking``, ``skill_selection`` ->
-    ``skill_retrieval``) with the exact chat messages; a step with a plain string ``prompt``
-    and ``completion`` gives one example for ``adapter``.
+    A decision-agent step (its :class:`~cosplay_agents.core.records.DecisionRecord`) gives
+    one example per model call, for the adapter ``adapters`` names for the call's function
+    (an ``action`` call trains the action adapter, a ``skill_selection`` call the retrieval
+    adapter) with the exact chat messages; another step with a plain string ``prompt`` and
+    ``completion`` in its extras gives one example for ``adapter``.
     """
-    purposes = {"action": "action_taking", "skill_selection": "skill_retrieval"}
+    functions = {"action": "action", "skill_selection": "retrieval"}
     out = []
     for traj in trajectories:
         for step in traj.steps:
-            calls = step.extras.get("calls")
-            if isinstance(calls, list) and calls:
-                for call in calls:
-                    reply, name = call.get("completion"), purposes.get(call.get("purpose", ""))
-                    if name and isinstance(reply, str) and reply:
-                        msgs = tuple((m["role"], m["content"]) for m in call["messages"])
-                        out.append(SFTExample(name, msgs[-1][1], reply, messages=msgs))
+            record = DecisionRecord.from_extras(step.extras)
+            if record is not None:
+                for call in record.calls:
+                    function = functions.get(call.purpose)
+                    name = adapters.adapter_for(function) if function else None
+                    if name and call.completion:
+                        msgs = tuple((m["role"], m["content"]) for m in call.messages)
+                        out.append(SFTExample(name, msgs[-1][1], call.completion, messages=msgs))
                 continue
             prompt, reply = step.extras.get("prompt"), step.extras.get("completion")
             if isinstance(prompt, str) and isinstance(reply, str) and reply:

@@ -11,7 +11,7 @@ from cosplay_agents.baselines.avalon import (
     suspicion,
     win_rates,
 )
-from cosplay_agents.policy import Policy, RandomPolicy
+from cosplay_agents.core.policy import Policy, RandomPolicy
 from cosplay_envs import avalon_v0
 
 ROLES = ["Merlin", "Servant", "Servant", "Minion", "Assassin"]

@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("diplomacy")
 
 from cosplay_agents.baselines.diplomacy import ScriptedDiplomacyPolicy  # noqa: E402
-from cosplay_agents.policy import Policy, RandomPolicy  # noqa: E402
+from cosplay_agents.core.policy import Policy, RandomPolicy  # noqa: E402
 from cosplay_envs import diplomacy_v0  # noqa: E402
 
 pytestmark = pytest.mark.diplomacy

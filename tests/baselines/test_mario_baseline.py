@@ -18,7 +18,7 @@ import gymnasium as gym  # noqa: E402
 
 import cosplay_envs  # noqa: E402,F401
 from cosplay_agents.baselines.mario import ScriptedMarioPolicy  # noqa: E402
-from cosplay_agents.policy import Policy, RandomPolicy  # noqa: E402
+from cosplay_agents.core.policy import Policy, RandomPolicy  # noqa: E402
 
 pytestmark = pytest.mark.mario
 

@@ -8,7 +8,7 @@ import pytest
 
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.baselines.tetris import DellacheriePolicy, placement_features
-from cosplay_agents.policy import Policy, RandomPolicy
+from cosplay_agents.core.policy import Policy, RandomPolicy
 from cosplay_envs.games import tetris as rules
 
 

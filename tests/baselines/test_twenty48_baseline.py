@@ -9,7 +9,7 @@ import pytest
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.baselines import twenty48 as baseline
 from cosplay_agents.baselines.twenty48 import ExpectimaxPolicy
-from cosplay_agents.policy import Policy, RandomPolicy
+from cosplay_agents.core.policy import Policy, RandomPolicy
 from cosplay_envs.games import twenty48 as rules
 
 

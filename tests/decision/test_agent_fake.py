@@ -13,11 +13,12 @@ import pytest
 from decision_banks import tetris_bank
 
 import cosplay_envs  # noqa: F401  (registers the ids)
+from cosplay_agents.core.loops import run_owning_loop
+from cosplay_agents.core.policy import RandomPolicy
+from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.decision import SkillAgent
 from cosplay_agents.harness.episode import play_aec, play_gym
 from cosplay_agents.llm import AuthenticationError, make_backend
-from cosplay_agents.llm.protocol import run_owning_loop
-from cosplay_agents.policy import RandomPolicy
 
 RECORD_KEYS = {
     "agent", "game", "decision", "summary", "intention", "intention_source", "skill",
@@ -51,7 +52,8 @@ def test_scripted_2048_episode_counts_fallbacks_and_records_everything() -> None
     assert result.illegal["player"] == 0
     assert agent.counts["fallbacks"] == 3  # every third reply is unusable
     extras = [s.extras for s in result.steps]
-    assert extras == agent.records
+    assert extras == [r.as_dict() for r in agent.records]
+    assert [DecisionRecord.from_extras(e) for e in extras] == agent.records  # typed round trip
     for t, e in enumerate(extras):
         assert RECORD_KEYS <= set(e), RECORD_KEYS - set(e)
         assert e["decision"] == t
@@ -242,7 +244,7 @@ _SUBPROCESS = textwrap.dedent(
     from cosplay_agents.decision import SkillAgent
     from cosplay_agents.harness.episode import play_gym
     from cosplay_agents.llm import make_backend
-    from cosplay_agents.llm.protocol import run_owning_loop
+    from cosplay_agents.core.loops import run_owning_loop
     b = make_backend("fake", script=["ACTION: 3", "ACTION: up", "bad"])
     a = SkillAgent(b, "2048", seed=5)
     r = run_owning_loop(play_gym(gym.make("cosplay/2048-v0", max_episode_steps=6), a, 11))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import api_test, seed_test
 
-from cosplay_agents.policy import RandomPolicy
+from cosplay_agents.core.policy import RandomPolicy
 from cosplay_envs import avalon_v0
 from cosplay_envs.core import ScenarioError
 

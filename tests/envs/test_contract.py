@@ -14,7 +14,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import cosplay_envs
-from cosplay_agents.policy import RandomPolicy
+from cosplay_agents.core.policy import RandomPolicy
 
 MARIO_ID = "cosplay/SuperMario-v0"
 
@@ -106,7 +106,7 @@ _ROLLOUT = """
 import hashlib, json, sys
 import gymnasium as gym
 import cosplay_envs
-from cosplay_agents.policy import RandomPolicy
+from cosplay_agents.core.policy import RandomPolicy
 env = gym.make(sys.argv[1])
 policy = RandomPolicy(seed=7)
 obs, info = env.reset(seed=11)

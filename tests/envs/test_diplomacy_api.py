@@ -49,7 +49,7 @@ def test_seed_test_passes() -> None:
 
 GAME = """
 import hashlib, json
-from cosplay_agents.policy import RandomPolicy
+from cosplay_agents.core.policy import RandomPolicy
 from cosplay_envs import diplomacy_v0
 env = diplomacy_v0.env(max_phases=12, negotiation_rounds=1)
 env.reset(seed=7)

@@ -13,6 +13,7 @@ import sys
 import pytest
 
 from cosplay_agents.cli import main
+from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.decision import factory
 from cosplay_agents.decision.factory import make_cosplay_agent
 from cosplay_agents.harness.agents import register_agent
@@ -20,7 +21,6 @@ from cosplay_agents.harness.records import iter_records, record_path
 from cosplay_agents.harness.runner import run_suite
 from cosplay_agents.harness.suite import SuiteError, load_suite, parse_suite
 from cosplay_agents.llm.fake_server import FakeChatServer
-from cosplay_agents.trajectory import read_mcap
 
 USAGE_KEYS = {"calls", "prompt_tokens", "completion_tokens", "latency_s", "by_adapter", "counts"}
 

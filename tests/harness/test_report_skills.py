@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from cosplay_agents.cli import main
+from cosplay_agents.core.trajectory import iter_trajectories
 from cosplay_agents.harness.report import build_report
 from cosplay_agents.harness.runner import run_suite
 from cosplay_agents.harness.skills_report import skill_tables
 from cosplay_agents.harness.suite import parse_suite
 from cosplay_agents.harness.tables import to_csv, to_markdown
 from cosplay_agents.skills import SkillBank, reusability
-from cosplay_agents.trajectory import iter_trajectories
 
 
 def _run(tmp_path):

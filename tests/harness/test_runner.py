@@ -7,12 +7,12 @@ import warnings
 import numpy as np
 import pytest
 
+from cosplay_agents.core.policy import legal_action_ids
+from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.harness.agents import register_agent
 from cosplay_agents.harness.records import iter_records, record_path
 from cosplay_agents.harness.runner import arun_suite, run_suite
 from cosplay_agents.harness.suite import load_suite, parse_suite
-from cosplay_agents.policy import legal_action_ids
-from cosplay_agents.trajectory import read_mcap
 
 
 class SlowPolicy:

@@ -2,7 +2,7 @@ import json
 
 from mcap.reader import make_reader
 
-from cosplay_agents.trajectory import (
+from cosplay_agents.core.trajectory import (
     METADATA_NAME,
     Step,
     Trajectory,

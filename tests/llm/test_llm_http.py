@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.llm import (
     AuthenticationError,
     BackendError,
@@ -17,7 +18,6 @@ from cosplay_agents.llm import (
     ModelNotFoundError,
     OpenAIBackend,
 )
-from cosplay_agents.llm.protocol import run_owning_loop
 
 MSG = [{"role": "user", "content": "which way"}]
 FAST = {"backoff_base": 0.01, "backoff_max": 0.05}

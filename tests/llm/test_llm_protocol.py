@@ -2,8 +2,9 @@ import threading
 
 import pytest
 
+from cosplay_agents.core.chat import check_options, resolve_options
+from cosplay_agents.core.replies import match_choice
 from cosplay_agents.llm import ChatBackend, FakeChatServer, Usage, UsageMeter, make_backend
-from cosplay_agents.llm.protocol import check_options, match_choice, resolve_options
 
 CHOICES = ["move left", "move right", "left", "rotate"]
 

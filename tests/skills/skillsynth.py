@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosplay_agents.trajectory import Step, Trajectory
+from cosplay_agents.core.trajectory import Step, Trajectory
 
 #: Planted skills: intention tag, actions, and effects as (int key, +1/-1) and (bool key, value).
 PLANTED: dict[str, dict] = {

@@ -8,26 +8,39 @@ from pathlib import Path
 
 import pytest
 
+from cosplay_agents.core.chat import ChatBackend, ChatResult, Usage, UsageMeter
 from cosplay_agents.skills import BankFormatError, EffectContract, Instance, Skill, SkillBank
-from cosplay_agents.skills.backend import ChatBackend, ask_json, choose
 from cosplay_agents.skills.contracts import ContractConfig, consensus, learn_contracts, pass_rate
+from cosplay_agents.skills.llm_hooks import ask_json, choose
 from cosplay_agents.skills.maintenance import MaintenanceConfig, cluster, maintain
 from cosplay_agents.skills.protocol_text import write_protocol
 from cosplay_agents.skills.stats import gini, reusability
 
 
 class ScriptedBackend:
-    """Replies from a fixed script, recording every request (a real ChatBackend, no network)."""
+    """Replies from a fixed script, recording every request (an in-process ChatBackend).
+
+    The parsing rules are tested here without a server; ``test_stage_backends.py`` drives
+    the same stages through the fake OpenAI-compatible server and the local model.
+    """
+
+    name = "scripted"
 
     def __init__(self, replies: Sequence[str]) -> None:
         self.replies = list(replies)
         self.requests: list[dict] = []
-        self.usage: dict[str, int] = {"calls": 0}
+        self.meter = UsageMeter()
 
-    def chat(self, messages: Sequence[Mapping[str, str]], *, adapter=None, choices=None) -> str:
+    def chat(self, messages: Sequence[Mapping[str, str]], *, adapter=None, choices=None):
         self.requests.append({"messages": list(messages), "adapter": adapter, "choices": choices})
-        self.usage["calls"] += 1
-        return self.replies.pop(0) if self.replies else ""
+        self.meter.record(Usage(), adapter)
+        return ChatResult([self.replies.pop(0) if self.replies else ""], Usage(), self.name)
+
+    async def achat(self, messages, **options):
+        return self.chat(messages, **options)
+
+    def close(self) -> None:
+        pass
 
 
 def inst(ep: str, start: int, add=(), delete=(), length: int = 5, update: int = 1) -> Instance:
@@ -65,11 +78,13 @@ def test_scripted_backend_is_a_chat_backend():
 
 def test_choose_and_ask_json_are_defensive():
     b = ScriptedBackend(['"approve".', "maybe", 'Sure: ```{"add": ["x"]}```', "no json"])
-    assert choose(b, [], ["approve", "veto"]) == "approve"
-    assert choose(b, [], ["approve", "veto"]) is None
-    assert ask_json(b, []) == {"add": ["x"]}
-    assert ask_json(b, []) is None
-    assert b.requests[0]["choices"] == ["approve", "veto"] and b.usage["calls"] == 4
+    assert choose(b, [], ["approve", "veto"], function="curator") == "approve"
+    assert choose(b, [], ["approve", "veto"], function="curator") is None
+    assert ask_json(b, [], function="contract") == {"add": ["x"]}
+    assert ask_json(b, [], function="contract") is None
+    assert b.requests[0]["choices"] == ["approve", "veto"]
+    assert [r["adapter"] for r in b.requests] == ["curator", "curator", "contract", "contract"]
+    assert b.meter.total.calls == 4
 
 
 def test_consensus_drops_infrequent_effects_and_verifies():

@@ -10,9 +10,10 @@ from pathlib import Path
 
 from skillsynth import EXPECTED, PLANTED, make_trajectory
 
+from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
+from cosplay_agents.core.trajectory import Step, Trajectory
 from cosplay_agents.skills import NEW, SkillBank, SkillBankAgent, propose_boundaries
 from cosplay_agents.skills.effects import segment_effects, sequences
-from cosplay_agents.trajectory import Step, Trajectory
 
 
 def _run_two_updates(intentions: bool = True):
@@ -167,14 +168,22 @@ def test_deterministic_across_processes(tmp_path: Path):
 
 
 class _Answer:
-    """A ChatBackend that always gives the same reply and records the requests."""
+    """An in-process ChatBackend that always gives the same reply and records the requests."""
+
+    name = "answer"
 
     def __init__(self, reply: str) -> None:
-        self.reply, self.requests = reply, []
+        self.reply, self.requests, self.meter = reply, [], UsageMeter()
 
-    def chat(self, messages, *, adapter=None, choices=None) -> str:
+    def chat(self, messages, *, adapter=None, choices=None) -> ChatResult:
         self.requests.append((adapter, list(choices or [])))
-        return self.reply
+        return ChatResult([self.reply], Usage(), self.name, adapter)
+
+    async def achat(self, messages, **options) -> ChatResult:
+        return self.chat(messages, **options)
+
+    def close(self) -> None:
+        pass
 
 
 def test_llm_reranker_decides_low_margin_segments():

@@ -9,8 +9,8 @@ import cosplay_envs  # noqa: F401  (registers the games)
 from cosplay_agents.baselines.candy import GreedyCascadePolicy
 from cosplay_agents.baselines.tetris import DellacheriePolicy
 from cosplay_agents.baselines.twenty48 import ExpectimaxPolicy
+from cosplay_agents.core.trajectory import Step, Trajectory
 from cosplay_agents.skills import SkillBankAgent, reusability, reusability_table
-from cosplay_agents.trajectory import Step, Trajectory
 
 GAMES = {
     "2048": ("cosplay/2048-v0", lambda: ExpectimaxPolicy(seed=0, depth=1), 200),

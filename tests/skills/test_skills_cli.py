@@ -7,8 +7,8 @@ from pathlib import Path
 from skillsynth import make_trajectory
 
 from cosplay_agents.cli import main
+from cosplay_agents.core.trajectory import write_mcap
 from cosplay_agents.skills import SkillBank, SkillBankAgent
-from cosplay_agents.trajectory import write_mcap
 
 
 def test_skills_command_prints_tables_and_plot(tmp_path: Path, capsys):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from cosplay_agents.core.replies import match_choice
 from cosplay_agents.training.bank_rewards import (
     INVALID_REWARD,
-    parse_option,
     score_contract,
     score_curator,
     score_segmentation,
@@ -21,8 +21,8 @@ from cosplay_agents.training.rewards import (
 
 
 def test_parse_option_follows_the_stage_rule() -> None:
-    assert parse_option(' "S2". \nbecause', ["S1", "S2"]) == "S2"
-    assert parse_option("maybe S2", ["S1", "S2"]) is None
+    assert match_choice(' "S2". \nbecause', ["S1", "S2"]) == "S2"
+    assert match_choice("S1 or S2", ["S1", "S2"]) is None
 
 
 def test_segmentation_group_scores_each_label_and_invalid_replies() -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cosplay_agents.trajectory import Step
+from cosplay_agents.core.trajectory import Step
 
 
 def test_episode_reward_shapes_contract_progress_and_switches() -> None:
@@ -15,7 +15,7 @@ def test_episode_reward_shapes_contract_progress_and_switches() -> None:
     from cosplay_agents.training.rewards import ActionTakingWeights
 
     def step(t: int, reward: float, score: int, skill: str | None) -> Step:
-        extras = {"skill": skill} if skill else {}
+        extras = DecisionRecord("cosplay", "2048", t, skill=skill).as_dict() if skill else {}
         return Step(t, "player", "", 0, "up", reward, {"score": score}, extras=extras)
 
     steps = [
@@ -72,9 +72,9 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     assert sum(cold.values()) == metrics[0]["sft_examples"]
     assert summary["best"]["iteration"] in (0, 1, 2)
     assert summary["eval_seeds"] == [200_000]
-    assert metrics[1]["grpo"]["action_taking"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions
+    assert metrics[1]["grpo"]["action"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions
     assert metrics[1]["decisions"] == 6
-    assert set(metrics[1]["grpo"]) >= {"action_taking", "segmentation", "contract", "curator"}
+    assert set(metrics[1]["grpo"]) >= {"action", "segmentation", "contract", "curator"}
 
     from cosplay_agents.training.ablation import ROWS, run_ablations
 
@@ -87,9 +87,9 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
 
 
 def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path) -> None:
+    from cosplay_agents.core.trajectory import Trajectory, write_mcap
     from cosplay_agents.training.loop import CoevolveConfig
     from cosplay_agents.training.rollout import recorded_trajectories
-    from cosplay_agents.trajectory import Trajectory, write_mcap
 
     with pytest.raises(ValueError, match=r"disjoint from the evaluation seeds; both hold \[7\]"):
         CoevolveConfig("2048", tmp_path, validation_seeds=(5, 7), eval_seeds=(7, 8))

@@ -8,7 +8,7 @@ from functools import cache
 
 import pytest
 
-from cosplay_agents.trajectory import Trajectory
+from cosplay_agents.core.trajectory import Trajectory
 
 
 @cache
@@ -28,7 +28,7 @@ def _scripted_trajectories(n: int = 4, steps: int = 20) -> tuple[Trajectory, ...
 
 
 def test_teacher_reply_renders_each_hooks_format() -> None:
-    from cosplay_agents.skills.backend import ask_json, choose
+    from cosplay_agents.skills.llm_hooks import ask_json, choose
     from cosplay_agents.training.bank_rewards import score_curator
     from cosplay_agents.training.bank_teacher import BankTeacher, teacher_reply
 
@@ -47,10 +47,10 @@ def test_teacher_reply_renders_each_hooks_format() -> None:
     teacher = BankTeacher()
     msgs = [{"role": "user", "content": "Which label? Options: S0001, S0002, new."}]
     opts = ["S0001", "S0002", "new"]
-    assert choose(teacher, msgs, opts, adapter="segmentation", context=ctx) == "S0002"
-    got = ask_json(teacher, msgs, adapter="contract", context=contract)
+    assert choose(teacher, msgs, opts, function="segmentation", context=ctx) == "S0002"
+    got = ask_json(teacher, msgs, function="contract", context=contract)
     assert got == {"add": ["max_tile:up", "merged"], "delete": ["board_full"]}
-    assert choose(teacher, msgs, ["approve", "veto"], adapter="curator", context=cur) == "approve"
+    assert choose(teacher, msgs, ["approve", "veto"], function="curator", context=cur) == "approve"
     assert [e.adapter for e in teacher.examples] == ["segmentation", "contract", "curator"]
     assert teacher.examples[0].messages == (("user", msgs[0]["content"]),)
     # ... and the cited evidence earns the full evidence-based-reasons term
