@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import Step
 
 
