@@ -1,23 +1,33 @@
 """The ``cosplay`` command line: ``bench``, ``report``, ``replay``, ``play`` (and plug-ins).
 
 Each subcommand is one ``configure(parser)`` function plus one handler ``run(args) -> int``,
-registered with :func:`register_subcommand`; other packages add theirs (``skills``,
-``coevolve``) from a module listed in :data:`PLUGIN_MODULES`, which is imported only if it
-exists. Heavy imports happen inside handlers, so ``cosplay --help`` stays fast.
+registered with :func:`register_subcommand`. The packages that own the other commands
+(``skills``, ``coevolve``, ``ablations``) list theirs in a ``SUBCOMMANDS`` tuple, which this
+module (the top of the import graph) registers; torch is imported only by the handlers that
+train or run a local model.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
-__all__ = ["PLUGIN_MODULES", "build_parser", "main", "register_subcommand"]
+from cosplay_agents.core.seeding import seeds_argument
+from cosplay_agents.harness.games import availability, game_spec
+from cosplay_agents.harness.interactive import play, replay
+from cosplay_agents.harness.progress import make_progress
+from cosplay_agents.harness.records import trajectory_path
+from cosplay_agents.harness.report import build_report
+from cosplay_agents.harness.runner import run_suite
+from cosplay_agents.harness.suite import SuiteError, load_suite
+from cosplay_agents.harness.tables import to_csv, to_latex
+from cosplay_agents.skills import cli as skills_cli
+from cosplay_agents.training import cli as training_cli
 
-#: Modules that may register more subcommands (imported if present, at parser build time).
-PLUGIN_MODULES: tuple[str, ...] = ("cosplay_agents.skills.cli", "cosplay_agents.training.cli")
+__all__ = ["build_parser", "main", "register_subcommand"]
 
 
 @dataclass(frozen=True)
@@ -44,25 +54,13 @@ def _csv_list(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()]
 
 
-def _seed_list(text: str) -> list[int]:
-    """``"0,1,2"`` or ``"0-9"`` (inclusive) or a mix: ``"0-3,10"``."""
-    seeds: list[int] = []
-    for part in _csv_list(text):
-        lo, dash, hi = part.partition("-")
-        if dash and lo.isdigit() and hi.isdigit():
-            seeds += list(range(int(lo), int(hi) + 1))
-        else:
-            seeds.append(int(part))
-    return seeds
-
-
 def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("--suite", default="default", help="preset (smoke, default, paper) or TOML path")
     p.add_argument("--run-dir", help="output folder (default: runs/<suite name>)")
     p.add_argument("--agents", type=_csv_list, help="comma-separated agents under test")
     p.add_argument("--games", type=_csv_list, help="comma-separated games (subset of the suite)")
     p.add_argument("--episodes", type=int, help="episodes per game (per seat in social games)")
-    p.add_argument("--seeds", type=_seed_list, help="explicit seeds, e.g. 0-15 or 3,5,8")
+    p.add_argument("--seeds", type=seeds_argument, help="explicit seeds, e.g. 0-15 or 3,5,8")
     p.add_argument("--seed-start", type=int, help="first seed (with --episodes)")
     p.add_argument("--concurrency", type=int, help="episodes in flight")
     p.add_argument("--opponents", help="agent filling the other seats of avalon/diplomacy")
@@ -100,11 +98,6 @@ def _configure_report_options(p: argparse.ArgumentParser) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from cosplay_agents.harness.progress import make_progress
-    from cosplay_agents.harness.report import build_report
-    from cosplay_agents.harness.runner import run_suite
-    from cosplay_agents.harness.suite import SuiteError, load_suite
-
     llm_options = {
         key: value
         for key, value in (
@@ -165,9 +158,6 @@ def _configure_report(p: argparse.ArgumentParser) -> None:
 
 
 def _run_report(args: argparse.Namespace) -> int:
-    from cosplay_agents.harness.report import build_report
-    from cosplay_agents.harness.tables import to_csv, to_latex
-
     try:
         report = build_report(
             args.run_dir,
@@ -194,11 +184,6 @@ def _configure_replay(p: argparse.ArgumentParser) -> None:
 
 
 def _run_replay(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from cosplay_agents.harness.interactive import replay
-    from cosplay_agents.harness.records import trajectory_path
-
     path = Path(args.path)
     if path.is_dir():
         if not args.episode:
@@ -219,9 +204,6 @@ def _configure_play(p: argparse.ArgumentParser) -> None:
 
 
 def _run_play(args: argparse.Namespace) -> int:
-    from cosplay_agents.harness.games import availability, game_spec
-    from cosplay_agents.harness.interactive import play
-
     try:
         spec = game_spec(args.game)
     except ValueError as exc:
@@ -252,20 +234,12 @@ register_subcommand("replay", "print an episode from its MCAP file", _configure_
 register_subcommand(
     "play", "play a game in the terminal, seeing the agent's text", _configure_play, _run_play
 )
-
-
-def _load_plugins() -> None:
-    for module in PLUGIN_MODULES:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name is None or not module.startswith(exc.name):
-                raise  # the plug-in exists but one of its own imports is missing
+for _command in (*skills_cli.SUBCOMMANDS, *training_cli.SUBCOMMANDS):
+    register_subcommand(*_command)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser, with every registered subcommand."""
-    _load_plugins()
     parser = argparse.ArgumentParser(
         prog="cosplay", description="Benchmark, report, replay and play the COS-PLAY games."
     )

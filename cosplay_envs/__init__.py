@@ -9,15 +9,23 @@ Importing this package registers the single-player games with Gymnasium::
 
 The multi-player games are PettingZoo AEC environments: ``cosplay_envs.avalon_v0.env()`` and
 ``cosplay_envs.diplomacy_v0.env()``. Step caps follow the COS-PLAY paper and live in the
-registration, so ``gym.make(..., max_episode_steps=N)`` overrides them.
+registration, so ``gym.make(..., max_episode_steps=N)`` overrides them. The game table
+(:mod:`cosplay_envs.catalog`) names every game: ``resolve_game("Super_Mario")`` gives its
+key, env id, seats and extra.
 """
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register
-from pettingzoo import register as register_aec
+from cosplay_envs.catalog import GAMES, GameEntry, register_games, resolve_game
 
-__all__ = ["MULTI_PLAYER_IDS", "SINGLE_PLAYER_IDS", "__version__"]
+__all__ = [
+    "GAMES",
+    "MULTI_PLAYER_IDS",
+    "SINGLE_PLAYER_IDS",
+    "GameEntry",
+    "__version__",
+    "resolve_game",
+]
 
 __version__ = "0.1.0"
 
@@ -30,27 +38,6 @@ SINGLE_PLAYER_IDS: tuple[str, ...] = (
 )
 
 #: The multi-player games in PettingZoo's registry: ``pettingzoo.make("aec", id, **kwargs)``.
-MULTI_PLAYER_IDS: tuple[str, ...] = ("cosplay/Avalon-v0", "cosplay/Diplomacy-v0")
+MULTI_PLAYER_IDS: tuple[str, ...] = tuple(e.env_id for e in GAMES.values() if e.multiplayer)
 
-register(
-    id="cosplay/2048-v0",
-    entry_point="cosplay_envs.twenty48_env:TwentyFortyEightEnv",
-    max_episode_steps=200,
-)
-register(
-    id="cosplay/Candy-v0",
-    entry_point="cosplay_envs.candy_env:CandyCrushEnv",
-    kwargs={"moves": 50},
-)
-register(
-    id="cosplay/Tetris-v0",
-    entry_point="cosplay_envs.tetris_env:TetrisEnv",
-    max_episode_steps=200,
-)
-register(
-    id="cosplay/SuperMario-v0",
-    entry_point="cosplay_envs.mario_env:SuperMarioEnv",
-    max_episode_steps=200,
-)
-register_aec("aec", "cosplay/Avalon-v0", entry_point="cosplay_envs.avalon_v0:env")
-register_aec("aec", "cosplay/Diplomacy-v0", entry_point="cosplay_envs.diplomacy_v0:env")
+register_games()

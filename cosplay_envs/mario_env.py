@@ -49,7 +49,7 @@ def _load_backend() -> type:
         version = f"{sys.version_info.major}.{sys.version_info.minor}"
         raise DependencyNotInstalled(f"{_INSTALL_HINT}; this is Python {version}")
     try:
-        from gym_super_mario_bros import SuperMarioBrosEnv
+        from gym_super_mario_bros import SuperMarioBrosEnv  # the optional `mario` extra
     except ImportError as exc:
         raise DependencyNotInstalled(f"{_INSTALL_HINT}; import failed: {exc}") from exc
     return SuperMarioBrosEnv

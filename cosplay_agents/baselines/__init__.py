@@ -10,25 +10,9 @@ from __future__ import annotations
 from importlib import import_module
 
 from cosplay_agents.core.policy import Policy, RandomPolicy
+from cosplay_envs.catalog import resolve_game
 
-__all__ = ["BASELINE_NAMES", "GAME_ALIASES", "SCRIPTED", "canonical_game", "make_baseline"]
-
-#: Short game names and the ids / modules they stand for.
-GAME_ALIASES: dict[str, str] = {
-    "2048": "2048",
-    "cosplay/2048-v0": "2048",
-    "candy": "candy",
-    "cosplay/Candy-v0": "candy",
-    "tetris": "tetris",
-    "cosplay/Tetris-v0": "tetris",
-    "mario": "mario",
-    "supermario": "mario",
-    "cosplay/SuperMario-v0": "mario",
-    "avalon": "avalon",
-    "avalon_v0": "avalon",
-    "diplomacy": "diplomacy",
-    "diplomacy_v0": "diplomacy",
-}
+__all__ = ["BASELINE_NAMES", "SCRIPTED", "canonical_game", "make_baseline"]
 
 #: The scripted policy of each game, as ``module:Class`` under this package.
 SCRIPTED: dict[str, str] = {
@@ -44,12 +28,8 @@ BASELINE_NAMES = ("random", "scripted")
 
 
 def canonical_game(game: str) -> str:
-    """Map an env id or alias (``cosplay/Tetris-v0``, ``Tetris``) to its short name."""
-    key = GAME_ALIASES.get(game) or GAME_ALIASES.get(game.lower())
-    if key is None:
-        accepted = ", ".join(sorted(set(GAME_ALIASES.values())))
-        raise ValueError(f"unknown game {game!r}; accepted: {accepted} or their env ids")
-    return key
+    """The game table's key of any accepted name (``cosplay/Tetris-v0``, ``Tetris``)."""
+    return resolve_game(game).key
 
 
 def make_baseline(name: str, game: str, seed: int | None = None) -> Policy:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.core.policy import Policy, RandomPolicy
+from cosplay_envs import avalon_v0
 
 __all__ = ["ScriptedAvalonPolicy", "merlin_scores", "play_game", "suspicion", "win_rates"]
 
@@ -193,8 +194,6 @@ def play_game(seed: int, good: PolicyFactory, evil: PolicyFactory, rounds: int =
     ``seed * 10 + seat``, so a game is a pure function of its arguments. Returns the final
     ``info`` of seat 0 (``winner``, ``reason``, ``roles`` ...).
     """
-    from cosplay_envs import avalon_v0
-
     env = avalon_v0.env(rounds=rounds)
     env.reset(seed=seed)
     roles = env.unwrapped.game.roles

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_envs.diplomacy_v0 import load_engine
 from cosplay_envs.games import diplomacy_board as board
 from cosplay_envs.games.diplomacy_text import PASS, unit_location
 
@@ -28,8 +29,6 @@ _MAP: dict[str, Any] = {}  # the standard map's graph and centres, loaded once
 def _graph() -> dict[str, list[str]]:
     """The standard map's province graph, from the engine (an optional extra)."""
     if not _MAP:
-        from cosplay_envs.diplomacy_engine import load_engine
-
         standard = load_engine().Map()
         _MAP["graph"] = board.province_graph(standard.loc_abut)
         _MAP["centres"] = sorted(standard.scs)

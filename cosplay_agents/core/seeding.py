@@ -9,9 +9,10 @@ seed-list syntax every command accepts.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 
-__all__ = ["SEED_SYNTAX", "derive_seed", "parse_seeds"]
+__all__ = ["SEED_SYNTAX", "derive_seed", "parse_seeds", "seeds_argument"]
 
 #: What :func:`parse_seeds` accepts, for help texts and error messages.
 SEED_SYNTAX = "comma-separated non-negative integers and inclusive ranges, e.g. 0-15 or 3,5,8"
@@ -47,3 +48,11 @@ def parse_seeds(text: str) -> list[int]:
             raise ValueError(f"bad seed range {part!r} in {text!r}; seeds are {SEED_SYNTAX}")
         seeds += range(first, last + 1)
     return seeds
+
+
+def seeds_argument(text: str) -> tuple[int, ...]:
+    """:func:`parse_seeds` as an argparse ``type=``: a bad list is a usage error, not a crash."""
+    try:
+        return tuple(parse_seeds(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -59,6 +59,7 @@ from cosplay_agents.decision.state import (
 )
 from cosplay_agents.decision.switching import SkillTracker, SwitchConfig
 from cosplay_agents.skills.bank import SkillBank
+from cosplay_envs.catalog import resolve_game
 
 __all__ = ["SKILL_MODES", "ChatRequest", "SkillAgent"]
 
@@ -77,7 +78,8 @@ class SkillAgent:
 
     Args:
         backend: the chat backend (OpenAI-compatible server or local model).
-        game: the game key (``"2048"``, ``"avalon"``...); ``""`` detects it from predicates.
+        game: any name of the game table (``"2048"``, ``"Candy"``...); ``""`` detects it
+            from the predicates.
         bank: a :class:`SkillBank`, a path to a bank file (``{game}`` in it is replaced by
             the game key), or None for no skills.
         skills: one of :data:`SKILL_MODES`.
@@ -130,7 +132,7 @@ class SkillAgent:
         if intention not in _INTENTION_MODES:
             raise ValueError(f"intention must be one of {_INTENTION_MODES}, got {intention!r}")
         self.backend = backend
-        self.game = game
+        self.game = resolve_game(game).key if game else ""
         self.skills_mode = skills
         self.use_adapters = use_adapters
         if not isinstance(adapters, AdapterMap):

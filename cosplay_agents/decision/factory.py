@@ -32,7 +32,10 @@ from typing import Any
 from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.decision.agent import _INTENTION_MODES, SKILL_MODES, SkillAgent
 from cosplay_agents.decision.switching import SwitchConfig
-from cosplay_agents.llm.factory import SPEC_FORMS
+from cosplay_agents.llm.factory import SPEC_FORMS, make_backend
+from cosplay_agents.llm.fake_server import FakeChatServer
+from cosplay_agents.llm.local_backend import LocalBackend
+from cosplay_agents.llm.openai_backend import OpenAIBackend
 
 __all__ = [
     "CosplayOptionError",
@@ -70,8 +73,6 @@ def shared_backend(
     backend_options: Mapping[str, Any] | None = None,
 ) -> ChatBackend:
     """The process-wide backend for ``llm`` (built on first use)."""
-    from cosplay_agents.llm.factory import make_backend
-
     kwargs = dict(backend_options or {})
     if base_url is not None:
         kwargs["base_url"] = base_url
@@ -115,9 +116,6 @@ def _check_llm(spec: Any) -> None:
 
 def _backend_keywords(spec: str) -> set[str]:
     """Keywords the backend ``spec`` names accepts (read from signatures; imports no torch)."""
-    from cosplay_agents.llm.fake_server import FakeChatServer
-    from cosplay_agents.llm.local_backend import LocalBackend
-    from cosplay_agents.llm.openai_backend import OpenAIBackend
 
     def names(obj: Any) -> set[str]:
         params = inspect.signature(obj).parameters.values()

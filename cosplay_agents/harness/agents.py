@@ -23,7 +23,13 @@ from collections.abc import Callable, Mapping
 from importlib import import_module
 from typing import Any
 
+from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.policy import Policy
+from cosplay_agents.decision.factory import (
+    check_cosplay_options,
+    cosplay_availability,
+    make_cosplay_agent,
+)
 
 __all__ = [
     "AgentFactory",
@@ -114,7 +120,6 @@ def agent_names() -> list[str]:
 
 def _baseline(name: str) -> AgentFactory:
     def factory(game: str, seed: int | None = None, **options: Any) -> Policy:
-        from cosplay_agents.baselines import make_baseline
 
         if options:
             raise ValueError(f"agent {name!r} takes no options, got {sorted(options)}")
@@ -124,13 +129,11 @@ def _baseline(name: str) -> AgentFactory:
 
 
 def _cosplay(game: str, seed: int | None = None, **options: Any) -> Policy:
-    from cosplay_agents.decision.factory import make_cosplay_agent
 
     return make_cosplay_agent(game, seed, **options)
 
 
 def _cosplay_check(options: Mapping[str, Any]) -> None:
-    from cosplay_agents.decision.factory import check_cosplay_options
 
     try:
         check_cosplay_options(options)
@@ -142,7 +145,6 @@ def _cosplay_check(options: Mapping[str, Any]) -> None:
 
 
 def _cosplay_available(options: Mapping[str, Any]) -> str | None:
-    from cosplay_agents.decision.factory import cosplay_availability
 
     return cosplay_availability(options)
 

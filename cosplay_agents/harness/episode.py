@@ -14,6 +14,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
+
 from cosplay_agents.core.policy import Policy
 from cosplay_agents.core.trajectory import Step
 from cosplay_agents.harness.games import GameSpec
@@ -117,8 +119,6 @@ def _observe(policy: Policy, reward: float, terminated: bool, truncated: bool, i
 def make_env(spec: GameSpec, max_steps: int | None, env_kwargs: Mapping[str, Any]) -> Any:
     """Build a fresh env (never shared across episodes)."""
     if spec.kind == "gym":
-        import gymnasium as gym
-
         import cosplay_envs  # noqa: F401  (registers the ids)
 
         kwargs = dict(env_kwargs)

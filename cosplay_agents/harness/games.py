@@ -1,9 +1,10 @@
-"""The six games as the harness sees them: how to build each env and read its outcome.
+"""The six games as the harness scores them: each game's metric and how to read its outcome.
 
 The harness codes to the public Gymnasium / PettingZoo AEC APIs and the cosplay env contract
-only. What differs per game is small and lives here: the env id or factory, the seats, the
-optional extra a game needs, the headline metric of the paper's Table 1, and how to read the
-outcome fields (Avalon role / side / win, Diplomacy supply centres) from the final ``info``.
+only. A game's identity (key, names, env id, seats, extra) is the game table's
+(:mod:`cosplay_envs.catalog`); what the harness adds per game is small and lives here: the
+headline metric of the paper's Table 1 and how to read the outcome fields (Avalon role / side /
+win, Diplomacy supply centres) from the final ``info``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,11 @@ import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import gymnasium as gym
+
+import cosplay_envs
+from cosplay_envs.catalog import DIPLOMACY_POWERS, GameEntry, resolve_game
 
 __all__ = [
     "AVALON_ROLES",
@@ -29,17 +35,6 @@ AVALON_ROLES: dict[str, str] = {
     "assassin": "evil",
     "minion": "evil",
 }
-
-#: Diplomacy powers in the paper's table order (and the env's agent names).
-DIPLOMACY_POWERS: tuple[str, ...] = (
-    "austria",
-    "england",
-    "france",
-    "germany",
-    "italy",
-    "russia",
-    "turkey",
-)
 
 _INFO_SKIP = frozenset({"valid_actions", "legal_orders", "predicates", "action_mask"})
 
@@ -100,31 +95,54 @@ class GameSpec:
     """How the harness builds and scores one game.
 
     Attributes:
-        key: short name used in suites and records (``"2048"``, ``"avalon"``).
-        title: the paper's column title.
-        kind: ``"gym"`` (single player, ``gymnasium.make``) or ``"aec"`` (PettingZoo AEC).
-        target: a Gymnasium id, or ``"module:function"`` building the AEC env.
-        seats: the seats; single-player games have the one seat ``"player"``.
-        requires: modules that must import (optional extras), checked before running.
-        extra: the pip extra that provides them, for the skip message.
+        game: the game's row of the game table (key, title, env id, seats, extra).
         metric: the Table-1 metric name.
         outcome: reads the outcome fields from the seat's final info and return.
     """
 
-    key: str
-    title: str
-    kind: str
-    target: str
-    seats: tuple[str, ...]
-    requires: tuple[str, ...] = ()
-    extra: str = ""
+    game: GameEntry
     metric: str = "Reward"
     outcome: Callable[[Mapping[str, Any], float], dict[str, Any]] = _plain_outcome
 
     @property
+    def key(self) -> str:
+        """Short name used in suites and records (``"2048"``, ``"avalon"``)."""
+        return self.game.key
+
+    @property
+    def title(self) -> str:
+        """The paper's column title."""
+        return self.game.title
+
+    @property
+    def kind(self) -> str:
+        """``"gym"`` (single player, ``gymnasium.make``) or ``"aec"`` (PettingZoo AEC)."""
+        return self.game.kind
+
+    @property
+    def target(self) -> str:
+        """What the harness builds: the Gymnasium id, or the AEC ``module:function``."""
+        return self.game.env_id if self.kind == "gym" else self.game.entry_point
+
+    @property
+    def seats(self) -> tuple[str, ...]:
+        """The seats; single-player games have the one seat ``"player"``."""
+        return self.game.seats
+
+    @property
+    def requires(self) -> tuple[str, ...]:
+        """Modules that must import (the optional extra), checked before running."""
+        return self.game.requires
+
+    @property
+    def extra(self) -> str:
+        """The pip extra that provides them, for the skip message."""
+        return self.game.extra
+
+    @property
     def multiplayer(self) -> bool:
         """Whether the game seats several policies (the agent under test rotates seats)."""
-        return self.kind == "aec"
+        return self.game.multiplayer
 
     def metric_value(self, record: Mapping[str, Any]) -> float:
         """The Table-1 value of one episode record: reward, win (as %) or supply centres."""
@@ -136,53 +154,21 @@ class GameSpec:
         return float(record["return"])
 
 
+#: What scoring differs from the default (reward, plain outcome) per game key.
+_SCORING: dict[str, dict[str, Any]] = {
+    "avalon": {"metric": "Win Rate", "outcome": _avalon_outcome},
+    "diplomacy": {"metric": "Mean SC", "outcome": _diplomacy_outcome},
+}
+
+#: The harness's view of every game of the table, in the table's order.
 GAMES: dict[str, GameSpec] = {
-    spec.key: spec
-    for spec in (
-        GameSpec("2048", "2048", "gym", "cosplay/2048-v0", ("player",)),
-        GameSpec("tetris", "Tetris", "gym", "cosplay/Tetris-v0", ("player",)),
-        GameSpec("candy", "CandyCrush", "gym", "cosplay/Candy-v0", ("player",)),
-        GameSpec(
-            "mario",
-            "Super Mario Bros",
-            "gym",
-            "cosplay/SuperMario-v0",
-            ("player",),
-            requires=("gym_super_mario_bros", "nes_py"),
-            extra="mario",
-        ),
-        GameSpec(
-            "avalon",
-            "Avalon",
-            "aec",
-            "cosplay_envs.avalon_v0:env",
-            tuple(f"player_{i}" for i in range(5)),
-            metric="Win Rate",
-            outcome=_avalon_outcome,
-        ),
-        GameSpec(
-            "diplomacy",
-            "Diplomacy",
-            "aec",
-            "cosplay_envs.diplomacy_v0:env",
-            DIPLOMACY_POWERS,
-            requires=("diplomacy",),
-            extra="diplomacy",
-            metric="Mean SC",
-            outcome=_diplomacy_outcome,
-        ),
-    )
+    key: GameSpec(entry, **_SCORING.get(key, {})) for key, entry in cosplay_envs.GAMES.items()
 }
 
 
 def game_spec(game: str) -> GameSpec:
-    """Look a game up by key or env id; the error lists the accepted keys."""
-    if game in GAMES:
-        return GAMES[game]
-    for spec in GAMES.values():
-        if game in (spec.target, spec.title) or game.lower() == spec.key:
-            return spec
-    raise ValueError(f"unknown game {game!r}; accepted: {', '.join(GAMES)}")
+    """Look a game up by any name the game table accepts; the error lists them."""
+    return GAMES[resolve_game(game).key]
 
 
 def availability(spec: GameSpec) -> str | None:
@@ -199,10 +185,6 @@ def availability(spec: GameSpec) -> str | None:
             hint = f"pip install 'cosplay[{spec.extra}]'" if spec.extra else "install it"
             return f"needs module {module!r} ({type(exc).__name__}: {exc}); {hint}"
     if spec.kind == "gym":
-        import gymnasium as gym
-
-        import cosplay_envs  # noqa: F401  (registers the ids)
-
         try:
             entry = gym.spec(spec.target).entry_point
         except Exception as exc:

@@ -29,10 +29,10 @@ def _bars(cells: list[object]) -> tuple[list[float], list[float]]:
 
 
 def _plot_panels(table: Table, path: Path) -> Path:
-    import matplotlib
+    import matplotlib  # slow to import; only plotting pays for it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # slow to import; only plotting pays for it
 
     columns = [
         c for c in table.columns if any(isinstance(r[1].get(c.key), Summary) for r in table.rows)
@@ -51,10 +51,10 @@ def _plot_panels(table: Table, path: Path) -> Path:
 
 
 def _plot_grouped(table: Table, path: Path) -> Path:
-    import matplotlib
+    import matplotlib  # slow to import; only plotting pays for it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # slow to import; only plotting pays for it
 
     fig, ax = plt.subplots(figsize=(1.2 * len(table.columns) + 3, 3.6))
     width = 0.8 / max(len(table.rows), 1)

@@ -11,6 +11,16 @@ import sys
 from collections.abc import Mapping
 from typing import Any, Protocol
 
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.progress import Progress as _RichProgress
+
 __all__ = ["NullProgress", "Progress", "RichProgress", "make_progress"]
 
 
@@ -44,15 +54,6 @@ class RichProgress:
     """A rich progress bar on stderr with ETA and running means."""
 
     def __init__(self) -> None:
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-        from rich.progress import Progress as _RichProgress
 
         self._bar = _RichProgress(
             TextColumn("[bold]bench"),

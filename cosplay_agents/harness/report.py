@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, GAMES
+from cosplay_agents.harness.plots import plot_tables
 from cosplay_agents.harness.records import iter_records
+from cosplay_agents.harness.skills_report import find_banks, skill_tables
 from cosplay_agents.harness.stats import summarize
 from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
 
@@ -207,8 +209,6 @@ def build_report(
     ``banks`` are skill-bank files whose reusability and growth tables join the report
     (default: every ``RUN_DIR/skills/*.json``; see :mod:`cosplay_agents.harness.skills_report`).
     """
-    from cosplay_agents.harness.skills_report import find_banks, skill_tables
-
     run_dir = Path(run_dir)
     if not (run_dir / "records").is_dir():
         raise FileNotFoundError(f"{run_dir} has no records/ folder; is it a cosplay run folder?")
@@ -232,7 +232,5 @@ def build_report(
             path.write_text(_RENDERERS[fmt](table), encoding="utf-8")
             report.files.append(path)
     if plots:
-        from cosplay_agents.harness.plots import plot_tables
-
         report.files += plot_tables(tables, out)
     return report

@@ -16,6 +16,8 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from cosplay_agents.harness.tables import Column, Table
+from cosplay_agents.skills.bank import BankFormatError, SkillBank
+from cosplay_agents.skills.stats import plot_growth, reusability
 
 __all__ = ["SKILLS_DIR", "find_banks", "skill_tables"]
 
@@ -55,9 +57,6 @@ def skill_tables(
     the growth plots written to ``plot_dir`` (none if it is ``None``), and bank path -> error
     for the banks that could not be loaded.
     """
-    from cosplay_agents.skills.bank import BankFormatError, SkillBank
-    from cosplay_agents.skills.stats import plot_growth, reusability
-
     reuse = Table(
         "skills",
         "Skill reusability statistics of the skill banks (the paper's Table 3).",

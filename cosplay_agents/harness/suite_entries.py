@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
+import gymnasium as gym
+
 from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
 
@@ -139,8 +141,6 @@ def budget_label(name: str, episodes: int | None, max_steps: int | None) -> str:
 @cache
 def default_cap(env_id: str) -> int | None:
     """The registered ``max_episode_steps`` of a Gymnasium id (the paper's step cap)."""
-    import gymnasium as gym
-
     import cosplay_envs  # noqa: F401  (registers the ids)
 
     try:

@@ -31,6 +31,8 @@ from cosplay_agents.core.chat import (
 from cosplay_agents.core.replies import match_choice
 from cosplay_agents.llm.factory import SPEC_FORMS, make_backend
 from cosplay_agents.llm.fake_server import FakeChatServer
+from cosplay_agents.llm.local_backend import LocalBackend
+from cosplay_agents.llm.openai_backend import OpenAIBackend
 
 if TYPE_CHECKING:
     from cosplay_agents.llm.local_backend import LocalBackend
@@ -58,11 +60,7 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     """Import the two heavy backends only when first named (httpx, torch stay unloaded)."""
     if name == "OpenAIBackend":
-        from cosplay_agents.llm.openai_backend import OpenAIBackend
-
         return OpenAIBackend
     if name == "LocalBackend":
-        from cosplay_agents.llm.local_backend import LocalBackend
-
         return LocalBackend
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -97,8 +97,11 @@ def ensure_embedded_model(cache_dir: str | os.PathLike[str] | None = None) -> Pa
 def _convert(gguf: Path, out: Path) -> None:
     """Dequantise ``gguf`` through transformers and save a plain bf16 folder into ``out``."""
     try:
-        import torch
-        from transformers import AutoModelForCausalLM, AutoTokenizer
+        import torch  # optional `local` extra (torch), loaded on use
+        from transformers import (  # optional `local` extra (torch), loaded on use
+            AutoModelForCausalLM,
+            AutoTokenizer,
+        )
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise BackendError(f"the local backend needs torch and transformers: {exc}") from exc
     folder, name = str(gguf.parent), gguf.name

@@ -19,6 +19,9 @@ import inspect
 from typing import Any
 
 from cosplay_agents.core.chat import ChatBackend
+from cosplay_agents.llm.fake_server import FakeChatServer
+from cosplay_agents.llm.local_backend import LocalBackend
+from cosplay_agents.llm.openai_backend import OpenAIBackend
 
 __all__ = ["SPEC_FORMS", "make_backend"]
 
@@ -29,16 +32,10 @@ def make_backend(spec: str, **kwargs: Any) -> ChatBackend:
     """Return the backend ``spec`` names, built with ``kwargs`` (see the module docstring)."""
     kind, _, rest = spec.partition(":")
     if spec == "smollm2":
-        from cosplay_agents.llm.local_backend import LocalBackend
-
         return LocalBackend.embedded(**kwargs)
     if kind == "local" and rest:
-        from cosplay_agents.llm.local_backend import LocalBackend
-
         return LocalBackend(rest, **kwargs)
     if kind == "openai" and rest:
-        from cosplay_agents.llm.openai_backend import OpenAIBackend
-
         return OpenAIBackend(rest, **kwargs)
     if kind == "fake" and (rest or spec == "fake"):
         return _fake(rest or "fake-model", kwargs)
@@ -46,8 +43,6 @@ def make_backend(spec: str, **kwargs: Any) -> ChatBackend:
 
 
 def _fake(model: str, kwargs: dict[str, Any]) -> ChatBackend:
-    from cosplay_agents.llm.fake_server import FakeChatServer
-    from cosplay_agents.llm.openai_backend import OpenAIBackend
 
     server_keys = set(inspect.signature(FakeChatServer).parameters)
     server_kw = {k: kwargs.pop(k) for k in list(kwargs) if k in server_keys}

@@ -42,6 +42,7 @@ from cosplay_agents.core.chat import (
     check_options,
     resolve_options,
 )
+from cosplay_agents.llm.embedded import ensure_embedded_model
 from cosplay_agents.llm.loglik import score_batch, score_tree
 
 __all__ = ["LocalBackend"]
@@ -51,7 +52,7 @@ END_OF_TURN = ("<|im_end|>", "<|eot_id|>", "<|end|>")
 
 def _torch() -> Any:
     try:
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
     except ImportError as exc:
         raise BackendError(
             "the local backend needs torch, transformers and peft: pip install 'cosplay[local]'"
@@ -88,7 +89,10 @@ class LocalBackend:
         name: str | None = None,
     ) -> None:
         torch = _torch()
-        from transformers import AutoModelForCausalLM, AutoTokenizer
+        from transformers import (  # optional `local` extra (torch), loaded on use
+            AutoModelForCausalLM,
+            AutoTokenizer,
+        )
 
         if choice_scoring not in ("sum", "mean"):
             raise ValueError(f"choice_scoring must be 'sum' or 'mean', got {choice_scoring!r}")
@@ -107,6 +111,7 @@ class LocalBackend:
             self.tokenizer.pad_token = self.tokenizer.eos_token
         if not self.tokenizer.chat_template:
             raise BackendError(f"the tokenizer in {os.fspath(model_path)!r} has no chat template")
+        # optional `local` extra (torch), loaded on use
         from transformers.utils import logging as hf_logging
 
         hf_logging.disable_progress_bar()  # a per-load bar in every `cosplay bench` is noise
@@ -135,8 +140,6 @@ class LocalBackend:
         cls, *, cache_dir: str | os.PathLike[str] | None = None, **kwargs: Any
     ) -> LocalBackend:
         """The embedded SmolLM2-135M-Instruct (converted into the cache on first use)."""
-        from cosplay_agents.llm.embedded import ensure_embedded_model
-
         kwargs.setdefault("name", "smollm2")
         return cls(ensure_embedded_model(cache_dir), **kwargs)
 
@@ -147,7 +150,7 @@ class LocalBackend:
 
     def load_adapter(self, name: str, path: str | os.PathLike[str]) -> None:
         """Load the PEFT adapter saved in ``path`` under ``name`` (the name calls will use)."""
-        from peft import PeftModel
+        from peft import PeftModel  # optional `local` extra (torch), loaded on use
 
         if not os.path.isdir(path):
             raise ModelNotFoundError(f"no adapter folder at {os.fspath(path)!r}")
@@ -239,7 +242,7 @@ class LocalBackend:
     def _generate(
         self, prompts: list[str], opts: Mapping[str, Any], seed: int
     ) -> list[tuple[list[str], list[str], int, int, list[str | None], list[float]]]:
-        from transformers import GenerationConfig
+        from transformers import GenerationConfig  # optional `local` extra (torch), loaded on use
 
         torch = _torch()
         enc = self.tokenizer(prompts, return_tensors="pt", padding=True, add_special_tokens=False)
@@ -289,7 +292,7 @@ class LocalBackend:
         ending in a newline plus one generated newline "contains" a blank line), which would
         end a reply before it produced the stop string at all.
         """
-        from transformers import StoppingCriteria
+        from transformers import StoppingCriteria  # optional `local` extra (torch), loaded on use
 
         tokenizer = self.tokenizer
 

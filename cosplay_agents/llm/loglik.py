@@ -47,7 +47,7 @@ def score_tree(
         cache_kw: the forward's name for the cache (``past_key_values`` or ``cache``).
         max_tokens: most tail tokens per pass (bounds the mask and logits memory).
     """
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     scores = [float(first[t[0]]) for t in tails]
     groups: list[list[int]] = [[]]
@@ -112,7 +112,7 @@ def score_batch(
     max_batch: int = 16,
 ) -> list[float]:
     """Sum log-probability of each tail: right-padded batches over copies of the cache."""
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     device = first.device
     scores: list[float] = []

@@ -16,6 +16,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.core.trajectory import iter_trajectories
+from cosplay_agents.skills.bank import BankFormatError, SkillBank
+from cosplay_agents.skills.pipeline import SkillBankAgent
+from cosplay_agents.skills.stats import growth_table, plot_growth, reusability_table
+
 __all__ = ["add_skills_parser", "configure_skills_parser", "skills_command"]
 
 _HELP = "show a skill bank's reusability table and growth (optionally update it first)"
@@ -49,8 +54,6 @@ def _game_trajectories(run_dir: Path, game: str) -> list[Any]:
     Raises:
         ValueError: ``game`` is empty and the run holds several games, or none match.
     """
-    from cosplay_agents.core.trajectory import iter_trajectories
-
     found = [t for t in iter_trajectories(run_dir) if not game or t.game == game]
     games = sorted({t.game for t in found})
     if not found:
@@ -70,14 +73,9 @@ def add_skills_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def skills_command(args: argparse.Namespace) -> int:
     """Run ``cosplay skills``; returns the exit status (2 for an unreadable bank)."""
-    from cosplay_agents.skills.bank import BankFormatError, SkillBank
-    from cosplay_agents.skills.stats import growth_table, plot_growth, reusability_table
-
     path: Path = args.bank
     try:
         if args.update is not None:
-            from cosplay_agents.skills.pipeline import SkillBankAgent
-
             bank = SkillBank.load(path) if path.exists() else SkillBank()
             if args.game and bank.game and args.game != bank.game:
                 raise ValueError(f"{path} is the bank of {bank.game!r}, not {args.game!r}")
@@ -106,12 +104,5 @@ def skills_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _register() -> None:
-    """Register with the main CLI when it is the one importing this plug-in."""
-    cli = sys.modules.get("cosplay_agents.cli")
-    register = getattr(cli, "register_subcommand", None)
-    if register is not None:
-        register("skills", _HELP, configure_skills_parser, skills_command)
-
-
-_register()
+#: ``(name, help, configure, run)`` of each subcommand this module adds to ``cosplay``.
+SUBCOMMANDS = (("skills", _HELP, configure_skills_parser, skills_command),)

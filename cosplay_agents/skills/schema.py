@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from cosplay_agents.skills.bank import (
+from cosplay_agents.skills.skill import (
     SCHEMA_VERSION,
     STATUSES,
     BankFormatError,
@@ -18,12 +18,11 @@ from cosplay_agents.skills.bank import (
     Instance,
     Mutation,
     Skill,
-    SkillBank,
     SkillProtocol,
     VersionRecord,
 )
 
-__all__ = ["decode_bank"]
+__all__ = ["decode_bank_fields"]
 
 
 def _get(obj: Any, key: str, kind: type | tuple[type, ...], where: str) -> Any:
@@ -124,8 +123,12 @@ def _decode_skill(obj: Any, where: str) -> Skill:
     )
 
 
-def decode_bank(data: Any) -> SkillBank:
-    """Validate a bank document and build the bank (raises BankFormatError)."""
+def decode_bank_fields(data: Any) -> dict[str, Any]:
+    """Validate a bank document; return the bank's fields, built (raises BankFormatError).
+
+    ``SkillBank.from_dict`` builds the bank from them, so this module needs only the skill
+    types, not the bank (which imports it).
+    """
     if not isinstance(data, dict):
         raise BankFormatError(f"top level: expected an object, got {type(data).__name__}")
     version = _get(data, "schema_version", int, "bank")
@@ -163,12 +166,12 @@ def decode_bank(data: Any) -> SkillBank:
         _decode_instance(x, f"bank.buffer[{j}]")
         for j, x in enumerate(_get(data, "buffer", list, "bank"))
     ]
-    return SkillBank(
-        game=_get(data, "game", str, "bank"),
-        skills=skills,
-        history=history,
-        growth=growth,
-        updates=_get(data, "updates", int, "bank"),
-        next_id=_get(data, "next_id", int, "bank"),
-        buffer=buffer,
-    )
+    return {
+        "game": _get(data, "game", str, "bank"),
+        "skills": skills,
+        "history": history,
+        "growth": growth,
+        "updates": _get(data, "updates", int, "bank"),
+        "next_id": _get(data, "next_id", int, "bank"),
+        "buffer": buffer,
+    }

@@ -102,8 +102,9 @@ def growth_table(bank: SkillBank) -> str:
 
 def plot_growth(bank: SkillBank, path: str | os.PathLike[str]) -> Path:
     """Write the growth curves (discovered, active, merged, split, retired) to an image."""
+    # slow to import; only plotting pays for it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # slow to import; only plotting pays for it
 
     # A bare Figure on the Agg canvas: no pyplot state, no GUI backend, safe in any process.
     fig = Figure(figsize=(6, 3.5))

@@ -28,6 +28,15 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.decision.agent import SkillAgent
+from cosplay_agents.harness.runner import run_suite
+from cosplay_agents.harness.stats import t_ci
+from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.skills.bank import SkillBank
+from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+from cosplay_agents.training.chat import TrainerChatBackend
+from cosplay_agents.training.checkpoint import load_checkpoint
+from cosplay_agents.training.grpo import GRPOTrainer
 
 __all__ = ["ROWS", "ablation_suite", "ablation_table", "run_ablations", "trained_agent"]
 
@@ -52,10 +61,6 @@ def _trainer(
     adapters: AdapterMap = DEFAULT_ADAPTERS,
 ) -> Any:
     """A trainer over ``model`` with ``checkpoint``'s adapters (cached per process)."""
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.checkpoint import load_checkpoint
-    from cosplay_agents.training.grpo import GRPOTrainer
-
     key = (model, str(checkpoint), dtype, adapters)
     if key not in _CACHE:
         settings = LoraSettings(**{**lora, "target_modules": tuple(lora["target_modules"])})
@@ -87,10 +92,6 @@ def trained_agent(
         bank: a checkpoint folder whose ``bank.json`` is the (frozen) skill bank; ``None``
             for no skills.
     """
-    from cosplay_agents.decision.agent import SkillAgent
-    from cosplay_agents.skills.bank import SkillBank
-    from cosplay_agents.training.chat import TrainerChatBackend
-
     cfg = json.loads((Path(run_dir) / "config.json").read_text())
     adapters = AdapterMap.from_mapping(cfg.get("adapters") or {})
     dtype = str(cfg.get("dtype", "float32"))
@@ -123,8 +124,6 @@ def _best(run: Path) -> Path:
 
 def ablation_suite(run_dir: str | Path, no_skills_run: str | Path | None = None) -> Any:
     """The harness suite of the seven rows on the run's evaluation seeds."""
-    from cosplay_agents.harness.suite import parse_suite
-
     run = Path(run_dir).resolve()
     cfg = json.loads((run / "config.json").read_text())
     ck = run / "checkpoints"
@@ -163,8 +162,6 @@ def ablation_suite(run_dir: str | Path, no_skills_run: str | Path | None = None)
 
 def ablation_table(out_dir: str | Path, game: str, note: str = "") -> str:
     """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records."""
-    from cosplay_agents.harness.stats import t_ci
-
     returns: dict[str, list[float]] = {row: [] for row in ROWS}
     for path in sorted((Path(out_dir)).rglob("*.json")):
         try:
@@ -196,8 +193,6 @@ def run_ablations(
     log: Callable[[str], None] = print,
 ) -> str:
     """Run the seven rows through the harness into ``RUN_DIR/ablation``; write the table."""
-    from cosplay_agents.harness.runner import run_suite
-
     run = Path(run_dir)
     cfg = json.loads((run / "config.json").read_text())
     out = run / "ablation"

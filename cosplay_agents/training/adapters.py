@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
+from cosplay_agents.training.models import load_base
 
 __all__ = ["MANIFEST", "AdapterModel", "LoraSettings", "atomic_directory"]
 
@@ -56,7 +57,7 @@ class LoraSettings:
 
     def peft_config(self) -> Any:
         """The equivalent ``peft.LoraConfig``."""
-        from peft import LoraConfig
+        from peft import LoraConfig  # optional `local` extra (torch), loaded on use
 
         return LoraConfig(
             r=self.r,
@@ -119,7 +120,7 @@ class AdapterModel:
         self.settings = settings
         self.tokenizer = tokenizer
         if _peft is None:
-            from peft import get_peft_model
+            from peft import get_peft_model  # optional `local` extra (torch), loaded on use
 
             cfg = settings.peft_config()
             _peft = get_peft_model(model, cfg, adapter_name=self.names[0])
@@ -138,8 +139,6 @@ class AdapterModel:
         dtype: str = "float32",
     ) -> AdapterModel:
         """Load a base (a local folder, or ``"tiny"``; never downloads) and add fresh adapters."""
-        from cosplay_agents.training.models import load_base
-
         model, tokenizer = load_base(spec, dtype=dtype)
         return cls(model, tokenizer, names, settings)
 
@@ -195,7 +194,10 @@ class AdapterModel:
         The adapters must have the same names and settings (checked against the manifest);
         this is how a resumed run gets its exact weights back without rebuilding the model.
         """
-        from peft.utils import load_peft_weights, set_peft_model_state_dict
+        from peft.utils import (  # optional `local` extra (torch), loaded on use
+            load_peft_weights,
+            set_peft_model_state_dict,
+        )
 
         folder = Path(path)
         manifest = json.loads((folder / MANIFEST).read_text())
@@ -215,7 +217,7 @@ class AdapterModel:
     @classmethod
     def load(cls, model: Any, tokenizer: Any, path: str | os.PathLike[str]) -> AdapterModel:
         """Attach the adapters saved at ``path`` (by :meth:`save`) to a fresh base ``model``."""
-        from peft import PeftModel
+        from peft import PeftModel  # optional `local` extra (torch), loaded on use
 
         folder = Path(path)
         manifest = json.loads((folder / MANIFEST).read_text())

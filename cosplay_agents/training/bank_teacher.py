@@ -24,9 +24,13 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.adapters import BANK_FUNCTIONS
 from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
 from cosplay_agents.core.trajectory import Trajectory
+from cosplay_agents.skills.bank import SkillBank
+from cosplay_agents.skills.pipeline import SkillBankAgent
+from cosplay_agents.training.rollout import play_episodes
 from cosplay_agents.training.sft import SFTExample
 
 __all__ = ["BankTeacher", "bank_examples", "scripted_bank_examples", "teacher_reply"]
@@ -116,9 +120,6 @@ def bank_examples(
     Raises:
         ValueError: ``passes`` < 1.
     """
-    from cosplay_agents.skills.bank import SkillBank
-    from cosplay_agents.skills.pipeline import SkillBankAgent
-
     if passes < 1:
         raise ValueError(f"at least one pass over the trajectories is needed, got {passes}")
     teacher = BankTeacher()
@@ -146,9 +147,6 @@ def scripted_bank_examples(
     run's bank starts empty, as in the paper). Extra episodes use the negative seeds after the
     ``skip`` the decision teacher used (``-(1 + j) mod 2**31``), never a training seed.
     """
-    from cosplay_agents.baselines import make_baseline
-    from cosplay_agents.training.rollout import play_episodes
-
     extra = max(0, episodes - len(trajectories))
     seeds = [-(1 + skip + j) % (2**31) for j in range(extra)]
     played = play_episodes(game, lambda s, k: make_baseline("scripted", game, s), seeds, max_steps)

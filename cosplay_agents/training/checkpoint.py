@@ -53,7 +53,7 @@ def save_checkpoint(
     bank: dict[str, Any] | None = None,
 ) -> Path:
     """Write iteration ``iteration``'s checkpoint under ``root`` and point ``latest`` at it."""
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     root = Path(root)
     target = root / f"iter-{iteration:04d}"
@@ -88,7 +88,7 @@ def load_checkpoint(
     path: str | os.PathLike[str], model: AdapterModel, trainer: GRPOTrainer
 ) -> Checkpoint:
     """Restore adapter weights, optimiser states, versions and rng into ``model``/``trainer``."""
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     folder = Path(path)
     doc = json.loads((folder / "state.json").read_text())

@@ -13,17 +13,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.core.seeding import seeds_argument
+from cosplay_agents.training.ablation import run_ablations
+from cosplay_agents.training.adapters import LoraSettings
+from cosplay_agents.training.loop import CoevolveConfig, coevolve
+
 __all__ = ["add_coevolve_parser", "coevolve_command", "configure_coevolve_parser"]
 
 _HELP = "co-evolve the decision agent's adapter and the skill bank on one game (GRPO + LoRA)"
-
-
-def _seeds(text: str) -> tuple[int, ...]:
-    out: list[int] = []
-    for part in text.split(","):
-        lo, dash, hi = part.strip().partition("-")
-        out += list(range(int(lo), int(hi) + 1)) if dash else [int(lo)]
-    return tuple(out)
 
 
 def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
@@ -41,8 +38,8 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds-per-iteration", type=int, default=2, help="training seeds (groups)")
     p.add_argument("--group-size", type=int, default=4, help="rollouts per training seed")
     p.add_argument("--max-steps", type=int, default=20, help="episode horizon")
-    p.add_argument("--validation-seeds", type=_seeds, default=(100000, 100001))
-    p.add_argument("--eval-seeds", type=_seeds, default=(200000, 200001, 200002, 200003))
+    p.add_argument("--validation-seeds", type=seeds_argument, default=(100000, 100001))
+    p.add_argument("--eval-seeds", type=seeds_argument, default=(200000, 200001, 200002, 200003))
     p.add_argument(
         "--sft-episodes", type=int, default=2, help="scripted-teacher episodes (0: none)"
     )
@@ -86,15 +83,13 @@ def add_coevolve_parser(subparsers: Any) -> argparse.ArgumentParser:
 def coevolve_command(args: argparse.Namespace) -> int:
     """Run ``cosplay coevolve``; returns the exit status (2 for a bad game or model)."""
     try:
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
     except ImportError:
         print(
             "cosplay coevolve: needs the 'train' extra (pip install 'cosplay[train]')",
             file=sys.stderr,
         )
         return 2
-    from cosplay_agents.training.adapters import LoraSettings
-    from cosplay_agents.training.loop import CoevolveConfig, coevolve
 
     torch.set_num_threads(args.threads)
     grpo = {"lr": args.lr, "kl_coef": args.kl_coef, "epochs": args.epochs}
@@ -142,11 +137,10 @@ def configure_ablations_parser(p: argparse.ArgumentParser) -> None:
 def ablations_command(args: argparse.Namespace) -> int:
     """Run ``cosplay ablations RUN_DIR``: seven rows x evaluation seeds, then the table."""
     try:
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
     except ImportError:
         print("cosplay ablations: needs the 'train' extra", file=sys.stderr)
         return 2
-    from cosplay_agents.training.ablation import run_ablations
 
     torch.set_num_threads(args.threads)
     try:
@@ -157,13 +151,8 @@ def ablations_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _register() -> None:
-    """Register with the main CLI when it is the one importing this plug-in."""
-    cli = sys.modules.get("cosplay_agents.cli")
-    register = getattr(cli, "register_subcommand", None)
-    if register is not None:
-        register("coevolve", _HELP, configure_coevolve_parser, coevolve_command)
-        register("ablations", _ABLATE_HELP, configure_ablations_parser, ablations_command)
-
-
-_register()
+#: ``(name, help, configure, run)`` of each subcommand this module adds to ``cosplay``.
+SUBCOMMANDS = (
+    ("coevolve", _HELP, configure_coevolve_parser, coevolve_command),
+    ("ablations", _ABLATE_HELP, configure_ablations_parser, ablations_command),
+)

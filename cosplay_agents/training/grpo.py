@@ -150,7 +150,7 @@ class GRPOTrainer:
         config: GRPOConfig = GRPOConfig(),  # noqa: B008 (frozen)
         seed: int = 0,
     ) -> None:
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
 
         self.model = model
         self.config = config
@@ -183,7 +183,7 @@ class GRPOTrainer:
         (checkpointed, so a resumed run draws the same). ``max_new_tokens`` lowers the
         configured length cap for this call.
         """
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
 
         cfg = self.config
         n = cfg.group_size if n is None else n
@@ -231,7 +231,7 @@ class GRPOTrainer:
 
     def _batch(self, samples: Sequence[Sample]) -> tuple[Any, Any, Any, Any]:
         """Right-padded ``input_ids``, attention mask, completion mask and old log-probs."""
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
 
         pad = self.model.tokenizer.pad_token_id or 0
         seqs = [s.prompt_ids + s.completion_ids for s in samples]
@@ -250,7 +250,7 @@ class GRPOTrainer:
         return ids.to(dev), attn.to(dev), cmask.to(dev), old.to(dev)
 
     def _logprobs(self, ids: Any, attn: Any) -> Any:
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
 
         logits = self.model.peft(input_ids=ids, attention_mask=attn).logits[:, :-1].float()
         logp = torch.log_softmax(logits / self.config.temperature, dim=-1)
@@ -274,7 +274,7 @@ class GRPOTrainer:
             ValueError: samples from several adapters, or a sample with no completion tokens.
             StalePolicyError: a sample predates the adapter's last update (unless allowed).
         """
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
 
         started = time.perf_counter()
         adapters = {s.adapter for s in samples}
@@ -367,7 +367,7 @@ class GRPOTrainer:
         Evaluated without dropout and without any update: a diagnostic of how far the adapter
         has moved from the base model on these completions.
         """
-        import torch
+        import torch  # optional `local` extra (torch), loaded on use
 
         adapters = {s.adapter for s in samples}
         if len(adapters) != 1:

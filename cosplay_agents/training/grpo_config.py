@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from cosplay_envs.catalog import resolve_game
+
 __all__ = ["GAME_SCHEDULES", "GRPOConfig", "GameSchedule", "game_schedule"]
 
 
@@ -88,12 +90,9 @@ GAME_SCHEDULES: dict[str, GameSchedule] = {
 
 
 def game_schedule(game: str) -> GameSchedule:
-    """Table 4 row of ``game`` (harness keys: 2048, candy, tetris, mario, avalon, diplomacy).
+    """Table 4 row of ``game`` (any name the game table accepts).
 
     Raises:
-        KeyError: unknown game.
+        ValueError: unknown game; the message lists the accepted names.
     """
-    key = {"candy_crush": "candy", "supermario": "mario", "super_mario": "mario"}.get(game, game)
-    if key not in GAME_SCHEDULES:
-        raise KeyError(f"no Table 4 row for game {game!r}; known: {', '.join(GAME_SCHEDULES)}")
-    return GAME_SCHEDULES[key]
+    return GAME_SCHEDULES[resolve_game(game).key]

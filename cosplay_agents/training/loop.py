@@ -35,26 +35,38 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.adapters import BANK_FUNCTIONS, DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, write_mcap
+from cosplay_agents.decision.agent import SkillAgent
+from cosplay_agents.skills.bank import SkillBank
+from cosplay_agents.skills.pipeline import SkillBankAgent
 from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+from cosplay_agents.training.bank_rewards import score_group
+from cosplay_agents.training.bank_teacher import scripted_bank_examples
+from cosplay_agents.training.chat import BankSampler, TrainerChatBackend
 from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from cosplay_agents.training.grpo import GRPOTrainer, Sample, group_advantages
 from cosplay_agents.training.grpo_config import GRPOConfig, game_schedule
+from cosplay_agents.training.plots import plot_run
 from cosplay_agents.training.rewards import ActionTakingWeights
 from cosplay_agents.training.rollout import (
     Episode,
+    TeacherAgent,
+    TeacherBackend,
     decision_samples,
     episode_reward,
     play_episodes,
     recorded_trajectories,
 )
+from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
+from cosplay_envs.catalog import resolve_game
 
 __all__ = ["CoevolveConfig", "coevolve", "episode_reward", "play_episodes"]
 
 
 def _seed(*parts: object) -> int:
-    from cosplay_agents.core.seeding import derive_seed
 
     return derive_seed(*parts)
 
@@ -119,6 +131,7 @@ class CoevolveConfig:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
+        self.game = resolve_game(self.game).key
         if set(self.validation_seeds) & set(self.eval_seeds):
             both = sorted(set(self.validation_seeds) & set(self.eval_seeds))
             raise ValueError(
@@ -139,7 +152,6 @@ class _Run:
     """State of one run (built by :func:`coevolve`)."""
 
     def __init__(self, cfg: CoevolveConfig, log: Callable[[str], None]) -> None:
-        from cosplay_agents.skills.bank import SkillBank
 
         self.cfg, self.log = cfg, log
         self.run_dir = Path(cfg.run_dir)
@@ -159,9 +171,6 @@ class _Run:
 
     def agent(self, bank: Any, seed: int, adapters: bool = True) -> Any:
         """The decision agent over the training model (``bank=None``: no skills)."""
-        from cosplay_agents.decision.agent import SkillAgent
-        from cosplay_agents.training.chat import TrainerChatBackend
-
         cfg = self.cfg
         backend = TrainerChatBackend(self.trainer, max_prompt_tokens=cfg.max_prompt_tokens)
         return SkillAgent(
@@ -192,11 +201,6 @@ class _Run:
         return float(np.mean([e.result.returns["player"] for e in eps]))
 
     def cold_start(self) -> dict[str, Any]:
-        from cosplay_agents.baselines import make_baseline
-        from cosplay_agents.decision.agent import SkillAgent
-        from cosplay_agents.training.bank_teacher import scripted_bank_examples
-        from cosplay_agents.training.rollout import TeacherAgent, TeacherBackend
-        from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
 
         cfg = self.cfg
         seeds = [-(1 + j) % (2**31) for j in range(cfg.sft_episodes)]  # never a train seed
@@ -255,9 +259,6 @@ class _Run:
         return stats, returns
 
     def _bank_update(self, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
-        from cosplay_agents.skills.pipeline import SkillBankAgent
-        from cosplay_agents.training.bank_rewards import score_group
-        from cosplay_agents.training.chat import BankSampler
 
         sampler = BankSampler(
             self.trainer,
@@ -345,9 +346,6 @@ class _Run:
 
 def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run (or resume) a co-evolution run; returns the summary also written to ``summary.json``."""
-    from cosplay_agents.skills.bank import SkillBank
-    from cosplay_agents.training.plots import plot_run
-
     run = _Run(cfg, log)
     run.run_dir.mkdir(parents=True, exist_ok=True)
     (run.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1, default=str))

@@ -13,6 +13,8 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
+from cosplay_agents.llm.embedded import ensure_embedded_model
+
 __all__ = ["TINY_CORPUS", "load_base", "tiny_causal_lm", "tiny_tokenizer"]
 
 #: Text the tiny tokenizer's BPE is trained on: the shapes of prompts and replies it will see.
@@ -28,7 +30,15 @@ TINY_CORPUS: tuple[str, ...] = (
 
 def tiny_tokenizer(corpus: Sequence[str] = TINY_CORPUS, vocab_size: int = 384) -> Any:
     """A byte-level BPE tokenizer trained deterministically on ``corpus`` (no download)."""
-    from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
+    from tokenizers import (  # optional `local` extra (torch), loaded on use
+        Tokenizer,
+        decoders,
+        models,
+        pre_tokenizers,
+        trainers,
+    )
+
+    # optional `local` extra (torch), loaded on use
     from transformers import PreTrainedTokenizerFast
 
     tok = Tokenizer(models.BPE())
@@ -63,8 +73,11 @@ def tiny_causal_lm(
     init_range: float = 0.3,
 ) -> tuple[Any, Any]:
     """A random-initialised Llama-architecture model and its tokenizer (seeded, offline)."""
-    import torch
-    from transformers import LlamaConfig, LlamaForCausalLM
+    import torch  # optional `local` extra (torch), loaded on use
+    from transformers import (  # optional `local` extra (torch), loaded on use
+        LlamaConfig,
+        LlamaForCausalLM,
+    )
 
     tok = tokenizer if tokenizer is not None else tiny_tokenizer()
     config = LlamaConfig(
@@ -104,8 +117,6 @@ def load_base(spec: str, dtype: str = "float32", seed: int = 0) -> tuple[Any, An
     if spec == "tiny":
         return tiny_causal_lm(seed=seed)
     if spec == "smollm2":
-        from cosplay_agents.llm.embedded import ensure_embedded_model
-
         spec = str(ensure_embedded_model())
     if not os.path.isdir(spec):
         raise FileNotFoundError(
@@ -113,8 +124,11 @@ def load_base(spec: str, dtype: str = "float32", seed: int = 0) -> tuple[Any, An
             "time); pass a folder, 'smollm2' for the embedded model, or 'tiny' for the "
             "built-in test model"
         )
-    import torch
-    from transformers import AutoModelForCausalLM, AutoTokenizer
+    import torch  # optional `local` extra (torch), loaded on use
+    from transformers import (  # optional `local` extra (torch), loaded on use
+        AutoModelForCausalLM,
+        AutoTokenizer,
+    )
 
     tok = AutoTokenizer.from_pretrained(spec, local_files_only=True)
     model = AutoModelForCausalLM.from_pretrained(

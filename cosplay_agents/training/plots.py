@@ -11,10 +11,10 @@ __all__ = ["plot_run"]
 
 def plot_run(metrics: Sequence[dict[str, Any]], out_dir: str | Path) -> list[Path]:
     """Write ``curves.png`` (train / validation return per iteration) and ``bank_growth.png``."""
-    import matplotlib
+    import matplotlib  # slow to import; only plotting pays for it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # slow to import; only plotting pays for it
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

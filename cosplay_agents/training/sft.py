@@ -113,7 +113,7 @@ def examples_from_trajectories(
 
 def _pack(chunk: Sequence[tuple[list[int], int]], pad: int, device: Any) -> tuple[Any, Any, Any]:
     """Right-padded ids, attention mask and labels (``-100`` on prompt and padding)."""
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     width = max(len(ids) for ids, _ in chunk)
     ids = torch.full((len(chunk), width), pad, dtype=torch.long)
@@ -137,7 +137,7 @@ def reply_loss(
     Raises:
         ValueError: no examples.
     """
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     if not examples:
         raise ValueError("reply_loss needs at least one example")
@@ -171,7 +171,7 @@ def train_sft(
     cold start obeys the same one-adapter-per-update rule as GRPO. Shuffling uses a local
     ``numpy`` generator; torch's global stream is forked, so callers' randomness is untouched.
     """
-    import torch
+    import torch  # optional `local` extra (torch), loaded on use
 
     rng = np.random.default_rng(config.seed)
     by_adapter: dict[str, list[SFTExample]] = {}

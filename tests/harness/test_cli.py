@@ -6,7 +6,7 @@ import gymnasium as gym
 import pytest
 
 import cosplay_envs  # noqa: F401
-from cosplay_agents.cli import _seed_list, main
+from cosplay_agents.cli import main
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import play
 from cosplay_agents.harness.progress import NullProgress, RichProgress, make_progress
@@ -71,8 +71,11 @@ def test_bench_bad_suite_exits_2_naming_key(tmp_path, capsys):
     assert "games.tetris.episodez: unknown key" in capsys.readouterr().err
 
 
-def test_seed_list_syntax():
-    assert _seed_list("0-3,10") == [0, 1, 2, 3, 10]
+def test_bad_seed_list_is_a_usage_error_naming_the_syntax(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "--suite", "smoke", "--seeds", "5-2"])
+    assert exit_info.value.code == 2
+    assert "bad seed range '5-2'" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -30,7 +30,7 @@ def test_table4_defaults() -> None:
     d = game_schedule("2048").grpo
     assert (d.lr, d.kl_coef, d.clip, d.epochs, d.adv_clip) == (5e-5, 0.05, 0.2, 4, None)
     assert game_schedule("diplomacy").grpo.lr == 1e-5
-    with pytest.raises(KeyError, match="no Table 4 row"):
+    with pytest.raises(ValueError, match="unknown game .chess.; accepted: 2048"):
         game_schedule("chess")
     with pytest.raises(ValueError, match="group_size"):
         GRPOConfig(group_size=1)

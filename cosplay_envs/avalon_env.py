@@ -1,0 +1,354 @@
+"""Five-player Avalon as a PettingZoo AEC environment with table talk.
+
+The rules live in :mod:`cosplay_envs.games.avalon` (state machine) and
+:mod:`cosplay_envs.games.avalon_text` (parsing and views); this module only maps them onto the
+AEC API. ``env()`` is the entry point; ``raw_env`` is the unwrapped class.
+
+There is deliberately no ``parallel_env()``: apart from the team vote and the quest, every
+phase has exactly one actor (speakers talk one after another and hear each other, the leader
+proposes, the Assassin names a target), so a parallel form would make four of five agents send
+dummy actions on most steps. That is not a clean parallel game, so ``metadata`` says
+``is_parallelizable=False``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle, seeding
+from pettingzoo import AECEnv
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+from cosplay_envs.core import (
+    ScenarioError,
+    json_safe,
+    printable,
+    require_field,
+    text_observation_space,
+    text_space,
+)
+from cosplay_envs.games import avalon as rules
+from cosplay_envs.games import avalon_text as views
+
+__all__ = ["ACTION_MAX_LENGTH", "PETTINGZOO_ID", "env", "raw_env"]
+
+#: Id under which ``cosplay_envs`` registers ``env`` in PettingZoo's registry (pettingzoo>=1.27).
+PETTINGZOO_ID = "cosplay/Avalon-v0"
+
+#: ``max_length`` of the Text action space. It bounds what ``action_space.sample()`` produces;
+#: longer strings are still accepted (discussion keeps the first 240 characters).
+ACTION_MAX_LENGTH = 1024
+
+_AGENTS = [f"player_{seat}" for seat in range(rules.N_PLAYERS)]
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The Avalon AEC env wrapped in PettingZoo's ``OrderEnforcingWrapper``.
+
+    No ``TerminateIllegalWrapper`` (it needs an action mask, and text actions are normalised
+    instead of punished) and no ``AssertOutOfBoundsWrapper`` (an LLM's reply may contain
+    characters outside the Text charset; the env cleans them rather than rejecting them).
+    """
+    return OrderEnforcingWrapper(raw_env(**kwargs))
+
+
+class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
+    """Avalon for five players: Merlin, two Servants (good) against a Minion and an Assassin.
+
+    ## Description
+    The official five-player rules of The Resistance: Avalon with table talk. Each quest
+    (team sizes 2-3-2-3-3) starts with a discussion, then the leader proposes a team, everyone
+    votes (secretly, revealed together), and an approved team plays quest cards (secretly; only
+    the number of Fail cards is shown; one Fail sinks the quest). Three successful quests lead
+    to the assassination: after the evil players speak, the Assassin names a good player, and
+    naming Merlin wins for evil. Three failed quests, or five rejected teams in a row on one
+    quest, win for evil. Knowledge: Merlin sees both evil players, the evil players see each
+    other, the Servants see nothing.
+
+    Turn order: discussion (every player speaks once per round, starting with the leader;
+    ``rounds`` rounds per proposal), proposal (leader), vote (every player, from the leader),
+    quest (team members, from the leader). The leader passes clockwise (seat + 1) after every
+    proposal, approved or rejected. Before the assassination the Minion, then the Assassin,
+    speak ``rounds`` times; everyone hears them.
+
+    ## Observation
+    ``Dict(observation=Box(0, high, (84,), int8), text=Text(charset=string.printable))``.
+    ``observation`` blocks (see ``cosplay_envs.games.avalon.OBS_LAYOUT``): seat, role, known
+    evil seats, quest results (0 not played, else 1 + Fail cards), the five quest teams, current
+    quest, leader, rejections in a row, phase, proposed team, the last revealed vote (1 approve,
+    2 reject), whose turn it is, the player's own secret vote, winner (1 good, 2 evil) and
+    assassination target. ``text`` is the prompt: role and private knowledge, quest results,
+    current quest, leader, proposal, rejections in a row, all revealed votes, the discussion
+    and what is asked now.
+
+    ## Actions
+    ``Text(max_length=1024)``. Canonical forms are listed in ``info["valid_actions"]`` of the
+    agent to act (empty for the others): ``say <message>`` / ``pass`` in discussion (the list
+    holds ``pass``, ``say I am on the good side.`` and ``say I trust|suspect player k.``; any
+    ``say <message>`` is accepted, ``info["action_templates"]`` says so; before the kill the
+    evil players' menu adds ``say I think player k is Merlin.``), ``propose 0,2,3``
+    (every team of the right size), ``approve`` / ``reject``, ``success`` (``fail`` too for
+    evil), ``assassinate k`` (good seats only). Messy text is normalised: "I approve." is
+    approve, "I do not approve" is reject, "Team: [1, 3]" is ``propose 1,3``. Defaults for
+    unreadable actions, reported in ``info["illegal_reason"]``: a proposal of the wrong size
+    becomes the leader plus the next seats clockwise; an unreadable vote is a reject (a team
+    needs approvals, and silence is not one); an unreadable card is Success, and a good player's
+    Fail is played as Success; an unreadable or evil assassination target is refused and the
+    Assassin asked again, and after three refusals the lowest good seat is named. Any ``str``
+    is accepted (characters outside the charset become ``?``); a non-``str`` raises
+    ``ValueError``.
+
+    ## Rewards
+    0 on every step; at the end +1 to each player of the winning side and 0 to the others.
+
+    ## Episode end
+    All agents terminate together when a side wins; there is no truncation (a game is finite:
+    at most 25 proposals).
+
+    ## Info
+    Per agent: ``valid_actions``, ``action_templates``, ``predicates``, ``score`` (reward so
+    far), ``seat``, ``role``, ``known_evil``, ``phase``, ``quest`` (1-5), ``team_size``,
+    ``leader``, ``proposal``, ``rejections``, ``quests`` (``{"team", "fails"}`` per played
+    quest), ``votes`` (every revealed vote: quest, attempt, leader, team, votes, approved),
+    ``last_action`` (the canonical form of the agent's last action) and ``illegal_reason``
+    when it was overridden. When the game is over: ``winner`` (``"good"``/``"evil"``),
+    ``reason``, ``roles`` (all five) and ``assassination_target``.
+
+    ## Predicates
+    ``phase``, ``role``, ``side``, ``quest``, ``team_size``, ``quests_won``, ``quests_lost``,
+    ``rejections_in_a_row``, ``is_leader``, ``my_turn``, ``team_proposed``, ``on_team``,
+    ``team_known_evil`` (known evil players on the proposed team), ``known_evil_count``,
+    ``last_quest_failed``, ``game_over``, ``won``.
+
+    ## Text format
+    Abridged (``docs/envs/avalon.md`` has the full text)::
+
+        Avalon, 5 players. You are player_0.
+        You are a Servant of Arthur (good side). You know no one else's role.
+        Rules: 3 good (Merlin, 2 Servants) vs 2 evil (Minion, Assassin). Team sizes ...
+        Score: good 1, evil 1.
+        Quests:
+          quest 1: FAIL (team 0,3, 1 fail cards)
+          quest 2: success (team 0,2,4, 0 fail cards)
+          quest 3: not played (team of 2)
+          ...
+        Current quest: 3 (team of 2), proposal 1 of 5, rejections in a row: 0.
+        Leader: player_0.
+        Proposed team: 0,4.
+        Votes cast: 0 of 5 (secret until all vote).
+        Team votes:
+          quest 1 proposal 1: leader player_3 proposed 0,3 -> approved (approve: 0,1,3; ...)
+        Discussion:
+          [q3p1] player_2: I suspect player 3.
+        Now: Vote on team 0,4: 'approve' or 'reject'.
+
+    ## Scenario format
+    ``reset(options={"state": {"roles": [5 role names], "leader": seat}})``, optionally with
+    ``"fails"`` (Fail counts, 0-2, of quests already played, e.g. ``[0, 1]``) and ``"rejections"``
+    (0-4) to start mid-game. Without a state, roles and the first leader come from the seed.
+
+    ## Arguments
+    ``cosplay_envs.avalon_v0.env(render_mode=None, rounds=1)``: ``rounds`` discussion rounds
+    per proposal (0 turns discussion off). ``render_mode="ansi"`` makes ``render()`` return
+    the text observation of the agent to act.
+
+    ## Version history
+    v0: first version (official rules, table talk, text actions).
+    """
+
+    metadata = {
+        "name": "avalon_v0",
+        "render_modes": ["ansi"],
+        "render_fps": 4,
+        "is_parallelizable": False,
+    }
+
+    def __init__(self, render_mode: str | None = None, rounds: int = 1) -> None:
+        EzPickle.__init__(self, render_mode=render_mode, rounds=rounds)
+        super().__init__()
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+            raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
+        self.render_mode = render_mode
+        self.rounds = rounds
+        self.possible_agents = list(_AGENTS)
+        numeric = spaces.Box(0, rules.OBS_HIGH, dtype=np.int8)
+        self.observation_spaces = {agent: text_observation_space(numeric) for agent in _AGENTS}
+        self.action_spaces = {agent: text_space(ACTION_MAX_LENGTH) for agent in _AGENTS}
+        self._np_random: np.random.Generator | None = None
+        self.game: rules.AvalonGame | None = None
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        """The (cached) observation space of ``agent``."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        """The (cached) action space of ``agent``."""
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: Mapping[str, Any] | None = None) -> None:
+        """Deal a new game from the seed, or load ``options["state"]`` (see the env card)."""
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = seeding.np_random(seed)
+        state = (options or {}).get("state")
+        self.game = (
+            _scenario(state, self.rounds)
+            if state is not None
+            else rules.AvalonGame.random(self._np_random, rounds=self.rounds)
+        )
+        self.agents = list(self.possible_agents)
+        self.rewards = {agent: 0.0 for agent in self.agents}
+        self._cumulative_rewards = {agent: 0.0 for agent in self.agents}
+        self.terminations = {agent: False for agent in self.agents}
+        self.truncations = {agent: False for agent in self.agents}
+        self._scores = {agent: 0.0 for agent in self.agents}
+        self._outcomes: dict[str, rules.Outcome] = {}
+        self.agent_selection = _AGENTS[self._game.current_player or 0]
+        self._refresh_infos()
+
+    @property
+    def _game(self) -> rules.AvalonGame:
+        if self.game is None:
+            raise RuntimeError("call reset() before using the env")
+        return self.game
+
+    def observe(self, agent: str) -> dict[str, np.ndarray | str]:
+        """Numeric and text view of the game for ``agent`` (only what that player knows)."""
+        seat = _AGENTS.index(agent)
+        return {
+            "observation": views.encode(self._game, seat),
+            "text": printable(views.render_text(self._game, seat)),
+        }
+
+    def step(self, action: str | None) -> None:
+        """Apply the text action of ``agent_selection`` (``None`` for a finished agent)."""
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._was_dead_step(action)
+            return
+        if not isinstance(action, str):
+            raise ValueError(
+                f"an Avalon action must be a str (see info['valid_actions']), got "
+                f"{type(action).__name__}: {action!r}"
+            )
+        game = self._game
+        self._cumulative_rewards[agent] = 0.0
+        self._clear_rewards()
+        self._outcomes[agent] = game.act(_AGENTS.index(agent), printable(action))
+        if game.is_over:
+            for other in self.agents:
+                won = game.winner == ("evil" if game.is_evil(_AGENTS.index(other)) else "good")
+                self.rewards[other] = 1.0 if won else 0.0
+                self._scores[other] += self.rewards[other]
+                self.terminations[other] = True
+        else:
+            self.agent_selection = _AGENTS[game.current_player or 0]
+        self._refresh_infos()
+        self._accumulate_rewards()
+        if game.is_over:
+            self._deads_step_first()
+
+    def _refresh_infos(self) -> None:
+        game = self._game
+        self.infos = {agent: _info(game, seat_of(agent), self) for agent in self.agents}
+
+    def render(self) -> str | None:
+        """The text observation of the agent to act (``None`` unless ``render_mode="ansi"``)."""
+        if self.render_mode != "ansi":
+            return None
+        seat = self._game.current_player
+        return printable(views.render_text(self._game, 0 if seat is None else seat))
+
+    def close(self) -> None:
+        """Nothing to release; defined because PettingZoo requires it next to ``render``."""
+
+
+def seat_of(agent: str) -> int:
+    """Seat number of a ``player_k`` agent name."""
+    return _AGENTS.index(agent)
+
+
+def _info(game: rules.AvalonGame, seat: int, owner: raw_env) -> dict[str, Any]:
+    agent = _AGENTS[seat]
+    talking = game.current_player == seat and game.phase in {"discussion", "evil_discussion"}
+    info: dict[str, Any] = {
+        "valid_actions": game.valid_actions(seat),
+        "action_templates": ["say <message>"] if talking else [],
+        "predicates": views.predicates(game, seat),
+        "score": owner._scores[agent],
+        "seat": seat,
+        "role": game.roles[seat],
+        "known_evil": list(game.known_evil(seat)),
+        "phase": game.phase,
+        "quest": min(game.quest, len(rules.TEAM_SIZES) - 1) + 1,
+        "team_size": game.team_size,
+        "leader": game.leader,
+        "proposal": list(game.proposal or ()),
+        "rejections": game.rejections,
+        "quests": [{"team": list(q.team), "fails": q.fails} for q in game.quests],
+        "votes": [
+            {
+                "quest": v.quest + 1,
+                "attempt": v.attempt,
+                "leader": v.leader,
+                "team": list(v.team),
+                "votes": list(v.votes),
+                "approved": v.approved,
+            }
+            for v in game.vote_history
+        ],
+    }
+    outcome = owner._outcomes.get(agent)
+    if outcome is not None:
+        info["last_action"] = outcome.canonical
+        if outcome.illegal_reason is not None:
+            info["illegal_reason"] = outcome.illegal_reason
+    if game.is_over:
+        info.update(
+            winner=game.winner,
+            reason=game.reason,
+            roles=list(game.roles),
+            assassination_target=game.assassination_target,
+        )
+    return json_safe(info)
+
+
+def _scenario(state: Any, rounds: int) -> rules.AvalonGame:
+    """Build a game from a scenario state, raising :class:`ScenarioError` naming bad fields."""
+    roles = require_field(state, "roles", f"a list of 5 role names: {list(rules.DEFAULT_ROLES)}")
+    if (
+        not isinstance(roles, list | tuple)
+        or not all(isinstance(role, str) for role in roles)
+        or sorted(roles) != sorted(rules.DEFAULT_ROLES)
+    ):
+        raise ScenarioError(
+            f"field 'roles' must be a permutation of {list(rules.DEFAULT_ROLES)}, got {roles!r}"
+        )
+    leader = require_field(state, "leader", "a seat 0-4")
+    if isinstance(leader, bool) or not isinstance(leader, int | np.integer) or not 0 <= leader < 5:
+        raise ScenarioError(f"field 'leader' must be a seat 0-4, got {leader!r}")
+    fails = state.get("fails", [])
+    if not isinstance(fails, list | tuple) or not all(
+        # At most one Fail card per evil player on the team: 0..min(team size, 2).
+        isinstance(count, int)
+        and not isinstance(count, bool)
+        and 0 <= count <= min(size, len(rules.EVIL_ROLES))
+        for count, size in zip(fails, rules.TEAM_SIZES, strict=False)
+    ):
+        raise ScenarioError(
+            "field 'fails' must list Fail counts (0..2, at most the team size) of played "
+            f"quests, got {fails!r}"
+        )
+    decided = sum(c == 0 for c in fails) >= 3 or sum(c > 0 for c in fails) >= 3
+    if len(fails) > 4 or decided:
+        raise ScenarioError(f"field 'fails' {list(fails)!r} describes a game already decided")
+    rejections = state.get("rejections", 0)
+    if isinstance(rejections, bool) or not isinstance(rejections, int) or not 0 <= rejections < 5:
+        raise ScenarioError(f"field 'rejections' must be 0-4, got {rejections!r}")
+    return rules.AvalonGame(
+        roles, int(leader), rounds=rounds, fails=list(fails), rejections=rejections
+    )
