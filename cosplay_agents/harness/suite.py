@@ -35,7 +35,7 @@ import json
 import re
 import tomllib
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,15 +44,19 @@ from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.suite_entries import (
     AgentEntry,
-    SuiteError,
-    _check_keys,
-    _fail,
-    _game_key,
-    _int,
-    _str,
-    _table,
+    GameEntry,
     default_cap,
     parse_agent,
+    parse_game,
+)
+from cosplay_agents.harness.suite_fields import (
+    SuiteError,
+    check_keys,
+    fail,
+    read_game,
+    read_int,
+    read_str,
+    read_table,
 )
 
 __all__ = [
@@ -72,20 +76,7 @@ SUITES_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "suites"
 _TOP_KEYS = {"name", "description", "agents", "games", "concurrency", "trajectories"}
 #: Agent options that configure a backend; ``--llm`` naming another backend drops them.
 _BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options")
-_GAME_KEYS = {"episodes", "seeds", "seed_start", "max_steps", "opponents", "seats", "env_kwargs"}
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-
-
-@dataclass(frozen=True)
-class GameEntry:
-    """One game of a suite: seeds, optional step cap, and (multi-player) the seat plan."""
-
-    game: str
-    seeds: tuple[int, ...]
-    max_steps: int | None = None
-    opponents: str = "scripted"
-    seats: tuple[str, ...] | None = None
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -204,13 +195,13 @@ class Suite:
         if agents is not None:
             known = {a.name: a for a in suite.agents}
             entries = tuple(
-                known.get(a) or AgentEntry(name=_str(a, "--agents"), label=a) for a in agents
+                known.get(a) or AgentEntry(name=read_str(a, "--agents"), label=a) for a in agents
             )
             suite = replace(suite, agents=_unique_labels(entries, "--agents"))
         for name, extra in (agent_options or {}).items():
             flags = ", ".join(f"--{k.replace('_', '-')}" for k in extra)
             if not any(a.name == name for a in suite.agents):
-                raise _fail(flags, f"no {name!r} agent in the suite; add --agents {name}")
+                raise fail(flags, f"no {name!r} agent in the suite; add --agents {name}")
             entries = []
             for agent in suite.agents:
                 if agent.name == name:
@@ -224,7 +215,7 @@ class Suite:
                         check_agent_options(name, options)
                     except OptionError as exc:
                         flag = f"--{exc.key.replace('_', '-')}" if exc.key in extra else None
-                        raise _fail(
+                        raise fail(
                             flag or f"{agent.label}.options.{exc.key}", exc.message
                         ) from None
                     agent = replace(agent, options=options)
@@ -234,29 +225,33 @@ class Suite:
             known = {g.game: g for g in suite.games}
             chosen = []
             for raw in games:
-                key = _game_key(raw, "--games")
+                key = read_game(raw, "--games")
                 chosen.append(known.get(key) or GameEntry(game=key, seeds=(0,)))
             suite = replace(suite, games=tuple(chosen))
         new_games = []
         for entry in suite.games:
             if seeds is not None:
-                entry = replace(entry, seeds=tuple(_int(s, "--seeds") for s in seeds))
+                entry = replace(entry, seeds=tuple(read_int(s, "--seeds") for s in seeds))
             if episodes is not None or seed_start is not None:
-                n = _int(episodes, "--episodes", 1) if episodes is not None else len(entry.seeds)
+                n = (
+                    read_int(episodes, "--episodes", 1)
+                    if episodes is not None
+                    else len(entry.seeds)
+                )
                 start = (
-                    _int(seed_start, "--seed-start")
+                    read_int(seed_start, "--seed-start")
                     if seed_start is not None
                     else (entry.seeds[0] if entry.seeds else 0)
                 )
                 entry = replace(entry, seeds=tuple(range(start, start + n)))
             if opponents is not None:
-                entry = replace(entry, opponents=_str(opponents, "--opponents"))
+                entry = replace(entry, opponents=read_str(opponents, "--opponents"))
             if max_steps is not None:
-                entry = replace(entry, max_steps=_int(max_steps, "--max-steps", 1))
+                entry = replace(entry, max_steps=read_int(max_steps, "--max-steps", 1))
             new_games.append(entry)
         suite = replace(suite, games=tuple(new_games))
         if concurrency is not None:
-            suite = replace(suite, concurrency=_int(concurrency, "--concurrency", 1))
+            suite = replace(suite, concurrency=read_int(concurrency, "--concurrency", 1))
         if trajectories is not None:
             suite = replace(suite, trajectories=trajectories)
         return suite
@@ -266,74 +261,34 @@ def _unique_labels(entries: tuple[AgentEntry, ...], key: str) -> tuple[AgentEntr
     seen: set[str] = set()
     for entry in entries:
         if entry.label in seen:
-            raise _fail(key, f"agent label {entry.label!r} appears twice; give each a label")
+            raise fail(key, f"agent label {entry.label!r} appears twice; give each a label")
         seen.add(entry.label)
     return entries
 
 
-def _parse_game(raw_key: str, raw: Any) -> GameEntry:
-    where = f"games.{raw_key}"
-    key = _game_key(raw_key, where)
-    spec = game_spec(key)
-    table = _table(raw, where)
-    _check_keys(table, _GAME_KEYS, where)
-    if "seeds" in table and ("seed_start" in table or "episodes" in table):
-        raise _fail(f"{where}.seeds", "give either seeds or episodes/seed_start, not both")
-    if "seeds" in table:
-        if not isinstance(table["seeds"], list) or not table["seeds"]:
-            raise _fail(f"{where}.seeds", "must be a non-empty list of integers")
-        seeds = tuple(_int(s, f"{where}.seeds") for s in table["seeds"])
-        if len(set(seeds)) != len(seeds):
-            raise _fail(f"{where}.seeds", "seeds must be distinct")
-    else:
-        n = _int(table.get("episodes", 1), f"{where}.episodes", 1)
-        start = _int(table.get("seed_start", 0), f"{where}.seed_start")
-        seeds = tuple(range(start, start + n))
-    seats = table.get("seats")
-    if seats is not None:
-        if not spec.multiplayer:
-            raise _fail(
-                f"{where}.seats", f"{key} is single-player; seats apply to avalon/diplomacy"
-            )
-        if not isinstance(seats, list) or not seats or any(s not in spec.seats for s in seats):
-            raise _fail(f"{where}.seats", f"must be a non-empty list of {list(spec.seats)}")
-        seats = tuple(seats)
-    if "opponents" in table and not spec.multiplayer:
-        raise _fail(f"{where}.opponents", f"{key} is single-player; it has no opponents")
-    max_steps = table.get("max_steps")
-    return GameEntry(
-        game=key,
-        seeds=seeds,
-        max_steps=_int(max_steps, f"{where}.max_steps", 1) if max_steps is not None else None,
-        opponents=_str(table.get("opponents", "scripted"), f"{where}.opponents"),
-        seats=seats,
-        env_kwargs=_table(table.get("env_kwargs", {}), f"{where}.env_kwargs"),
-    )
-
-
 def parse_suite(data: Mapping[str, Any], default_name: str = "suite") -> Suite:
     """Validate a parsed TOML document and build the :class:`Suite`."""
-    _check_keys(data, _TOP_KEYS, "")
-    name = _str(data.get("name", default_name), "name")
+    check_keys(data, _TOP_KEYS, "")
+    name = read_str(data.get("name", default_name), "name")
     if _SAFE.search(name):
-        raise _fail("name", f"must match [A-Za-z0-9._-]+, got {name!r}")
+        raise fail("name", f"must match [A-Za-z0-9._-]+, got {name!r}")
     raw_agents = data.get("agents")
     if not isinstance(raw_agents, list) or not raw_agents:
-        raise _fail("agents", "must be a non-empty list of agent names or tables")
+        raise fail("agents", "must be a non-empty list of agent names or tables")
     agents = tuple(parse_agent(a, f"agents[{i}]") for i, a in enumerate(raw_agents))
-    games_table = _table(data.get("games", {}), "games")
+    games_table = read_table(data.get("games", {}), "games")
     if not games_table:
-        raise _fail("games", "must list at least one game table, e.g. [games.tetris]")
-    games = tuple(_parse_game(k, v) for k, v in games_table.items())
+        raise fail("games", "must list at least one game table, e.g. [games.tetris]")
+    games = tuple(parse_game(k, v) for k, v in games_table.items())
     trajectories = data.get("trajectories", True)
     if not isinstance(trajectories, bool):
-        raise _fail("trajectories", f"must be true or false, got {trajectories!r}")
+        raise fail("trajectories", f"must be true or false, got {trajectories!r}")
     return Suite(
         name=name,
         agents=_unique_labels(agents, "agents"),
         games=games,
         description=str(data.get("description", "")),
-        concurrency=_int(data.get("concurrency", 8), "concurrency", 1),
+        concurrency=read_int(data.get("concurrency", 8), "concurrency", 1),
         trajectories=trajectories,
     )
 

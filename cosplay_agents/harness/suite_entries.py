@@ -1,12 +1,14 @@
-"""The pieces of a suite file that are not games: validation helpers and agent entries.
+"""The two kinds of entry in a suite file, agents and games, and how each is read.
 
-Split from :mod:`cosplay_agents.harness.suite` to keep each module readable; everything here
-is re-exported there. Errors start with the key (``agents[2].max_steps: ...``).
+An agent entry is an agent under test with its row label and optional budget; a game entry
+is a game's seeds, step cap and (multi-player) seat plan. :mod:`cosplay_agents.harness.suite`
+combines them into a :class:`~cosplay_agents.harness.suite.Suite`. Every value is read with
+:mod:`cosplay_agents.harness.suite_fields`, so errors start with the key
+(``agents[2].max_steps: ...``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
@@ -15,43 +17,27 @@ import gymnasium as gym
 
 from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.suite_fields import (
+    check_keys,
+    fail,
+    read_game,
+    read_int,
+    read_str,
+    read_table,
+)
 
-__all__ = ["AgentEntry", "SuiteError", "budget_label", "parse_agent"]
+__all__ = [
+    "GAME_KEYS",
+    "AgentEntry",
+    "GameEntry",
+    "budget_label",
+    "default_cap",
+    "parse_agent",
+    "parse_game",
+]
 
 AGENT_KEYS = {"name", "label", "episodes", "max_steps", "options", "games"}
-
-
-class SuiteError(ValueError):
-    """A suite file or override is invalid; the message starts with the offending key."""
-
-
-def _fail(key: str, message: str) -> SuiteError:
-    return SuiteError(f"{key}: {message}")
-
-
-def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    for key in table:
-        if key not in allowed:
-            path = f"{where}.{key}" if where else key
-            raise _fail(path, f"unknown key (accepted: {', '.join(sorted(allowed))})")
-
-
-def _int(value: Any, key: str, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise _fail(key, f"must be an integer >= {minimum}, got {value!r}")
-    return value
-
-
-def _str(value: Any, key: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise _fail(key, f"must be a non-empty string, got {value!r}")
-    return value
-
-
-def _table(value: Any, key: str) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _fail(key, f"must be a table, got {type(value).__name__}")
-    return dict(value)
+GAME_KEYS = {"episodes", "seeds", "seed_start", "max_steps", "opponents", "seats", "env_kwargs"}
 
 
 @dataclass(frozen=True)
@@ -81,38 +67,31 @@ class AgentEntry:
         return self.max_steps if cap is None else min(cap, self.max_steps)
 
 
-def _game_key(raw: str, key: str) -> str:
-    try:
-        return game_spec(raw).key
-    except ValueError as exc:
-        raise _fail(key, str(exc)) from None
-
-
 def parse_agent(raw: Any, key: str) -> AgentEntry:
     """Validate one ``agents`` item (a name or a table) found at ``key``."""
     if isinstance(raw, str):
-        return AgentEntry(name=_str(raw, key), label=raw)
-    table = _table(raw, key)
-    _check_keys(table, AGENT_KEYS, key)
+        return AgentEntry(name=read_str(raw, key), label=raw)
+    table = read_table(raw, key)
+    check_keys(table, AGENT_KEYS, key)
     if "name" not in table:
-        raise _fail(f"{key}.name", "is required")
-    name = _str(table["name"], f"{key}.name")
+        raise fail(f"{key}.name", "is required")
+    name = read_str(table["name"], f"{key}.name")
     games = table.get("games")
     if games is not None:
         if not isinstance(games, list):
-            raise _fail(f"{key}.games", "must be a list of game keys")
-        games = tuple(_game_key(g, f"{key}.games") for g in games)
+            raise fail(f"{key}.games", "must be a list of game keys")
+        games = tuple(read_game(g, f"{key}.games") for g in games)
     episodes = table.get("episodes")
-    episodes = _int(episodes, f"{key}.episodes", 1) if episodes is not None else None
+    episodes = read_int(episodes, f"{key}.episodes", 1) if episodes is not None else None
     max_steps = table.get("max_steps")
-    max_steps = _int(max_steps, f"{key}.max_steps", 1) if max_steps is not None else None
-    options = _table(table.get("options", {}), f"{key}.options")
+    max_steps = read_int(max_steps, f"{key}.max_steps", 1) if max_steps is not None else None
+    options = read_table(table.get("options", {}), f"{key}.options")
     try:
         check_agent_options(name, options)
     except OptionError as exc:
-        raise _fail(f"{key}.options.{exc.key}", exc.message) from None
+        raise fail(f"{key}.options.{exc.key}", exc.message) from None
     if "label" in table:
-        label = _str(table["label"], f"{key}.label")
+        label = read_str(table["label"], f"{key}.label")
     else:
         label = budget_label(name, episodes, max_steps)
     return AgentEntry(
@@ -122,6 +101,57 @@ def parse_agent(raw: Any, key: str) -> AgentEntry:
         episodes=episodes,
         games=games,
         max_steps=max_steps,
+    )
+
+
+@dataclass(frozen=True)
+class GameEntry:
+    """One game of a suite: seeds, optional step cap, and (multi-player) the seat plan."""
+
+    game: str
+    seeds: tuple[int, ...]
+    max_steps: int | None = None
+    opponents: str = "scripted"
+    seats: tuple[str, ...] | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+def parse_game(raw_key: str, raw: Any) -> GameEntry:
+    """Validate one ``[games.KEY]`` table (any game name the game table accepts as KEY)."""
+    where = f"games.{raw_key}"
+    key = read_game(raw_key, where)
+    spec = game_spec(key)
+    table = read_table(raw, where)
+    check_keys(table, GAME_KEYS, where)
+    if "seeds" in table and ("seed_start" in table or "episodes" in table):
+        raise fail(f"{where}.seeds", "give either seeds or episodes/seed_start, not both")
+    if "seeds" in table:
+        if not isinstance(table["seeds"], list) or not table["seeds"]:
+            raise fail(f"{where}.seeds", "must be a non-empty list of integers")
+        seeds = tuple(read_int(s, f"{where}.seeds") for s in table["seeds"])
+        if len(set(seeds)) != len(seeds):
+            raise fail(f"{where}.seeds", "seeds must be distinct")
+    else:
+        n = read_int(table.get("episodes", 1), f"{where}.episodes", 1)
+        start = read_int(table.get("seed_start", 0), f"{where}.seed_start")
+        seeds = tuple(range(start, start + n))
+    seats = table.get("seats")
+    if seats is not None:
+        if not spec.multiplayer:
+            raise fail(f"{where}.seats", f"{key} is single-player; seats apply to avalon/diplomacy")
+        if not isinstance(seats, list) or not seats or any(s not in spec.seats for s in seats):
+            raise fail(f"{where}.seats", f"must be a non-empty list of {list(spec.seats)}")
+        seats = tuple(seats)
+    if "opponents" in table and not spec.multiplayer:
+        raise fail(f"{where}.opponents", f"{key} is single-player; it has no opponents")
+    max_steps = table.get("max_steps")
+    return GameEntry(
+        game=key,
+        seeds=seeds,
+        max_steps=read_int(max_steps, f"{where}.max_steps", 1) if max_steps is not None else None,
+        opponents=read_str(table.get("opponents", "scripted"), f"{where}.opponents"),
+        seats=seats,
+        env_kwargs=read_table(table.get("env_kwargs", {}), f"{where}.env_kwargs"),
     )
 
 
@@ -141,8 +171,6 @@ def budget_label(name: str, episodes: int | None, max_steps: int | None) -> str:
 @cache
 def default_cap(env_id: str) -> int | None:
     """The registered ``max_episode_steps`` of a Gymnasium id (the paper's step cap)."""
-    import cosplay_envs  # noqa: F401  (registers the ids)
-
     try:
         return gym.spec(env_id).max_episode_steps
     except Exception:  # an id whose extra is missing: the game is skipped anyway

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import pettingzoo
 import pytest
-from pettingzoo.utils.env_registry import registry as aec_registry
 
 import cosplay_envs
 from cosplay_agents.baselines import canonical_game, make_baseline
@@ -35,7 +35,7 @@ def test_registrations_come_from_the_table() -> None:
         if entry.kind == "gym":
             assert gym.spec(entry.env_id).entry_point == entry.entry_point
         else:
-            assert aec_registry[entry.env_id].entry_point == entry.entry_point
+            assert pettingzoo.spec("aec", entry.env_id).entry_point == entry.entry_point
     assert gym.spec("cosplay/2048-v0").max_episode_steps == 200
     assert gym.spec("cosplay/Candy-v0").kwargs == {"moves": 50}
 

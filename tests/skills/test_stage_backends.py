@@ -123,7 +123,8 @@ def test_pipeline_asks_the_adapters_its_map_names():
         models = {r["body"]["model"] for r in backend.server.requests}
     finally:
         backend.close()
-    assert report.labels == ("S2",) and models == {"bank"}
+    reranked = [s.label for s in report.segments if s.reranked]
+    assert reranked and set(reranked) == {"S2"} and models == {"bank"}
 
 
 class Tap:
