@@ -14,6 +14,7 @@ dummy actions on most steps. That is not a clean parallel game, so ``metadata`` 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,17 +24,23 @@ from pettingzoo import AECEnv
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from cosplay_envs.core import (
+    AEC_STATE_FIELDS,
     ScenarioError,
+    apply_state,
+    capture_state,
+    check_snapshot,
     json_safe,
     printable,
     require_field,
+    rng_from_state,
+    rng_state,
     text_observation_space,
     text_space,
 )
 from cosplay_envs.games import avalon as rules
 from cosplay_envs.games import avalon_text as views
 
-__all__ = ["ACTION_MAX_LENGTH", "PETTINGZOO_ID", "env", "raw_env"]
+__all__ = ["ACTION_MAX_LENGTH", "PETTINGZOO_ID", "AvalonSnapshot", "env", "raw_env"]
 
 #: Id under which ``cosplay_envs`` registers ``env`` in PettingZoo's registry (pettingzoo>=1.27).
 PETTINGZOO_ID = "cosplay/Avalon-v0"
@@ -43,6 +50,26 @@ PETTINGZOO_ID = "cosplay/Avalon-v0"
 ACTION_MAX_LENGTH = 1024
 
 _AGENTS = [f"player_{seat}" for seat in range(rules.N_PLAYERS)]
+#: What a snapshot copies besides the generator: the AEC bookkeeping and the game.
+_SNAPSHOT_FIELDS = (*AEC_STATE_FIELDS, "game", "_scores", "_outcomes")
+
+
+@dataclass(frozen=True)
+class AvalonSnapshot:
+    """An Avalon game in progress, from :meth:`raw_env.snapshot`.
+
+    Attributes:
+        state: ``(attribute, deep copy)`` pairs: the game (roles, quests, votes, talk, whose
+            turn), ``agents``, ``agent_selection``, rewards, ``_cumulative_rewards``,
+            terminations, truncations, infos, scores and each agent's last outcome.
+        rng: the generator's state (:func:`~cosplay_envs.core.rng_state`), or ``None`` when
+            none was made; it deals the next ``reset()`` without a seed.
+        config: ``(("rounds", n),)`` of the env it came from.
+    """
+
+    state: tuple[tuple[str, Any], ...]
+    rng: dict[str, Any] | None
+    config: tuple[tuple[str, Any], ...]
 
 
 def env(**kwargs: Any) -> AECEnv:
@@ -155,6 +182,14 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
     per proposal (0 turns discussion off). ``render_mode="ansi"`` makes ``render()`` return
     the text observation of the agent to act.
 
+    ## Snapshots
+    ``snapshot()`` returns a frozen :class:`AvalonSnapshot` (deep copies of the game and of
+    the AEC bookkeeping, the generator's state); ``restore(snap)`` puts the env back, so
+    ``last()`` and ``observe()`` give what they gave then (``None``, as ``reset`` returns).
+    One snapshot restores any number of times. A snapshot of another game, or of an env with
+    other ``rounds``, raises ``ScenarioError``; ``cosplay_envs.core.restore_env`` also works
+    through the wrapper.
+
     ## Version history
     v0: first version (official rules, table talk, text actions).
     """
@@ -251,6 +286,21 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
         self._accumulate_rewards()
         if game.is_over:
             self._deads_step_first()
+
+    def snapshot(self) -> AvalonSnapshot:
+        """Everything that decides the rest of the game, for :meth:`restore`."""
+        if self.game is None:
+            raise RuntimeError("call reset() before snapshot(): there is no game to capture")
+        rng = None if self._np_random is None else rng_state(self._np_random)
+        return AvalonSnapshot(
+            capture_state(self, _SNAPSHOT_FIELDS), rng, (("rounds", self.rounds),)
+        )
+
+    def restore(self, snapshot: AvalonSnapshot) -> None:
+        """Go back to ``snapshot`` (PettingZoo style: returns ``None``, read ``last()``)."""
+        check_snapshot(snapshot, AvalonSnapshot, self, {"rounds": self.rounds})
+        apply_state(self, snapshot.state)
+        self._np_random = None if snapshot.rng is None else rng_from_state(snapshot.rng)
 
     def _refresh_infos(self) -> None:
         game = self._game

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -12,7 +13,40 @@ from gymnasium import spaces
 from cosplay_envs import core
 from cosplay_envs.games import candy
 
-__all__ = ["CandyCrushEnv"]
+__all__ = ["CandyCrushEnv", "CandySnapshot"]
+
+
+@dataclass(frozen=True, eq=False)
+class CandySnapshot:
+    """A Candy Crush game in progress, from :meth:`CandyCrushEnv.snapshot`.
+
+    Arrays are read-only copies, so the snapshot cannot change after it is taken (and ``==``
+    is identity: compare fields with ``np.array_equal``).
+
+    Attributes:
+        board: the ``(8, 8)`` colour indices.
+        counts: candies each action would clear now (the action mask's source).
+        moves_left, moves_used, score, eliminated, reshuffles: the counters.
+        last: the last move played (its board and counts are ``board`` and ``counts``), or
+            ``None`` before the first move.
+        illegal_reason: the last step's ``info["illegal_reason"]``, or ``None``.
+        rng: the generator's state (:func:`~cosplay_envs.core.rng_state`): the refills.
+        rng_seed: the env's ``np_random_seed``.
+        config: ``(("moves", n), ("scoring", s))`` of the env it came from.
+    """
+
+    board: np.ndarray
+    counts: np.ndarray
+    moves_left: int
+    moves_used: int
+    score: int
+    eliminated: int
+    reshuffles: int
+    last: candy.Move | None
+    illegal_reason: str | None
+    rng: dict[str, Any]
+    rng_seed: int | None
+    config: tuple[tuple[str, Any], ...]
 
 
 class CandyCrushEnv(gym.Env[dict[str, Any], int]):
@@ -101,6 +135,13 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     render_mode="ansi")`. `text=False` leaves the text observation empty (for throughput);
     `render()` still returns it.
 
+    ## Snapshots
+    `snapshot()` returns a frozen `CandySnapshot` (board, counters, last move, the generator's
+    state); `restore(snap)` puts the env back and returns the `(observation, info)` it had
+    then, so the same swaps bring the same refills. One snapshot restores any number of
+    times. A snapshot of another game, or of an env with other `moves` or `scoring`, raises
+    `ScenarioError`. Through `gym.make` use `cosplay_envs.core.snapshot_env` / `restore_env`.
+
     ## Version history
     * v0: initial version.
     """
@@ -135,6 +176,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         self._eliminated = 0
         self._reshuffles = 0
         self._last: candy.Move | None = None
+        self._illegal_reason: str | None = None
+        self._started = False
 
     # ----------------------------------------------------------------- gym API
 
@@ -148,6 +191,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         self._eliminated = 0
         self._reshuffles = 0
         self._last = None
+        self._illegal_reason = None
+        self._started = True
         self._moves_left = self.moves
         self._moves_used = 0
         if state is None:
@@ -160,8 +205,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         """Play one swap; see the class docstring for rewards and masked actions."""
         index = core.action_index(action, candy.N_ACTIONS)
         if self._moves_left <= 0:
+            self._illegal_reason = "game over: no moves left; call reset()"
             info = self._info()
-            info["illegal_reason"] = "game over: no moves left; call reset()"
             return self._observation(), 0.0, True, False, info
         move = candy.play(
             self._board,
@@ -177,13 +222,51 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         self._reshuffles += int(move.reshuffled)
         self._last = move
         self._board, self._counts = move.board, move.clear_counts
+        self._illegal_reason = (
+            None
+            if move.matched
+            else f"swap {candy.action_name(index)} makes no line: candies swapped back, "
+            "one move used, no score"
+        )
         info = self._info()
-        if not move.matched:
-            info["illegal_reason"] = (
-                f"swap {candy.action_name(index)} makes no line: candies swapped back, "
-                "one move used, no score"
-            )
         return self._observation(), float(move.cascade.points), self._moves_left == 0, False, info
+
+    def snapshot(self) -> CandySnapshot:
+        """Everything that decides the rest of the episode, for :meth:`restore`."""
+        if not self._started:
+            raise RuntimeError("call reset() before snapshot(): there is no game to capture")
+        board, counts = core.frozen_array(self._board), core.frozen_array(self._counts)
+        return CandySnapshot(
+            board,
+            counts,
+            self._moves_left,
+            self._moves_used,
+            self._score,
+            self._eliminated,
+            self._reshuffles,
+            _with_arrays(self._last, board, counts),
+            self._illegal_reason,
+            core.rng_state(self.np_random),
+            self._np_random_seed,
+            tuple(self._config().items()),
+        )
+
+    def restore(self, snapshot: CandySnapshot) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Go back to ``snapshot``; returns the ``(observation, info)`` the env had then."""
+        core.check_snapshot(snapshot, CandySnapshot, self, self._config())
+        core.set_np_random(self, snapshot.rng, snapshot.rng_seed)
+        self._board, self._counts = snapshot.board.copy(), snapshot.counts.copy()
+        self._last = _with_arrays(snapshot.last, self._board, self._counts)
+        self._moves_left, self._moves_used = snapshot.moves_left, snapshot.moves_used
+        self._score, self._eliminated = snapshot.score, snapshot.eliminated
+        self._reshuffles = snapshot.reshuffles
+        self._illegal_reason = snapshot.illegal_reason
+        self._started = True
+        return self._observation(), self._info()
+
+    def _config(self) -> dict[str, Any]:
+        """The constructor arguments a snapshot must share with the env it is restored into."""
+        return {"moves": self.moves, "scoring": self.scoring}
 
     def render(self) -> str | None:
         """The text observation (``render_mode="ansi"``), even when ``text=False``."""
@@ -284,7 +367,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
             "wave_eliminated": waves,
             "last_reward": last.cascade.points if last else 0,
             "reshuffles": self._reshuffles,
-        }
+        } | ({} if self._illegal_reason is None else {"illegal_reason": self._illegal_reason})
 
     def _text(self) -> str:
         lines = [
@@ -329,6 +412,15 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
                 f"reward {last.cascade.points}"
             )
         return text + ("; no matching swap was left, board reshuffled" if last.reshuffled else "")
+
+
+def _with_arrays(
+    move: candy.Move | None, board: np.ndarray, counts: np.ndarray
+) -> candy.Move | None:
+    """``move`` holding ``board`` and ``counts`` (the env's), so no two states share arrays."""
+    if move is None:
+        return None
+    return replace(move, cascade=replace(move.cascade, board=board), clear_counts=counts)
 
 
 def _swaps_bucket(count: int) -> str:

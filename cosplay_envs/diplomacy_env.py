@@ -19,13 +19,22 @@ from gymnasium.error import DependencyNotInstalled
 from gymnasium.utils import seeding
 from pettingzoo import AECEnv
 
-from cosplay_envs.core import text_space
+from cosplay_envs.core import (
+    AEC_STATE_FIELDS,
+    apply_state,
+    capture_state,
+    check_snapshot,
+    rng_from_state,
+    rng_state,
+    text_space,
+)
 from cosplay_envs.games import diplomacy_board as board
 from cosplay_envs.games import diplomacy_engine as de
 from cosplay_envs.games import diplomacy_text as dt
+from cosplay_envs.games.diplomacy_engine import DiplomacySnapshot, copy_game
 from cosplay_envs.wrappers import OrderEnforcing
 
-__all__ = ["env", "load_engine", "raw_env"]
+__all__ = ["DiplomacySnapshot", "env", "load_engine", "raw_env"]
 
 _INSTALL_HINT = (
     'the Diplomacy env needs the optional engine: pip install "cosplay[diplomacy]" '
@@ -54,6 +63,13 @@ TEXT_LENGTH = 65536
 #: Longest text action: a power's orders fit in a few hundred characters.
 ACTION_LENGTH = 4096
 _STAGE_CODE = {"negotiation": 0, "orders": 1}
+#: What a snapshot deep-copies besides the engine game: AEC bookkeeping, turn and phase data.
+_SNAPSHOT_FIELDS = (
+    *AEC_STATE_FIELDS, "_reset_seed", "phases_processed", "_feedback", "_previous",
+    "_centre_history", "_snapshot", "_phase", "_units", "_centres", "_retreats", "_alive",
+    "_builds", "_legal", "_messages", "_pending", "_orders", "_round", "_stage", "_queue",
+    "_counts", "_facts", "_threatened", "_cache", "_base_board",
+)  # fmt: skip
 
 
 def env(**kwargs: Any) -> AECEnv:
@@ -130,6 +146,14 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     ## Arguments
     ``cosplay_envs.diplomacy_v0.env(max_phases=20, negotiation_rounds=1, render_mode=None)``.
+
+    ## Snapshots
+    ``snapshot()`` returns a frozen ``DiplomacySnapshot`` (a copy of the engine game, deep
+    copies of the AEC bookkeeping and of the phase data: press, orders given, whose turn);
+    ``restore(snap)`` puts the env back, so ``last()`` and ``observe()`` give what they gave
+    then (it returns ``None``, as ``reset`` does). Each takes a few ms (copying the engine's
+    history). One snapshot restores any number of times; a snapshot of another game, or of an
+    env with other ``max_phases`` or ``negotiation_rounds``, raises ``ScenarioError``.
 
     ## Version history
     * v0: initial release.
@@ -225,6 +249,26 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         )
         self.phases_processed = done
         self._game.set_state({"name": phase, **tables})
+
+    # ------------------------------------------------------------------ snapshots
+    def snapshot(self) -> DiplomacySnapshot:
+        """Everything that decides the rest of the game, for :meth:`restore`."""
+        if not hasattr(self, "_stage"):
+            raise RuntimeError("call reset() before snapshot(): there is no game to capture")
+        rng = None if self._np_random is None else rng_state(self._np_random)
+        state = capture_state(self, _SNAPSHOT_FIELDS)
+        return DiplomacySnapshot(copy_game(self._game), state, rng, tuple(self._config().items()))
+
+    def restore(self, snapshot: DiplomacySnapshot) -> None:
+        """Go back to ``snapshot`` (PettingZoo style: returns ``None``, read ``last()``)."""
+        check_snapshot(snapshot, DiplomacySnapshot, self, self._config())
+        self._game = copy_game(snapshot.game)
+        apply_state(self, snapshot.state)
+        self._np_random = None if snapshot.rng is None else rng_from_state(snapshot.rng)
+
+    def _config(self) -> dict[str, Any]:
+        """The constructor arguments a snapshot must share with the env it is restored into."""
+        return {"max_phases": self.max_phases, "negotiation_rounds": self.negotiation_rounds}
 
     # ------------------------------------------------------------------ the turn structure
     def _begin_phase(self, finished: bool = False) -> None:

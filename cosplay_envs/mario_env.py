@@ -61,7 +61,10 @@ class MarioSnapshot:
 
     The emulator part is nes-py's opaque in-process state, so a snapshot restores exactly but
     cannot be pickled or sent to another process; for a portable scenario use the replay form
-    ``{"start_noops": n, "actions": [...]}`` (see the env card).
+    ``{"start_noops": n, "actions": [...]}`` (see the env card). Besides the emulator and the
+    counters it keeps what :meth:`SuperMarioEnv.restore` needs to hand back the step's own
+    ``(observation, info)``: whether the episode had ended, the last step's reward parts, and
+    the generator's state (:func:`~cosplay_envs.core.rng_state`; it draws the start no-ops).
     """
 
     emulator: Any
@@ -69,6 +72,17 @@ class MarioSnapshot:
     stage: int
     counters: dict[str, int | bool] = field(default_factory=dict)
     package: dict[str, Any] = field(default_factory=dict)
+    frame_skip: int | None = None
+    done: bool = False
+    reward_parts: dict[str, float] = field(default_factory=dict)
+    package_parts: dict[str, float] = field(default_factory=dict)
+    rng: dict[str, Any] | None = None
+    rng_seed: int | None = None
+
+    @property
+    def config(self) -> tuple[tuple[str, Any], ...]:
+        """The constructor arguments the env it is restored into must share."""
+        return (("world", self.world), ("stage", self.stage), ("frame_skip", self.frame_skip))
 
 
 class SuperMarioEnv(gym.Env):
@@ -167,6 +181,15 @@ class SuperMarioEnv(gym.Env):
     Without a state the start is preceded by ``np_random.integers(0, max_start_noops + 1)``
     no-op frames, so seeds give different starts and the same seed the same episode.
 
+    ## Snapshots
+    ``restore(snap)`` puts the env back in a :class:`MarioSnapshot`'s state (emulator,
+    counters, the generator) and returns the ``(observation, info)`` it had then, reward
+    parts included; one snapshot restores any number of times. ``reset(options={"state":
+    snap})`` loads the same game state as an episode start (zero reward parts, the generator
+    left as ``reset`` leaves it). A snapshot of another stage or ``frame_skip`` raises
+    ``ScenarioError``. Through ``gym.make`` use ``cosplay_envs.core.snapshot_env`` /
+    ``restore_env``, which also restore the ``TimeLimit`` step count.
+
     ## Arguments
     ``gym.make("cosplay/SuperMario-v0", render_mode=None, world=1, stage=1, frame_skip=4,
     max_start_noops=30)``
@@ -206,6 +229,8 @@ class SuperMarioEnv(gym.Env):
         self.observation_space = core.discrete_observation_space(grid, len(ACTIONS))
         self._mask = np.ones(len(ACTIONS), dtype=np.int8)
         self._counters: dict[str, int | bool] = {}
+        #: (reward parts, package reward parts) of the last step, as its info reported them.
+        self._last_parts: tuple[dict[str, float], dict[str, float]] = ({}, {})
         self._text = ""
         self._done = True
 
@@ -247,9 +272,11 @@ class SuperMarioEnv(gym.Env):
                     )
         self._done = False
         view = mario_ram.decode(self._nes.ram)
-        observation, info = self._observe(view, {p: 0.0 for p in _PACKAGE_PARTS})
-        info["reward_parts"] = {"progress": 0.0, "coins": 0.0, "time": 0.0, "flag": 0.0}
-        return observation, info
+        self._last_parts = (
+            {"progress": 0.0, "coins": 0.0, "time": 0.0, "flag": 0.0},
+            {p: 0.0 for p in _PACKAGE_PARTS},
+        )
+        return self._observe_last(view)
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Hold one of the seven actions for ``frame_skip`` frames (fewer if the episode ends)."""
@@ -259,8 +286,8 @@ class SuperMarioEnv(gym.Env):
         package_parts, terminated = self._advance(index)
         view = mario_ram.decode(self._nes.ram)
         parts = self._account(view, bool(package_parts.pop("flag_get")))
-        observation, info = self._observe(view, package_parts)
-        info["reward_parts"] = parts
+        self._last_parts = (parts, package_parts)
+        observation, info = self._observe_last(view)
         self._done = terminated
         return observation, float(sum(parts.values())), terminated, False, info
 
@@ -316,9 +343,34 @@ class SuperMarioEnv(gym.Env):
         if self._done and not self._counters:
             raise RuntimeError("call reset() before snapshot()")
         package = {name: getattr(self._nes, name) for name in _PACKAGE_TRACKERS}
+        rng = self._np_random
         return MarioSnapshot(
-            self._nes.dump_state(), self.world, self.stage, dict(self._counters), package
+            self._nes.dump_state(),
+            self.world,
+            self.stage,
+            dict(self._counters),
+            package,
+            frame_skip=self.frame_skip,
+            done=self._done,
+            reward_parts=dict(self._last_parts[0]),
+            package_parts=dict(self._last_parts[1]),
+            rng=None if rng is None else core.rng_state(rng),
+            rng_seed=self._np_random_seed,
         )
+
+    def restore(self, snapshot: MarioSnapshot) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Go back to ``snapshot``; returns the ``(observation, info)`` the env had then."""
+        core.check_snapshot(snapshot, MarioSnapshot, self, self._config())
+        self._load_snapshot(snapshot)
+        if snapshot.rng is not None:
+            core.set_np_random(self, snapshot.rng, snapshot.rng_seed)
+        self._done = snapshot.done
+        self._last_parts = (dict(snapshot.reward_parts), dict(snapshot.package_parts))
+        return self._observe_last(mario_ram.decode(self._nes.ram))
+
+    def _config(self) -> dict[str, Any]:
+        """The constructor arguments a snapshot must share with the env it is restored into."""
+        return {"world": self.world, "stage": self.stage, "frame_skip": self.frame_skip}
 
     def _load_snapshot(self, snap: MarioSnapshot) -> None:
         if (snap.world, snap.stage) != (self.world, self.stage):
@@ -332,6 +384,13 @@ class SuperMarioEnv(gym.Env):
         self._counters = dict(snap.counters)
 
     # --------------------------------------------------------------------------- observing
+    def _observe_last(self, view: mario_ram.RamView) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Observation and info now, with the last step's reward parts (copied: infos leave)."""
+        parts, package_parts = self._last_parts
+        observation, info = self._observe(view, package_parts)
+        info["reward_parts"] = dict(parts)
+        return observation, info
+
     def _observe(
         self, view: mario_ram.RamView, package_parts: dict[str, float]
     ) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from io import StringIO
 from typing import Any
 
@@ -13,11 +14,36 @@ from gymnasium import spaces
 from cosplay_envs import core
 from cosplay_envs.games import tetris as rules
 
-__all__ = ["TetrisEnv"]
+__all__ = ["TetrisEnv", "TetrisSnapshot"]
 
 SCORINGS = ("lmgame", "nes")
 #: The fields ``reset(options={"state": ...})`` reads; any other key is a ScenarioError.
 _SCENARIO_FIELDS = ("board", "current", "queue", "lines", "score")
+
+
+@dataclass(frozen=True, eq=False)
+class TetrisSnapshot:
+    """A Tetris game in progress, from :meth:`TetrisEnv.snapshot` (``==`` is identity).
+
+    Attributes:
+        game: board (read-only), current piece, queue, the rest of the bag and the tallies.
+        score: cumulative score under the env's scoring.
+        illegal: illegal actions so far.
+        lines_cleared: lines the step that led here cleared (0 after ``reset``).
+        illegal_reason: that step's ``info["illegal_reason"]``, or ``None``.
+        rng: the generator's state (:func:`~cosplay_envs.core.rng_state`): the next bags.
+        rng_seed: the env's ``np_random_seed``.
+        config: ``(("scoring", s), ("preview", n))`` of the env it came from.
+    """
+
+    game: rules.TetrisState
+    score: int
+    illegal: int
+    lines_cleared: int
+    illegal_reason: str | None
+    rng: dict[str, Any]
+    rng_seed: int | None
+    config: tuple[tuple[str, Any], ...]
 
 
 class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
@@ -132,6 +158,14 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     - ``preview``: number of queued pieces shown (0-14).
     - ``render_mode``: ``"ansi"`` makes ``render()`` return the text.
 
+    ## Snapshots
+    ``snapshot()`` returns a frozen :class:`TetrisSnapshot` (the game, the rest of the 7-bag,
+    the counters, the generator's state); ``restore(snap)`` puts the env back and returns the
+    ``(observation, info)`` it had then, so the same placements bring the same pieces. One
+    snapshot restores any number of times. A snapshot of another game, or of an env with
+    other ``scoring`` or ``preview``, raises ``ScenarioError``. Through ``gym.make`` use
+    ``cosplay_envs.core.snapshot_env`` / ``restore_env`` (they restore the ``TimeLimit`` too).
+
     ## Version history
     - v0: initial version.
     """
@@ -162,6 +196,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         self._game: rules.TetrisGame | None = None
         self._score = 0
         self._illegal = 0
+        #: (lines cleared, illegal reason or None) of the last step: what its info reported.
+        self._last: tuple[int, str | None] = (0, None)
 
     # -- Gymnasium API -------------------------------------------------------------------
 
@@ -175,6 +211,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; accepted: 'state'")
         self._illegal = 0
+        self._last = (0, None)
         if "state" in options:
             self._game, self._score = self._load(options["state"])
         else:
@@ -187,18 +224,42 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         index = core.action_index(action, rules.N_ACTIONS)
         game = self._require_game()
         result = game.place(index)
-        extra: dict[str, Any] = {}
         if result is None:
             self._illegal += 1
-            extra["illegal_reason"] = self._illegal_reason(game, index)
-            reward, cleared = 0, 0
+            self._last = (0, rules.illegal_reason(game, index))
+            reward = 0
         else:
             reward = result.lmgame_points if self.scoring == "lmgame" else result.nes_points
-            cleared = result.lines
+            self._last = (result.lines, None)
             self._score += reward
-        obs, info = self._observe(lines_cleared=cleared)
-        info.update(extra)
+        obs, info = self._observe()
         return obs, float(reward), game.over, False, info
+
+    def snapshot(self) -> TetrisSnapshot:
+        """Everything that decides the rest of the episode, for :meth:`restore`."""
+        game = self._require_game()
+        return TetrisSnapshot(
+            game.state(),
+            self._score,
+            self._illegal,
+            *self._last,
+            core.rng_state(self.np_random),
+            self._np_random_seed,
+            tuple(self._config().items()),
+        )
+
+    def restore(self, snapshot: TetrisSnapshot) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Go back to ``snapshot``; returns the ``(observation, info)`` the env had then."""
+        core.check_snapshot(snapshot, TetrisSnapshot, self, self._config())
+        core.set_np_random(self, snapshot.rng, snapshot.rng_seed)
+        self._game = rules.TetrisGame.from_state(snapshot.game, self.np_random)
+        self._score, self._illegal = snapshot.score, snapshot.illegal
+        self._last = (snapshot.lines_cleared, snapshot.illegal_reason)
+        return self._observe()
+
+    def _config(self) -> dict[str, Any]:
+        """The constructor arguments a snapshot must share with the env it is restored into."""
+        return {"scoring": self.scoring, "preview": self.preview}
 
     def render(self) -> str | None:
         """The text observation (``render_mode="ansi"``); ``None`` without a render mode."""
@@ -211,23 +272,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
 
     def _require_game(self) -> rules.TetrisGame:
         if self._game is None:
-            raise RuntimeError("call reset() before step() or render()")
+            raise RuntimeError("call reset() before step(), render() or snapshot()")
         return self._game
-
-    @staticmethod
-    def _illegal_reason(game: rules.TetrisGame, index: int) -> str:
-        name = rules.ACTION_NAMES[index]
-        letter = rules.PIECES[game.current]
-        if game.over:
-            return f"{name}: the game is over"
-        rotation, column = divmod(index, rules.COLS)
-        shape = rules.SHAPES[game.current][rotation]
-        if shape is None:
-            return f"{name}: rotation {rotation} of {letter} repeats an earlier rotation"
-        if column > rules.COLS - shape.width:
-            last = rules.COLS - shape.width
-            return f"{name}: {letter} rotation {rotation} is {shape.width} wide; last column {last}"
-        return f"{name}: {letter} would stick out above the board"
 
     def _load(self, state: Any) -> tuple[rules.TetrisGame, int]:
         board = core.require_grid(
@@ -279,7 +325,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             raise core.ScenarioError(f"field {field!r} must be a non-negative int, got {value!r}")
         return int(value)
 
-    def _observe(self, lines_cleared: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
+    def _observe(self) -> tuple[dict[str, Any], dict[str, Any]]:
         game = self._require_game()
         previews = rules.preview_placements(game.board, game.heights, game.current)
         if game.over:
@@ -294,7 +340,10 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             "text": self._text(game, previews) if self.text_enabled else "",
             "action_mask": previews.mask.copy(),
         }
-        return obs, self._info(game, previews, lines_cleared)
+        info = self._info(game, previews, self._last[0])
+        if self._last[1] is not None:
+            info["illegal_reason"] = self._last[1]
+        return obs, info
 
     def _info(
         self, game: rules.TetrisGame, previews: rules.Previews, lines_cleared: int

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -11,13 +12,16 @@ from gymnasium import spaces
 from cosplay_envs.core import (
     ScenarioError,
     action_index,
+    check_snapshot,
     discrete_observation_space,
     require_field,
     require_grid,
+    rng_state,
+    set_np_random,
 )
 from cosplay_envs.games import twenty48 as rules
 
-__all__ = ["TwentyFortyEightEnv"]
+__all__ = ["TwentyFortyEightEnv", "TwentyFortyEightSnapshot"]
 
 _TILE_VALUES = [0] + [1 << e for e in range(1, rules.MAX_EXPONENT + 1)]
 #: Board cells as fixed-width text, indexed by exponent (width 7 fits 131072).
@@ -49,6 +53,33 @@ def _empty_bucket(n: int) -> str:
 
 
 _EMPTY_BUCKET = [_empty_bucket(n) for n in range(17)]
+
+
+@dataclass(frozen=True)
+class TwentyFortyEightSnapshot:
+    """A 2048 game in progress, from :meth:`TwentyFortyEightEnv.snapshot`.
+
+    Attributes:
+        board: the 16 cells as log2 exponents, row-major (a tuple: nothing to alias).
+        score: cumulative merge score.
+        moves: board-changing moves so far.
+        illegal_moves: no-op moves so far.
+        last_reward: the reward of the step that led here (0 after ``reset``), for its info.
+        last_illegal: the direction id of the illegal move that led here, or ``None``.
+        rng: the generator's state (:func:`~cosplay_envs.core.rng_state`): the tile spawns.
+        rng_seed: the env's ``np_random_seed``.
+        config: constructor arguments that change the game; 2048 has none.
+    """
+
+    board: tuple[int, ...]
+    score: int
+    moves: int
+    illegal_moves: int
+    last_reward: int
+    last_illegal: int | None
+    rng: dict[str, Any]
+    rng_seed: int | None
+    config: tuple[tuple[str, Any], ...] = ()
 
 
 class TwentyFortyEightEnv(gym.Env):
@@ -134,6 +165,14 @@ class TwentyFortyEightEnv(gym.Env):
     ``gym.make("cosplay/2048-v0", text=True, render_mode=None)``; ``text=False`` leaves the
     text field empty (faster, for numeric-only learners); ``max_episode_steps`` overrides 200.
 
+    ## Snapshots
+    ``snapshot()`` returns a frozen :class:`TwentyFortyEightSnapshot` (board, score, counters,
+    the last step's reward and illegal move, the generator's state); ``restore(snap)`` puts the
+    env back and returns the ``(observation, info)`` it had then, so the same actions spawn
+    the same tiles. One snapshot restores any number of times; a snapshot of another game
+    raises ``ScenarioError``. Through ``gym.make`` use ``cosplay_envs.core.snapshot_env`` /
+    ``restore_env``, which also restore the ``TimeLimit`` step count.
+
     ## Version history
     - v0: initial release.
     """
@@ -151,6 +190,9 @@ class TwentyFortyEightEnv(gym.Env):
         self._score = 0
         self._moves = 0
         self._illegal = 0
+        #: (reward, illegal direction or None) of the last step: what its info reported.
+        self._last: tuple[int, int | None] = (0, None)
+        self._started = False
         self._set_board((0,) * 16)
 
     def reset(
@@ -166,6 +208,8 @@ class TwentyFortyEightEnv(gym.Env):
             board, self._score = _load_scenario(state)
         self._moves = 0
         self._illegal = 0
+        self._last = (0, None)
+        self._started = True
         self._set_board(board)
         return self._observation(), self._info(0)
 
@@ -180,12 +224,43 @@ class TwentyFortyEightEnv(gym.Env):
             self._score += reward
             self._moves += 1
             self._set_board(board)
+            self._last = (reward, None)
             info = self._info(reward)
         else:
             self._illegal += 1
+            self._last = (0, direction)
             info = self._info(0)
             info["illegal_reason"] = _ILLEGAL_REASON[direction]
         return self._observation(), reward, self._legal == 0, False, info
+
+    def snapshot(self) -> TwentyFortyEightSnapshot:
+        """Everything that decides the rest of the episode, for :meth:`restore`."""
+        if not self._started:
+            raise RuntimeError("call reset() before snapshot(): there is no game to capture")
+        return TwentyFortyEightSnapshot(
+            self._board,
+            self._score,
+            self._moves,
+            self._illegal,
+            *self._last,
+            rng_state(self.np_random),
+            self._np_random_seed,
+        )
+
+    def restore(self, snapshot: TwentyFortyEightSnapshot) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Go back to ``snapshot``; returns the ``(observation, info)`` the env had then."""
+        check_snapshot(snapshot, TwentyFortyEightSnapshot, self, {})
+        set_np_random(self, snapshot.rng, snapshot.rng_seed)
+        self._score = snapshot.score
+        self._moves = snapshot.moves
+        self._illegal = snapshot.illegal_moves
+        self._last = (snapshot.last_reward, snapshot.last_illegal)
+        self._started = True
+        self._set_board(snapshot.board)
+        info = self._info(snapshot.last_reward)
+        if snapshot.last_illegal is not None:
+            info["illegal_reason"] = _ILLEGAL_REASON[snapshot.last_illegal]
+        return self._observation(), info
 
     def render(self) -> str | None:
         """The text view (``render_mode="ansi"``); ``None`` without a render mode."""

@@ -138,16 +138,25 @@ class ExpectimaxPolicy:
 
     def best_move(self, board: rules.Board) -> int:
         """Search ``board`` (a tuple of 16 exponents); 0 when no move is legal."""
-        depth = self.depth + (1 if board.count(0) <= self.deepen_at else 0)
-        self._cache = {}
         best_action, best_value = 0, -np.inf
-        for action, (changed, _, _, lines) in enumerate(rules.outcomes(board)):
-            if not changed:
-                continue
-            value = self._chance(rules.result_board(action, lines), depth - 1)
+        for action, value in self.move_values(board).items():
             if value > best_value:
                 best_action, best_value = action, value
         return best_action
+
+    def move_values(self, board: rules.Board) -> dict[int, float]:
+        """The searched value of each legal move of ``board`` (what :meth:`best_move` ranks).
+
+        Also the teacher's judgement of a move made by someone else: training benchmarks
+        score a decision by the value its move has here.
+        """
+        depth = self.depth + (1 if board.count(0) <= self.deepen_at else 0)
+        self._cache = {}
+        return {
+            action: self._chance(rules.result_board(action, lines), depth - 1)
+            for action, (changed, _, _, lines) in enumerate(rules.outcomes(board))
+            if changed
+        }
 
     def _chance(self, after: rules.Board, depth: int) -> float:
         """Expected value over the spawn that follows a move (``after`` is pre-spawn)."""

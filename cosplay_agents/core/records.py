@@ -18,6 +18,7 @@ from typing import Any
 
 __all__ = [
     "DECISION_SCHEMA",
+    "PURPOSE_FUNCTIONS",
     "SCHEMA_KEY",
     "CallRecord",
     "DecisionRecord",
@@ -29,6 +30,11 @@ __all__ = [
 DECISION_SCHEMA = 1
 #: The key under which the JSON form carries its version (``Step.extras[SCHEMA_KEY]``).
 SCHEMA_KEY = "decision_schema"
+
+
+#: The adapter function (see :mod:`cosplay_agents.core.adapters`) each call purpose serves;
+#: ``"intention"`` calls go to the base model and train nothing.
+PURPOSE_FUNCTIONS: dict[str, str] = {"action": "action", "skill_selection": "retrieval"}
 
 
 class RecordSchemaError(ValueError):
@@ -91,6 +97,11 @@ class CallRecord:
     completion_tokens: int = 0
     training: SampledTokens | None = None
 
+    @property
+    def function(self) -> str | None:
+        """The adapter function this call served (``None``: a base-model call)."""
+        return PURPOSE_FUNCTIONS.get(self.purpose)
+
     def as_dict(self) -> dict[str, Any]:
         """JSON form; ``training`` only when present (most calls have none)."""
         out = asdict(self)
@@ -142,6 +153,12 @@ class DecisionRecord:
         parse: how the action was read (a parse rule, ``constrained:...``, ``fallback``).
         fallback: whether a rule replaced the model's reply for the action.
         action_text: the action's name.
+        options: the option names the action prompt numbered 1..K (what a reply is read
+            against, so training parses a resampled reply exactly as the agent did).
+        option_actions: the env action of each option, in the same order.
+        truncation: how the action prompt was shrunk to fit its token budget
+            (``{"truncated": bool, "view_chars": [asked, kept], "history": [asked, kept],
+            "prompt_tokens": n, "limit": n}``; empty without a budget).
         skills_mode: the agent's skills mode (``bank``, ``fixed``, ``none``).
         adapters_mode: its adapter use (``True``, ``False``, ``auto``, as text).
         calls: every model call of the decision, in order.
@@ -168,6 +185,9 @@ class DecisionRecord:
     parse: str = ""
     fallback: bool = False
     action_text: str = ""
+    options: list[str] = field(default_factory=list)
+    option_actions: list[Any] = field(default_factory=list)
+    truncation: dict[str, Any] = field(default_factory=dict)
     skills_mode: str = ""
     adapters_mode: str = ""
     calls: list[CallRecord] = field(default_factory=list)

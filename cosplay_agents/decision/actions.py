@@ -7,13 +7,14 @@ free-form messages, and Diplomacy's one-order-per-unit turns.
 
 from __future__ import annotations
 
-from collections.abc import Generator, Mapping
+from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from cosplay_agents.core.chat import ChatResult
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.core.records import CallRecord, SampledTokens
+from cosplay_agents.decision.budget import PromptBudget, Truncation
 from cosplay_agents.decision.parsing import (
     Parsed,
     parse_choice,
@@ -22,7 +23,7 @@ from cosplay_agents.decision.parsing import (
 )
 from cosplay_agents.decision.prompts import action_messages, orders_messages
 
-__all__ = ["ChatRequest", "call_record", "choose_action", "served_adapters"]
+__all__ = ["ActionChoice", "ChatRequest", "call_record", "choose_action", "served_adapters"]
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,40 @@ class ChatRequest:
     kwargs: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class ActionChoice:
+    """What one action request decided.
+
+    Attributes:
+        action: the env action to play.
+        name: its name (for history and records).
+        parse: how the reply was read (a parse rule, ``constrained:...``, ``fallback``).
+        fallback: 1 when a rule replaced the model's reply, else 0.
+        result: the model's reply (None when there was nothing to ask).
+        options: the option names the prompt numbered 1..K (what a reply is parsed against).
+        option_actions: the env action of each option, in the same order.
+        truncation: how the prompt was shrunk to fit its budget.
+    """
+
+    action: Any
+    name: str
+    parse: str
+    fallback: int
+    result: ChatResult | None
+    options: list[str] = field(default_factory=list)
+    option_actions: list[Any] = field(default_factory=list)
+    truncation: Truncation = field(default_factory=Truncation)
+
+
+def _build(
+    budget: PromptBudget | None, build: Callable[[dict[str, Any]], Any], context: dict[str, Any]
+) -> tuple[Any, Truncation]:
+    """Messages from ``build(context)``, fitted to ``budget`` when there is one."""
+    if budget is None:
+        return build(context), Truncation()
+    return budget.fit(build, context)
+
+
 def choose_action(
     game: str,
     observation: Any,
@@ -46,16 +81,25 @@ def choose_action(
     adapter: str | None,
     constrained: bool,
     counts: dict[str, int],
-) -> Generator[ChatRequest, ChatResult, tuple[Any, str, str, int, ChatResult | None]]:
-    """Ask for and parse the action; return (action, name, parse rule, fallback?, result).
+    budget: PromptBudget | None = None,
+) -> Generator[ChatRequest, ChatResult, ActionChoice]:
+    """Ask for and parse the action.
 
     Three shapes: Diplomacy orders (``info["legal_orders"]``: one order per unit, units the
     reply left out hold), Discrete games (``action_mask``: an id among the legal ids, named by
     ``valid_actions``), and text actions (Avalon, Diplomacy press: an option or a free form).
+    With a ``budget``, the prompt is fitted to it (see :mod:`cosplay_agents.decision.budget`).
     """
     legal_orders = info.get("legal_orders")
     if isinstance(legal_orders, Mapping) and legal_orders:
-        messages, flat = orders_messages(game, legal_orders=legal_orders, **context)
+        flat: list[str] = []
+
+        def build_orders(ctx: dict[str, Any]) -> list[dict[str, str]]:
+            messages, numbered = orders_messages(game, legal_orders=legal_orders, **ctx)
+            flat[:] = numbered
+            return messages
+
+        messages, cut = _build(budget, build_orders, context)
         request = ChatRequest("action", messages, adapter)
         result = yield request
         calls.append(call_record(request, result))
@@ -70,13 +114,15 @@ def choose_action(
                 orders.append(hold if hold in legal else legal[0])
                 counts["units_defaulted"] += 1
         text = "\n".join(orders)
-        return text, text, method, int(not chosen), result
+        return ActionChoice(text, text, method, int(not chosen), result, flat, flat, cut)
     if isinstance(observation, Mapping) and "action_mask" in observation:
         ids = [int(i) for i in legal_action_ids(observation)]
         valid = [str(v) for v in info.get("valid_actions") or []]
         names = valid if len(valid) == len(ids) else [str(i) for i in ids]
         choices = names if constrained else None
-        messages = action_messages(game, options=names, **context)
+        messages, cut = _build(
+            budget, lambda ctx: action_messages(game, options=names, **ctx), context
+        )
         request = ChatRequest("action", messages, adapter, choices)
         result = yield request
         calls.append(call_record(request, result))
@@ -85,28 +131,32 @@ def choose_action(
             parsed = parse_choice(result.text, names)
         if parsed.ok:
             k = int(parsed.index)  # type: ignore[arg-type]
-            return ids[k], names[k], parsed.method, 0, result
-        return ids[0], names[0], "fallback", 1, result
+            return ActionChoice(ids[k], names[k], parsed.method, 0, result, names, ids, cut)
+        return ActionChoice(ids[0], names[0], "fallback", 1, result, names, ids, cut)
     valid = [str(v) for v in info.get("valid_actions") or []]
     templates = [str(t) for t in info.get("action_templates") or []]
     templates += [v for v in valid if "<" in v and v not in templates]
     concrete = [v for v in valid if "<" not in v]
     if not concrete and not templates:
-        return "", "", "no_options", 1, None
+        return ActionChoice("", "", "no_options", 1, None)
     use_choices = constrained and concrete and not templates
-    messages = action_messages(game, options=concrete, templates=templates, **context)
+    messages, cut = _build(
+        budget,
+        lambda ctx: action_messages(game, options=concrete, templates=templates, **ctx),
+        context,
+    )
     request = ChatRequest("action", messages, adapter, concrete if use_choices else None)
     result = yield request
     calls.append(call_record(request, result))
     parsed = _parse_constrained(result, concrete) if use_choices else None
     if parsed is not None and parsed.ok:
         pick = concrete[int(parsed.index)]  # type: ignore[arg-type]
-        return pick, pick, parsed.method, 0, result
+        return ActionChoice(pick, pick, parsed.method, 0, result, concrete, concrete, cut)
     action, method = parse_message_action(result.text, concrete, templates)
     if action is not None:
-        return action, action, method, 0, result
+        return ActionChoice(action, action, method, 0, result, concrete, concrete, cut)
     default = concrete[0] if concrete else ""
-    return default, default, "fallback", 1, result
+    return ActionChoice(default, default, "fallback", 1, result, concrete, concrete, cut)
 
 
 def served_adapters(backend: Any) -> set[str]:

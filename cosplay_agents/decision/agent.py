@@ -43,6 +43,7 @@ from cosplay_agents.decision.actions import (
     choose_action,
     served_adapters,
 )
+from cosplay_agents.decision.budget import PromptBudget
 from cosplay_agents.decision.parsing import parse_choice, parse_intention
 from cosplay_agents.decision.prompts import (
     intention_messages,
@@ -73,6 +74,19 @@ _INTENTION_MODES = ("reply", "rules", "llm")
 Decision = Generator[ChatRequest, ChatResult, Any]
 
 
+def _budget(backend: Any, max_prompt_tokens: int | None) -> PromptBudget | None:
+    """The action prompt's budget: the given limit, else the backend's own, else none.
+
+    A backend with a tokenizer (``count_tokens``) measures prompts exactly; otherwise the
+    tokenizer-free estimate is used.
+    """
+    limit = max_prompt_tokens or getattr(backend, "max_prompt_tokens", None)
+    if not limit:
+        return None
+    count = getattr(backend, "count_tokens", None)
+    return PromptBudget(int(limit), count) if callable(count) else PromptBudget(int(limit))
+
+
 class SkillAgent:
     """The COS-PLAY decision agent: a policy over any chat backend.
 
@@ -100,6 +114,10 @@ class SkillAgent:
         max_tokens: completion budget of each call.
         history: recent (action, reward) pairs shown in the prompt.
         max_view_chars: how much of the env's text view the prompt includes.
+        max_prompt_tokens: the action prompt's token budget (default: the backend's
+            ``max_prompt_tokens`` if it has one, else none). Over budget, the view and then
+            the history shrink; the rules, state, skill block and legal actions never do
+            (:mod:`cosplay_agents.decision.budget`); every shrink is counted.
         seed: base seed of sampling (per call: seed + decision index).
         name: the agent's name in records.
     """
@@ -122,6 +140,7 @@ class SkillAgent:
         max_tokens: int = 64,
         history: int = 5,
         max_view_chars: int = 2000,
+        max_prompt_tokens: int | None = None,
         seed: int | None = None,
         name: str = "cosplay",
     ) -> None:
@@ -147,6 +166,7 @@ class SkillAgent:
         self.max_tokens = max_tokens
         self.history_len = history
         self.max_view_chars = max_view_chars
+        self.budget = _budget(backend, max_prompt_tokens)
         self.name = name
         self._served: set[str] | None = None
         self._seed = seed
@@ -195,6 +215,7 @@ class SkillAgent:
             "intention_fallbacks": 0,
             "switches": 0,
             "units_defaulted": 0,
+            "truncations": 0,
         }
         self._summary: StateSummary | None = None
         self._intention = ""
@@ -331,7 +352,7 @@ class SkillAgent:
             "view": view,
             "max_view_chars": self.max_view_chars,
         }
-        action, action_name, parse, fallback, result = yield from choose_action(
+        choice = yield from choose_action(
             game,
             observation,
             info,
@@ -340,6 +361,13 @@ class SkillAgent:
             adapter=self._adapter("action"),
             constrained=self.constrained,
             counts=self.counts,
+            budget=self.budget,
+        )
+        action, action_name, fallback, result = (
+            choice.action,
+            choice.name,
+            choice.fallback,
+            choice.result,
         )
         if self.intention_mode == "reply":
             stated = parse_intention(result.text) if result is not None else None
@@ -348,6 +376,7 @@ class SkillAgent:
             self._intention = intention
         self.counts["decisions"] += 1
         self.counts["fallbacks"] += fallback
+        self.counts["truncations"] += choice.truncation.truncated
         self._history.append((action_name, 0.0))
         self._awaiting_outcome = True
         action_call = calls[-1] if calls and calls[-1].purpose == "action" else None
@@ -366,9 +395,12 @@ class SkillAgent:
             prompt=action_call.messages if action_call is not None else [],
             completion=action_call.completion if action_call is not None else "",
             adapter=action_call.adapter if action_call is not None else None,
-            parse=parse,
+            parse=choice.parse,
             fallback=bool(fallback),
             action_text=action_name,
+            options=list(choice.options),
+            option_actions=list(choice.option_actions),
+            truncation=choice.truncation.as_dict() if self.budget is not None else {},
             skills_mode=self.skills_mode,
             adapters_mode=str(self.use_adapters),
             calls=calls,

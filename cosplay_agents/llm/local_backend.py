@@ -215,6 +215,10 @@ class LocalBackend:
         with self._lock:
             self.model = None
 
+    def count_tokens(self, messages: Sequence[Message]) -> int:
+        """The prompt's exact token count (chat template included), for prompt budgets."""
+        return len(self.tokenizer(self._prompt(messages), add_special_tokens=False).input_ids)
+
     # -- internals ------------------------------------------------------------------------
 
     def _prompt(self, messages: Sequence[Message]) -> str:

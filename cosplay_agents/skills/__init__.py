@@ -21,6 +21,7 @@ from cosplay_agents.skills.bank import (
 )
 from cosplay_agents.skills.boundaries import BoundaryConfig, Candidate, propose_boundaries
 from cosplay_agents.skills.contracts import ContractConfig
+from cosplay_agents.skills.llm_hooks import LLMCounts, StageCounts
 from cosplay_agents.skills.maintenance import MaintenanceConfig
 from cosplay_agents.skills.pipeline import SequenceReport, SkillBankAgent, UpdateReport
 from cosplay_agents.skills.segmentation import NEW, Segment, SegmentationConfig
@@ -37,6 +38,7 @@ __all__ = [
     "EffectContract",
     "GrowthPoint",
     "Instance",
+    "LLMCounts",
     "MaintenanceConfig",
     "Mutation",
     "Segment",
@@ -46,6 +48,7 @@ __all__ = [
     "SkillBank",
     "SkillBankAgent",
     "SkillProtocol",
+    "StageCounts",
     "UpdateReport",
     "gini",
     "growth_table",

@@ -20,7 +20,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
 from cosplay_agents.skills.bank import EffectContract, Instance, Skill, SkillBank, VersionRecord
-from cosplay_agents.skills.llm_hooks import StageLLM, ask_json
+from cosplay_agents.skills.llm_hooks import StageLLM, ask_json, counts_of
 
 __all__ = [
     "ContractConfig",
@@ -197,18 +197,33 @@ def _enrich(
     reply = ask_json(backend, messages, function="contract", context=context)
     if reply is None:
         return None
-    proposed = set(learned.literals())
+    current = learned.literals()
+    offered: set[str] = set()  # proposed literals beyond the consensus
+    malformed = 0
+    proposed = set(current)
     for sign, key in (("+", "add"), ("-", "delete")):
         items = reply.get(key, [])
         if not isinstance(items, list):
             continue
         for item in items:
+            if not isinstance(item, str):
+                malformed += 1
+                continue
             lit = f"{sign}{item}"
-            if isinstance(item, str) and counts[lit] >= cfg.llm_min_frequency * len(pool):
+            if lit not in current:
+                offered.add(lit)
+            if counts[lit] >= cfg.llm_min_frequency * len(pool):
                 proposed.add(lit)
-    if proposed == set(learned.literals()):
-        return None
-    ranked = sorted(proposed, key=lambda x: (-counts[x], x))[: cfg.max_literals]
-    enriched = _from_literals(ranked, len(pool))
-    enriched = replace(enriched, pass_rate=pass_rate(enriched, pool, cfg.literal_pass_fraction))
-    return enriched if enriched.pass_rate >= cfg.pass_threshold else None
+    enriched: EffectContract | None = None
+    if proposed != set(current):
+        ranked = sorted(proposed, key=lambda x: (-counts[x], x))[: cfg.max_literals]
+        enriched = _from_literals(ranked, len(pool))
+        enriched = replace(enriched, pass_rate=pass_rate(enriched, pool, cfg.literal_pass_fraction))
+        if enriched.pass_rate < cfg.pass_threshold:
+            enriched = None
+    tally = counts_of(backend)
+    if tally is not None:
+        accepted = len(offered & enriched.literals()) if enriched is not None else 0
+        tally.literals_accepted += accepted
+        tally.literals_rejected += len(offered) - accepted + malformed
+    return enriched

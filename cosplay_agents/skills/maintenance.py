@@ -15,8 +15,9 @@ Operations (COS-PLAY section 4.2, "Skill Bank Maintenance"):
   its instances and could not be split, stops labelling.
 
 Every proposed mutation may be shown to a curator (an LLM through the chat-backend protocol),
-which answers ``approve`` or ``veto``; a veto is logged and the bank left unchanged. Every
-applied mutation is logged with its evidence.
+which answers ``approve`` or ``veto``; a veto is logged and the bank left unchanged. A reply
+that is neither (empty, or unparseable) counts as a veto too, logged as such. Every applied
+mutation is logged with its evidence.
 """
 
 from __future__ import annotations
@@ -119,6 +120,13 @@ def cluster(instances: Sequence[Instance], similarity: float) -> list[list[Insta
 
 
 def _approved(curator: StageLLM | None, bank: SkillBank, prop: Proposal) -> bool:
+    """Whether ``prop`` may be applied: always without a curator, else only on ``approve``.
+
+    A reply that is neither verdict (empty, declined by a group sampler, or unparseable) is
+    a veto: the curator exists to stop mutations, so an answer it did not give must not let
+    one through. It is logged as a veto saying the reply was unusable, and the ask is
+    counted as a fallback in the curator's counts.
+    """
     if curator is None:
         return True
     prompt = (
@@ -133,10 +141,14 @@ def _approved(curator: StageLLM | None, bank: SkillBank, prop: Proposal) -> bool
     }
     messages = [{"role": "user", "content": prompt}]
     verdict = choose(curator, messages, ["approve", "veto"], function="curator", context=context)
+    if verdict == "approve":
+        return True
     if verdict == "veto":
-        bank.log("veto", prop.skills, f"curator vetoed {prop.op}: {prop.reason}", **prop.evidence)
-        return False
-    return True
+        why = f"curator vetoed {prop.op}: {prop.reason}"
+    else:
+        why = f"curator reply unusable, treated as a veto of {prop.op}: {prop.reason}"
+    bank.log("veto", prop.skills, why, **prop.evidence)
+    return False
 
 
 def _new_skill(bank: SkillBank, instances: list[Instance], ccfg: ContractConfig) -> Skill | None:

@@ -10,7 +10,8 @@ Re-decoding an episode already in the bank replaces its earlier segments, so pas
 accumulated rollout set again (as the co-evolution loop does) never double-counts evidence.
 Everything is deterministic without an LLM; the optional backends are a segment re-ranker, a
 contract summariser, a protocol writer and a curator, all through
-:class:`~cosplay_agents.core.chat.ChatBackend`.
+:class:`~cosplay_agents.core.chat.ChatBackend`; what each of their asks came to (used, or
+replaced by a rule) is counted in the update's report.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from cosplay_agents.skills.bank import GrowthPoint, Instance, SkillBank
 from cosplay_agents.skills.boundaries import BoundaryConfig, propose_boundaries
 from cosplay_agents.skills.contracts import ContractConfig, learn_contracts
 from cosplay_agents.skills.effects import SeatSequence, sequences
-from cosplay_agents.skills.llm_hooks import stage_model
+from cosplay_agents.skills.llm_hooks import LLMCounts, StageModel, stage_model
 from cosplay_agents.skills.maintenance import MaintenanceConfig, maintain
 from cosplay_agents.skills.protocol_text import skill_category, skill_name, write_protocol
 from cosplay_agents.skills.segmentation import NEW, Segment, SegmentationConfig, SkillIndex
@@ -62,13 +63,24 @@ class SequenceReport:
 
 @dataclass
 class UpdateReport:
-    """What one bank update did."""
+    """What one bank update did.
+
+    Attributes:
+        update: the bank's update number after this update.
+        sequences: how each seat sequence was decoded.
+        refined: skills whose contract was refined.
+        operations: maintenance op -> skill ids touched.
+        growth: the bank's growth point after the update.
+        llm: what the LLM stages' asks came to in this update (used, or which fallback), so a
+            rule standing in for a model is always visible next to the result.
+    """
 
     update: int
     sequences: list[SequenceReport] = field(default_factory=list)
     refined: list[str] = field(default_factory=list)
     operations: dict[str, list[str]] = field(default_factory=dict)
     growth: GrowthPoint | None = None
+    llm: LLMCounts = field(default_factory=LLMCounts)
 
     def summary(self) -> dict[str, Any]:
         """Counts for logs and the harness report (JSON-safe)."""
@@ -81,6 +93,7 @@ class UpdateReport:
             "refined": len(self.refined),
             **{op: len(ids) for op, ids in self.operations.items()},
             "growth": asdict(self.growth) if self.growth else None,
+            "llm": self.llm.as_dict(),
         }
 
 
@@ -101,7 +114,9 @@ class SkillBankAgent:
         adapters: which adapter serves each function (default: one per function).
 
     Each LLM is any :class:`~cosplay_agents.core.chat.ChatBackend` (an OpenAI-compatible
-    server, the local model, the fake server) or training's group sampler.
+    server, the local model, the fake server) or training's group sampler. Every ask an
+    :meth:`update` makes is counted in its report's ``llm`` (a counter given on a
+    :class:`~cosplay_agents.skills.llm_hooks.StageModel` is replaced by the update's own).
     """
 
     def __init__(
@@ -129,11 +144,17 @@ class SkillBankAgent:
         self.protocol_writer = stage_model(protocol_writer, adapters, "contract")
         self.curator = stage_model(curator, adapters, "curator")
 
-    def decode(self, seq: SeatSequence, index: SkillIndex | None = None) -> SequenceReport:
-        """Stages 1 and 2 on one sequence against the current bank (the bank is not changed)."""
+    def decode(
+        self, seq: SeatSequence, index: SkillIndex | None = None, llm: LLMCounts | None = None
+    ) -> SequenceReport:
+        """Stages 1 and 2 on one sequence against the current bank (the bank is not changed).
+
+        Re-ranking asks are counted in ``llm`` when it is given.
+        """
         index = index or SkillIndex(self.bank.active_skills(), self.segmentation)
         cands, flicker = propose_boundaries(seq, self.boundary)
-        segs = _decode(seq, cands, index, flicker, self.segmentation, self.reranker)
+        reranker = _counting(self.reranker, llm)
+        segs = _decode(seq, cands, index, flicker, self.segmentation, reranker)
         return SequenceReport(
             seq.episode_id, tuple(c.t for c in cands), tuple(segs), tuple(s.label for s in segs)
         )
@@ -143,6 +164,7 @@ class SkillBankAgent:
         bank = self.bank
         bank.updates += 1
         report = UpdateReport(update=bank.updates)
+        llm = report.llm
         seqs = sequences(trajectories)
         if seqs and not bank.game:
             bank.game = seqs[0].game
@@ -150,7 +172,7 @@ class SkillBankAgent:
         index = SkillIndex(bank.active_skills(), self.segmentation)
         touched: dict[str, None] = {}
         for seq in seqs:
-            decoded = self.decode(seq, index)
+            decoded = self.decode(seq, index, llm)
             report.sequences.append(decoded)
             for seg in decoded.segments:
                 inst = _instance(seq.episode_id, seg, bank.updates)
@@ -162,17 +184,20 @@ class SkillBankAgent:
                     skill.last_used = bank.updates
                     touched[skill.skill_id] = None
         touched_skills = [bank.skills[k] for k in touched]
-        report.refined = learn_contracts(bank, touched_skills, self.contracts, self.summariser)
+        summariser = _counting(self.summariser, llm)
+        report.refined = learn_contracts(bank, touched_skills, self.contracts, summariser)
         before = {k for k, s in bank.skills.items() if s.active}
-        report.operations = maintain(bank, self.maintenance, self.contracts, self.curator)
+        curator = _counting(self.curator, llm)
+        report.operations = maintain(bank, self.maintenance, self.contracts, curator)
         changed = set(report.refined) | {k for k, s in bank.skills.items() if s.active} - before
         changed |= set(touched)
+        writer = _counting(self.protocol_writer, llm)
         for key in sorted(changed):
             skill = bank.skills[key]
             if skill.active:
                 skill.name = skill_name(skill.contract)
                 skill.category = skill_category(skill)
-                skill.protocol = write_protocol(skill, self.protocol_writer)
+                skill.protocol = write_protocol(skill, writer)
         report.sequences = [self._relabel(r) for r in report.sequences]
         report.growth = self._growth()
         bank.growth.append(report.growth)
@@ -207,6 +232,11 @@ class SkillBankAgent:
             split=statuses.count("split"),
             retired=statuses.count("retired"),
         )
+
+
+def _counting(model: StageModel | None, llm: LLMCounts | None) -> StageModel | None:
+    """``model`` recording its asks into ``llm`` (unchanged when either is missing)."""
+    return model.counting(llm) if model is not None and llm is not None else model
 
 
 def _instance(episode_id: str, seg: Segment, update: int) -> Instance:

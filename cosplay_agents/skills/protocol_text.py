@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import statistics
 from collections import Counter
+from typing import Any
 
 from cosplay_agents.skills.bank import EffectContract, Skill, SkillProtocol
 from cosplay_agents.skills.effects import dominant
@@ -88,8 +89,31 @@ def template_protocol(
     )
 
 
+def _protocol_fields(reply: dict[str, Any]) -> dict[str, Any] | None:
+    """The protocol fields of a writer's reply, or ``None`` if it is not a well-formed protocol.
+
+    Well-formed: a non-empty ``summary`` string, the four list fields as lists of strings (a
+    missing one is empty), and a non-empty plan. Anything else is unusable as a whole, since a
+    half-written protocol would mix the writer's prose with the template's.
+    """
+    summary = reply.get("summary")
+    if not isinstance(summary, str) or not summary:
+        return None
+    fields: dict[str, Any] = {"summary": summary}
+    for key in ("preconditions", "plan", "success_criteria", "abort_criteria"):
+        value = reply.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+            return None
+        fields[key] = tuple(value)
+    return fields if fields["plan"] else None
+
+
 def write_protocol(skill: Skill, writer: StageLLM | None = None) -> SkillProtocol:
-    """The protocol for ``skill``: the LLM's if it gives a well-formed one, else the template."""
+    """The protocol for ``skill``: the LLM's if it gives a well-formed one, else the template.
+
+    The ask is counted in the ``protocol`` row of the writer's counts (if bound to any): used
+    for a well-formed protocol, a fallback when the template stands in.
+    """
     base = template_protocol(skill)
     if writer is None:
         return base
@@ -99,20 +123,14 @@ def write_protocol(skill: Skill, writer: StageLLM | None = None) -> SkillProtoco
         'Reply with JSON {"summary": str, "preconditions": [str], "plan": [str], '
         '"success_criteria": [str], "abort_criteria": [str]}.'
     )
-    reply = ask_json(writer, [{"role": "user", "content": prompt}], function="contract")
-    if reply is None or not isinstance(reply.get("summary"), str) or not reply["summary"]:
-        return base
-    fields = {}
-    for key in ("preconditions", "plan", "success_criteria", "abort_criteria"):
-        value = reply.get(key, [])
-        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-            return base
-        fields[key] = tuple(value)
-    if not fields["plan"]:
-        return base
-    return SkillProtocol(
-        summary=reply["summary"],
-        expected_duration=base.expected_duration,
-        source="llm",
-        **fields,
+    reply = ask_json(
+        writer,
+        [{"role": "user", "content": prompt}],
+        function="contract",
+        stage="protocol",
+        accept=lambda r: _protocol_fields(r) is not None,
     )
+    fields = _protocol_fields(reply) if reply is not None else None
+    if fields is None:
+        return base
+    return SkillProtocol(expected_duration=base.expected_duration, source="llm", **fields)

@@ -12,12 +12,16 @@ sft_final_bank       iter-0000 (SFT)                      bank of the best itera
 grpo_no_skills       best of a ``--no-skills`` run (*)    none
 grpo_first_bank      best iteration                       bank of iter-0001
 full                 best iteration                       bank of the best iteration
+merged               best of a merged-adapter run (**)    that run's best bank
 ==================== ==================================== ===========================
 
 (*) given with ``no_skills_run``; without one, the co-evolved adapters play without a bank and
-the table says so. Each row is one harness agent (``cosplay_agents.training.ablation:
-trained_agent`` with its options), run by :func:`~cosplay_agents.harness.runner.run_suite` on
-the run's evaluation seeds, so records, resume and trajectories are the harness's own.
+the table says so. (**) only with ``merged_run`` (a ``coevolve --adapters merged`` run: one
+LoRA adapter for every function, the paper's Candy Crush sub-table); without one the row is
+left out and the table says how to add it. Each row is one harness agent
+(``cosplay_agents.training.ablation:trained_agent`` with its options), run by
+:func:`~cosplay_agents.harness.runner.run_suite` on the run's evaluation seeds, so records,
+resume and trajectories are the harness's own.
 """
 
 from __future__ import annotations
@@ -38,7 +42,14 @@ from cosplay_agents.training.chat import TrainerChatBackend
 from cosplay_agents.training.checkpoint import load_checkpoint
 from cosplay_agents.training.grpo import GRPOTrainer
 
-__all__ = ["ROWS", "ablation_suite", "ablation_table", "run_ablations", "trained_agent"]
+__all__ = [
+    "MERGED_ROW",
+    "ROWS",
+    "ablation_suite",
+    "ablation_table",
+    "run_ablations",
+    "trained_agent",
+]
 
 ROWS: dict[str, str] = {
     "base": "Base model",
@@ -49,6 +60,8 @@ ROWS: dict[str, str] = {
     "grpo_first_bank": "GRPO + 1st Skill",
     "full": "COS-PLAY (full co-evolution)",
 }
+#: The merged-adapter variant's row, present when a merged run is given.
+MERGED_ROW = ("merged", "COS-PLAY, merged LoRA (1 adapter)")
 
 _CACHE: dict[tuple[str, str, str, AdapterMap], Any] = {}
 
@@ -107,7 +120,7 @@ def trained_agent(
         skills="fixed" if skill_bank is not None else "none",
         use_adapters=checkpoint is not None,
         adapters=adapters,
-        max_tokens=int(cfg["max_new_tokens"]),
+        max_tokens=int(cfg["derived"]["reply_budget"]["tokens"]),
         max_view_chars=int(cfg["max_view_chars"]),
         history=3,
         seed=seed,
@@ -122,8 +135,12 @@ def _best(run: Path) -> Path:
     return run / "checkpoints" / f"iter-{int(it):04d}"
 
 
-def ablation_suite(run_dir: str | Path, no_skills_run: str | Path | None = None) -> Any:
-    """The harness suite of the seven rows on the run's evaluation seeds."""
+def ablation_suite(
+    run_dir: str | Path,
+    no_skills_run: str | Path | None = None,
+    merged_run: str | Path | None = None,
+) -> Any:
+    """The harness suite of the seven rows (and the merged row) on the run's evaluation seeds."""
     run = Path(run_dir).resolve()
     cfg = json.loads((run / "config.json").read_text())
     ck = run / "checkpoints"
@@ -138,11 +155,16 @@ def ablation_suite(run_dir: str | Path, no_skills_run: str | Path | None = None)
         "grpo_first_bank": (best, first),
         "full": (best, best),
     }
+    other_runs = {}
+    if no_skills_run:
+        other_runs["grpo_no_skills"] = Path(no_skills_run).resolve()
+    if merged_run:
+        merged_best = _best(Path(merged_run).resolve())
+        plan[MERGED_ROW[0]] = (merged_best, merged_best)
+        other_runs[MERGED_ROW[0]] = Path(merged_run).resolve()
     agents = []
     for row, (adapters, bank) in plan.items():
-        options: dict[str, Any] = {"game": cfg["game"], "run_dir": str(run)}
-        if row == "grpo_no_skills" and no_skills_run:
-            options["run_dir"] = str(Path(no_skills_run).resolve())
+        options: dict[str, Any] = {"game": cfg["game"], "run_dir": str(other_runs.get(row, run))}
         if adapters is not None:
             options["checkpoint"] = str(adapters)
         if bank is not None:
@@ -154,15 +176,16 @@ def ablation_suite(run_dir: str | Path, no_skills_run: str | Path | None = None)
                 "options": options,
             }
         )
-    game = {"seeds": list(cfg["eval_seeds"]), "max_steps": int(cfg["max_steps"])}
+    game = {"seeds": list(cfg["eval_seeds"]), "max_steps": int(cfg["derived"]["horizon"]["steps"])}
     return parse_suite(
         {"name": "ablation", "agents": agents, "games": {cfg["game"]: game}, "concurrency": 1}
     )
 
 
-def ablation_table(out_dir: str | Path, game: str, note: str = "") -> str:
+def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool = False) -> str:
     """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records."""
-    returns: dict[str, list[float]] = {row: [] for row in ROWS}
+    rows = dict(ROWS) | (dict([MERGED_ROW]) if merged else {})
+    returns: dict[str, list[float]] = {row: [] for row in rows}
     for path in sorted((Path(out_dir)).rglob("*.json")):
         try:
             rec = json.loads(path.read_text())
@@ -171,7 +194,7 @@ def ablation_table(out_dir: str | Path, game: str, note: str = "") -> str:
         if isinstance(rec, dict) and rec.get("status") == "ok" and rec.get("agent") in returns:
             returns[rec["agent"]].append(float(rec["return"]))
     lines = [f"| Model | {game} |", "|---|---|"]
-    for row, label in ROWS.items():
+    for row, label in rows.items():
         values = returns[row]
         if not values:
             cell = "n/a"
@@ -191,12 +214,13 @@ def run_ablations(
     run_dir: str | Path,
     no_skills_run: str | Path | None = None,
     log: Callable[[str], None] = print,
+    merged_run: str | Path | None = None,
 ) -> str:
-    """Run the seven rows through the harness into ``RUN_DIR/ablation``; write the table."""
+    """Run the rows through the harness into ``RUN_DIR/ablation``; write the table."""
     run = Path(run_dir)
     cfg = json.loads((run / "config.json").read_text())
     out = run / "ablation"
-    summary = run_suite(ablation_suite(run, no_skills_run), out)
+    summary = run_suite(ablation_suite(run, no_skills_run, merged_run), out)
     if summary.failed:
         log(f"{summary.failed} ablation episode(s) failed; see {out}/records")
     note = (
@@ -205,7 +229,12 @@ def run_ablations(
         else "GRPO w/o Skill: no --no-skills run was given; the co-evolved adapters play "
         "without a bank."
     )
-    table = ablation_table(out, cfg["game"], note)
+    if not merged_run:
+        note += (
+            " The merged-LoRA row needs a `coevolve --adapters merged` run "
+            "(`cosplay ablations RUN --merged-run MERGED_RUN`)."
+        )
+    table = ablation_table(out, cfg["game"], note.strip(), merged=bool(merged_run))
     (out / "table.md").write_text(table)
     log(table)
     return table

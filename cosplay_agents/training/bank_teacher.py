@@ -25,7 +25,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from cosplay_agents.baselines import make_baseline
-from cosplay_agents.core.adapters import BANK_FUNCTIONS
+from cosplay_agents.core.adapters import BANK_FUNCTIONS, DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
 from cosplay_agents.core.trajectory import Trajectory
 from cosplay_agents.skills.bank import SkillBank
@@ -107,8 +107,11 @@ class BankTeacher:
 
 
 def bank_examples(
-    trajectories: Sequence[Trajectory], game: str = "", passes: int = 2
-) -> tuple[list[SFTExample], Any]:
+    trajectories: Sequence[Trajectory],
+    game: str = "",
+    passes: int = 2,
+    adapters: AdapterMap = DEFAULT_ADAPTERS,
+) -> tuple[list[SFTExample], SkillBank]:
     """Run the skill-bank agent ``passes`` times over ``trajectories`` with the teacher.
 
     A fresh bank is used and returned beside the examples. The first update can only
@@ -124,7 +127,11 @@ def bank_examples(
         raise ValueError(f"at least one pass over the trajectories is needed, got {passes}")
     teacher = BankTeacher()
     agent = SkillBankAgent(
-        SkillBank(game=game), reranker=teacher, summariser=teacher, curator=teacher
+        SkillBank(game=game),
+        reranker=teacher,
+        summariser=teacher,
+        curator=teacher,
+        adapters=adapters,
     )
     for _ in range(passes):
         agent.update(list(trajectories))
@@ -137,15 +144,18 @@ def scripted_bank_examples(
     episodes: int,
     max_steps: int,
     skip: int = 0,
-) -> list[SFTExample]:
+    adapters: AdapterMap = DEFAULT_ADAPTERS,
+) -> tuple[list[SFTExample], SkillBank, list[Trajectory]]:
     """Cold-start data of the skill-bank adapters: the deterministic pipeline on teacher play.
 
     ``trajectories`` (the decision teacher's episodes) are topped up with plain scripted
     episodes to ``episodes`` in all (a bank needs several episodes before it has skills to
     re-rank, contracts to refine and operations to curate) and decoded twice by
-    :func:`bank_examples`; the bank built here is only a data source and is discarded (a
-    run's bank starts empty, as in the paper). Extra episodes use the negative seeds after the
-    ``skip`` the decision teacher used (``-(1 + j) mod 2**31``), never a training seed.
+    :func:`bank_examples`. Returns the examples, the bank they built and the trajectories:
+    the loop starts from that bank, so the bank stages have skills to re-rank, contracts to
+    refine and mutations to curate (and so groups to train on) from the first iteration; the
+    trajectories are its evidence. Extra episodes use the negative seeds after the ``skip``
+    the decision teacher used (``-(1 + j) mod 2**31``), never a training seed.
     """
     extra = max(0, episodes - len(trajectories))
     seeds = [-(1 + skip + j) % (2**31) for j in range(extra)]
@@ -159,5 +169,5 @@ def scripted_bank_examples(
                 f"teacher-{ep.seed}", game, ep.seed, {"player": "scripted"}, ep.result.steps, meta
             )
         )
-    examples, _ = bank_examples(out, game)
-    return examples
+    examples, bank = bank_examples(out, game, adapters=adapters)
+    return examples, bank, out

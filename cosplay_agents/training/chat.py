@@ -25,11 +25,24 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from cosplay_agents.core.chat import ChatResult, ModelNotFoundError, Usage, UsageMeter
+from cosplay_agents.core.chat import (
+    BackendError,
+    ChatResult,
+    ModelNotFoundError,
+    Usage,
+    UsageMeter,
+)
 from cosplay_agents.core.records import SampledTokens
 from cosplay_agents.training.grpo import GRPOTrainer, Sample
 
-__all__ = ["BankSampler", "SampledGroup", "SampledResult", "TrainerChatBackend", "prompt_ids"]
+__all__ = [
+    "BankSampler",
+    "PromptTooLong",
+    "SampledGroup",
+    "SampledResult",
+    "TrainerChatBackend",
+    "prompt_ids",
+]
 
 
 @dataclass(frozen=True)
@@ -39,10 +52,17 @@ class SampledResult(ChatResult):
     training: SampledTokens | None = None
 
 
-def prompt_ids(tokenizer: Any, messages: Sequence[Mapping[str, str]], limit: int) -> list[int]:
-    """Chat-template token ids of ``messages`` (generation prompt added), cut to ``limit``.
+class PromptTooLong(BackendError):
+    """A prompt over the backend's token budget: it is refused, never cut."""
 
-    The cut keeps the end (the question and the answer format) and drops the start.
+
+def prompt_ids(tokenizer: Any, messages: Sequence[Mapping[str, str]], limit: int) -> list[int]:
+    """Chat-template token ids of ``messages`` (generation prompt added).
+
+    Raises:
+        PromptTooLong: more than ``limit`` tokens (0: no limit). Cutting would drop the
+            system rules or the question, so the caller fits the prompt instead (the decision
+            agent's :class:`~cosplay_agents.decision.budget.PromptBudget`).
     """
     ids = tokenizer.apply_chat_template(
         [dict(m) for m in messages], add_generation_prompt=True, tokenize=True
@@ -50,7 +70,9 @@ def prompt_ids(tokenizer: Any, messages: Sequence[Mapping[str, str]], limit: int
     if isinstance(ids, Mapping):
         ids = ids["input_ids"]
     ids = [int(i) for i in ids]
-    return ids[-limit:] if limit and len(ids) > limit else ids
+    if limit and len(ids) > limit:
+        raise PromptTooLong(f"the prompt has {len(ids)} tokens, over the budget of {limit}")
+    return ids
 
 
 def _draw(
@@ -75,7 +97,8 @@ class TrainerChatBackend:
     Args:
         trainer: the trainer whose model samples (and whose versions stamp the samples).
         name: model name reported in results.
-        max_prompt_tokens: prompts longer than this keep their last tokens.
+        max_prompt_tokens: the prompt budget; the decision agent fits its prompts to it, and
+            a longer prompt is refused (:class:`PromptTooLong`), never cut.
     """
 
     def __init__(
@@ -90,6 +113,10 @@ class TrainerChatBackend:
     def adapters(self) -> list[str]:
         """The adapters this backend serves (the agent's ``use_adapters="auto"`` reads it)."""
         return list(self.trainer.model.names)
+
+    def count_tokens(self, messages: Sequence[Mapping[str, str]]) -> int:
+        """The prompt's exact token count (the agent fits its prompt to the budget with it)."""
+        return len(prompt_ids(self.trainer.model.tokenizer, messages, 0))
 
     def chat(
         self,
@@ -155,9 +182,10 @@ class BankSampler:
     Args:
         trainer: the trainer whose model samples.
         group_size: completions per prompt (the G of GRPO).
-        max_prompt_tokens: prompts longer than this keep their last tokens.
-        max_groups: at most this many groups per stage are sampled in one bank update (the
-            rest of the prompts get the deterministic answer), which bounds the cost.
+        max_prompt_tokens: a stage prompt longer than this is not sampled (the stage keeps
+            its deterministic answer, counted as a fallback); it is never cut.
+        max_groups: at most this many prompts per stage are sampled in one bank update
+            (see :meth:`sample_group` for what the others get), which bounds the cost.
     """
 
     name = "bank-sampler"
@@ -175,6 +203,24 @@ class BankSampler:
         self.max_groups = max_groups
         self.groups: list[SampledGroup] = []
         self.meter = UsageMeter()
+        #: Stage prompts not sampled because they were over the budget.
+        self.too_long = 0
+        #: Protocol-writer replies sampled in this update (bounded like a stage's groups).
+        self.untrained_replies = 0
+
+    def _reply(self, messages: Sequence[Mapping[str, str]], adapter: str) -> ChatResult:
+        """One completion, not kept: for a stage with no reward to train on (protocol prose)."""
+        tok = self.trainer.model.tokenizer
+        try:
+            ids = prompt_ids(tok, messages, self.max_prompt_tokens)
+        except PromptTooLong:
+            self.too_long += 1
+            return ChatResult([], Usage(calls=0), self.name, adapter)
+        (sample,) = self.trainer.sample(adapter, ids, n=1, group="untrained")
+        usage = Usage(len(ids), len(sample.completion_ids))
+        self.meter.record(usage, adapter)
+        text = tok.decode(sample.completion_ids, skip_special_tokens=True)
+        return ChatResult([text], usage, self.name, adapter, finish_reasons=["sampled"])
 
     def sample_group(
         self,
@@ -186,14 +232,33 @@ class BankSampler:
     ) -> ChatResult:
         """Sample ``group_size`` completions with the stage's adapter; keep them; return them.
 
-        Past ``max_groups`` of a stage the result has no texts, which every stage reads as
-        "no usable answer" and so keeps its deterministic choice.
+        The cost of a bank update is bounded per stage: past ``max_groups`` prompts of a
+        stage the sampler declines (no texts), and the stage keeps its deterministic answer,
+        counted as a fallback by the stage. Two exceptions, so the bound never decides for
+        the model: the curator always gets one completion (not kept) past the bound, since a
+        declined curator reply counts as a veto and its prompts are few (one per proposed
+        mutation); and a call without a ``stage`` in its context (the protocol writer, whose
+        prose has no Appendix D reward) gets one completion, not kept, up to ``max_groups``
+        per update. A prompt over the budget gets no texts.
         """
-        stage = str(context.get("stage", adapter))
-        if adapter is None or sum(g.stage == stage for g in self.groups) >= self.max_groups:
+        if adapter is None:
+            return ChatResult([], Usage(calls=0), self.name, adapter)
+        if "stage" not in context:
+            if self.untrained_replies >= self.max_groups:
+                return ChatResult([], Usage(calls=0), self.name, adapter)
+            self.untrained_replies += 1
+            return self._reply(messages, adapter)
+        stage = str(context["stage"])
+        if sum(g.stage == stage for g in self.groups) >= self.max_groups:
+            if stage == "curator":
+                return self._reply(messages, adapter)
             return ChatResult([], Usage(calls=0), self.name, adapter)
         tok = self.trainer.model.tokenizer
-        ids = prompt_ids(tok, messages, self.max_prompt_tokens)
+        try:
+            ids = prompt_ids(tok, messages, self.max_prompt_tokens)
+        except PromptTooLong:
+            self.too_long += 1
+            return ChatResult([], Usage(calls=0), self.name, adapter)
         samples = self.trainer.sample(
             adapter, ids, n=self.group_size, group=f"{stage}-{len(self.groups)}"
         )

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.seeding import seeds_argument
 from cosplay_agents.training.ablation import run_ablations
 from cosplay_agents.training.adapters import LoraSettings
@@ -25,7 +26,7 @@ _HELP = "co-evolve the decision agent's adapter and the skill bank on one game (
 
 def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     """Add the ``coevolve`` arguments to ``p``."""
-    p.add_argument("--game", required=True, help="2048, tetris, candy or mario")
+    p.add_argument("--game", required=True, help="2048, tetris, candy or mario (any alias)")
     p.add_argument(
         "--run-dir", type=Path, default=None, help="output folder (default runs/coevolve-GAME)"
     )
@@ -35,9 +36,45 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
         help="local Hugging Face model folder, 'smollm2' (embedded) or 'tiny'",
     )
     p.add_argument("--iterations", type=int, help="co-evolution iterations (default: Table 4)")
-    p.add_argument("--seeds-per-iteration", type=int, default=2, help="training seeds (groups)")
-    p.add_argument("--group-size", type=int, default=4, help="rollouts per training seed")
-    p.add_argument("--max-steps", type=int, default=20, help="episode horizon")
+    p.add_argument(
+        "--episodes-per-iteration",
+        type=int,
+        help="rollout episodes per iteration, one training seed each (default: Table 4)",
+    )
+    p.add_argument(
+        "--checkpoint-interval", type=int, help="iterations between checkpoints (default: Table 4)"
+    )
+    p.add_argument(
+        "--group-size", type=int, default=4, help="completions per decision state (GRPO's G)"
+    )
+    p.add_argument(
+        "--group-states", type=int, default=16, help="decision states per iteration given a group"
+    )
+    p.add_argument(
+        "--lookahead", type=int, default=2, help="shared play-out steps in a completion's reward"
+    )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        help="episode horizon (default: the env's step cap; a shorter one is labelled reduced)",
+    )
+    p.add_argument(
+        "--adapters",
+        choices=("separate", "merged"),
+        default="separate",
+        help="one LoRA adapter per function (the paper's five) or one merged adapter",
+    )
+    p.add_argument(
+        "--bank-window",
+        type=int,
+        default=3,
+        help="iterations of trajectories a bank update decodes",
+    )
+    p.add_argument(
+        "--minibatch",
+        type=int,
+        help="samples per forward/backward pass in a GRPO update (default: the config's)",
+    )
     p.add_argument("--validation-seeds", type=seeds_argument, default=(100000, 100001))
     p.add_argument("--eval-seeds", type=seeds_argument, default=(200000, 200001, 200002, 200003))
     p.add_argument(
@@ -55,13 +92,22 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lr", type=float, help="GRPO learning rate (default: Table 4)")
     p.add_argument("--kl-coef", type=float, help="KL coefficient (default: Table 4)")
     p.add_argument("--epochs", type=int, help="GRPO epochs (default: Table 4)")
-    p.add_argument("--max-new-tokens", type=int, default=8)
+    p.add_argument(
+        "--max-new-tokens",
+        type=int,
+        help="reply budget (default: measured on the teacher's replies; less is refused)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument(
         "--no-skills", action="store_true", help="train without a skill bank (ablation run)"
     )
-    p.add_argument("--max-prompt-tokens", type=int, default=768)
+    p.add_argument(
+        "--max-prompt-tokens",
+        type=int,
+        default=1536,
+        help="prompt budget: the view and history shrink to fit it, nothing else is cut",
+    )
     p.add_argument("--lora-dropout", type=float, default=0.05)
     p.add_argument("--dtype", default="float32", help="base model dtype (e.g. bfloat16 on GPU)")
     p.add_argument(
@@ -92,15 +138,25 @@ def coevolve_command(args: argparse.Namespace) -> int:
         return 2
 
     torch.set_num_threads(args.threads)
-    grpo = {"lr": args.lr, "kl_coef": args.kl_coef, "epochs": args.epochs}
+    grpo = {
+        "lr": args.lr,
+        "kl_coef": args.kl_coef,
+        "epochs": args.epochs,
+        "minibatch": args.minibatch,
+    }
     cfg = CoevolveConfig(
         game=args.game,
         run_dir=args.run_dir or Path(f"runs/coevolve-{args.game}"),
         model=args.model,
         iterations=args.iterations,
-        seeds_per_iteration=args.seeds_per_iteration,
+        episodes_per_iteration=args.episodes_per_iteration,
+        checkpoint_interval=args.checkpoint_interval,
         group_size=args.group_size,
+        group_states=args.group_states,
+        lookahead=args.lookahead,
         max_steps=args.max_steps,
+        adapters=AdapterMap.merged() if args.adapters == "merged" else DEFAULT_ADAPTERS,
+        bank_window=args.bank_window,
         validation_seeds=args.validation_seeds,
         eval_seeds=args.eval_seeds,
         sft_episodes=args.sft_episodes,
@@ -131,6 +187,9 @@ def configure_ablations_parser(p: argparse.ArgumentParser) -> None:
     """Add the ``ablations`` arguments to ``p``."""
     p.add_argument("run_dir", type=Path, help="a finished 'cosplay coevolve' run folder")
     p.add_argument("--no-skills-run", type=Path, default=None, help="a 'coevolve --no-skills' run")
+    p.add_argument(
+        "--merged-run", type=Path, default=None, help="a 'coevolve --adapters merged' run"
+    )
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
 
 
@@ -144,7 +203,7 @@ def ablations_command(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     try:
-        run_ablations(args.run_dir, args.no_skills_run, log=print)
+        run_ablations(args.run_dir, args.no_skills_run, log=print, merged_run=args.merged_run)
     except (KeyError, ValueError, FileNotFoundError) as exc:
         print(f"cosplay ablations: {exc}", file=sys.stderr)
         return 2

@@ -17,12 +17,21 @@ What "done right" means here (each point answers a flaw of the reference code):
   before the first update.
 * **Only the active adapter changes.** Each adapter has its own AdamW over its own LoRA
   tensors; everything else has ``requires_grad`` off.
+* **Memory bounded by the minibatch, not the batch.** Log-probabilities are taken at
+  completion positions only: the decoder's hidden states are computed for the whole sequence
+  (the prompt conditions the reply and LoRA trains on it too), but the LM head, the
+  full-vocabulary ``log_softmax`` and the gather run on the states that predict completion
+  tokens alone, so no ``[batch, sequence, vocab]`` tensor over prompt positions exists (for a
+  470-token prompt and a 20-token reply that is ~24x fewer head rows, and the head rows are
+  what scales with the 49,152-word vocabulary). Samples are processed ``minibatch`` at a time
+  with gradient accumulation and one optimiser step per epoch; the loss is the token mean over
+  the whole batch, so any minibatch size gives the same gradient as the whole batch at once.
 * **No silent staleness.** The trainer counts updates per adapter (``version``); samples drawn
   under an older version are refused unless the caller passes ``allow_stale=True``, and then
   they are counted in ``stale_samples``.
 
 Randomness: the trainer's own ``numpy`` generator seeds a ``torch.Generator`` for sampling and,
-inside ``torch.random.fork_rng``, the dropout masks and minibatch order of each update; the
+inside ``torch.random.fork_rng``, the dropout masks of each update; the
 caller's global torch stream is never advanced, and :meth:`state_dict` restores all of it.
 """
 
@@ -156,6 +165,7 @@ class GRPOTrainer:
         self.config = config
         self.rng = np.random.default_rng(seed)
         self.versions: dict[str, int] = dict.fromkeys(model.names, 0)
+        self._split_checked = False  # see _split_lm
         self.optimizers: dict[str, Any] = {}
         for name in model.names:
             params = list(model.parameters(name).values())
@@ -230,7 +240,13 @@ class GRPOTrainer:
     # ------------------------------------------------------------------ update
 
     def _batch(self, samples: Sequence[Sample]) -> tuple[Any, Any, Any, Any]:
-        """Right-padded ``input_ids``, attention mask, completion mask and old log-probs."""
+        """Right-padded ``input_ids``, attention mask, completion mask and old log-probs.
+
+        The masks are ``[batch, width - 1]``: column ``t`` is the position whose hidden state
+        predicts token ``t + 1``, so a completion of ``c`` tokens after a prompt of ``p`` marks
+        columns ``p - 1 .. p + c - 2``. The width is this batch's own longest sequence, so a
+        minibatch of short samples is not padded to the longest sample of the whole step.
+        """
         import torch  # optional `local` extra (torch), loaded on use
 
         pad = self.model.tokenizer.pad_token_id or 0
@@ -249,12 +265,78 @@ class GRPOTrainer:
         dev = self.model.device
         return ids.to(dev), attn.to(dev), cmask.to(dev), old.to(dev)
 
-    def _logprobs(self, ids: Any, attn: Any) -> Any:
+    def _minibatches(self, samples: Sequence[Sample]) -> list[tuple[list[int], Any]]:
+        """``(indices, _batch(...))`` per minibatch of ``samples``, similar lengths together.
+
+        Samples are ordered by length before they are cut into ``minibatch``-sized pieces so a
+        piece is padded to little more than its own longest sample (the order of the pieces
+        does not change the accumulated gradient, which is a sum).
+        """
+        size = self.config.minibatch or max(len(samples), 1)
+        order = sorted(
+            range(len(samples)),
+            key=lambda i: len(samples[i].prompt_ids) + len(samples[i].completion_ids),
+        )
+        pieces = [order[lo : lo + size] for lo in range(0, len(order), size)]
+        return [(p, self._batch([samples[i] for i in p])) for p in pieces]
+
+    def _split_lm(self) -> tuple[Any, Any]:
+        """The causal LM's decoder (LoRA layers inside it) and its LM head.
+
+        Running them separately is what lets :meth:`_logprobs` apply the head to completion
+        positions only. That is the model's own computation only if its forward is exactly
+        ``head(decoder(x))``: true of Llama, Qwen, Mistral and SmolLM, not of a model that
+        post-processes its logits (Gemma-2's soft-capping, Cohere's logit scale). So the split
+        is checked once against the model's own forward on a two-token probe, and a model that
+        fails it is refused rather than trained on wrong log-probabilities.
+
+        Raises:
+            ValueError: the model's logits are not ``head(decoder(x))``.
+        """
         import torch  # optional `local` extra (torch), loaded on use
 
-        logits = self.model.peft(input_ids=ids, attention_mask=attn).logits[:, :-1].float()
-        logp = torch.log_softmax(logits / self.config.temperature, dim=-1)
-        return logp.gather(2, ids[:, 1:].unsqueeze(2)).squeeze(2)
+        causal = self.model.peft.get_base_model()
+        decoder, head = causal.get_decoder(), causal.get_output_embeddings()
+        if not self._split_checked:
+            probe = torch.tensor([[0, 1]], device=self.model.device)
+            was_training = self.model.peft.training
+            self.model.peft.eval()
+            try:
+                with torch.no_grad():
+                    split = head(decoder(input_ids=probe, use_cache=False).last_hidden_state)
+                    full = self.model.peft(input_ids=probe, use_cache=False).logits
+            finally:
+                self.model.peft.train(was_training)
+            if not torch.allclose(split.float(), full.float(), rtol=1e-4, atol=1e-4):
+                raise ValueError(
+                    f"{type(causal).__name__}'s logits are not lm_head(decoder(x)) (its forward "
+                    "post-processes them); GRPO's completion-only log-probs would be wrong"
+                )
+            self._split_checked = True
+        return decoder, head
+
+    def _logprobs(self, ids: Any, attn: Any, mask: Any = None) -> Any:
+        """Log-probability of each next token, at the positions ``mask`` marks only.
+
+        Returns a ``[batch, width - 1]`` tensor aligned with :meth:`_batch`'s masks (zero
+        where ``mask`` is 0). The decoder runs over the whole sequence; the LM head sees only
+        the marked rows (``mask.sum()`` of them, not ``batch x width``), and the
+        temperature-scaled ``log_softmax`` over the vocabulary and the gather run there alone:
+        per row this is exactly the full computation, without the ``[batch, width, vocab]``
+        tensor. Without ``mask`` every real next token is scored (a diagnostic; training and
+        :meth:`kl` always pass the completion mask).
+        """
+        import torch  # optional `local` extra (torch), loaded on use
+
+        decoder, head = self._split_lm()
+        where = (attn[:, 1:] if mask is None else mask).bool()
+        hidden = decoder(input_ids=ids, attention_mask=attn, use_cache=False).last_hidden_state
+        logits = head(hidden[:, :-1][where]).float() / self.config.temperature  # [tokens, vocab]
+        targets = ids[:, 1:][where].unsqueeze(1)
+        picked = torch.log_softmax(logits, dim=-1).gather(1, targets).squeeze(1)
+        return torch.zeros(where.shape, dtype=picked.dtype, device=picked.device).masked_scatter(
+            where, picked
+        )
 
     def step(
         self,
@@ -269,6 +351,13 @@ class GRPOTrainer:
         normalisation when the group unit is not the sample: rollouts from one seed are
         compared as whole episodes, and every decision of an episode gets its episode's
         advantage (see :func:`group_advantages` for computing them).
+
+        Each epoch is one optimiser step. Its loss is
+        ``sum over completion tokens of (surrogate + kl_coef * k3) / completion tokens``
+        over the whole batch; each minibatch contributes its own tokens' sum divided by that
+        batch-wide count and is backpropagated at once, so the accumulated gradient is the
+        whole-batch gradient whatever ``minibatch`` is, while only one minibatch's activations
+        are alive at a time.
 
         Raises:
             ValueError: samples from several adapters, or a sample with no completion tokens.
@@ -317,40 +406,44 @@ class GRPOTrainer:
             stats.version = version
             return stats
         batch = [samples[i] for i in keep]
-        advantages = torch.tensor([adv[i] for i in keep], dtype=torch.float32, device=model.device)
-        ids, attn, cmask, old = self._batch(batch)
-        stats.tokens = int(cmask.sum().item())
+        kept_adv = [adv[i] for i in keep]
+        pieces = []  # (ids, attn, cmask, old, advantages [m, 1], reference log-probs)
         model.activate(adapter)
         with torch.no_grad(), model.reference():
-            ref = self._logprobs(ids, attn)
+            for idx, (ids, attn, cmask, old) in self._minibatches(batch):
+                a = torch.tensor([kept_adv[i] for i in idx], device=model.device).unsqueeze(1)
+                pieces.append((ids, attn, cmask, old, a, self._logprobs(ids, attn, cmask)))
+        tokens = sum(int(p[2].sum().item()) for p in pieces)
+        stats.tokens = tokens
+        denom = max(tokens, 1)
         opt = self.optimizers[adapter]
-        size = cfg.minibatch or len(batch)
         kls, losses, clips = [], [], []
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self._seed())
             model.peft.train()
             for _ in range(cfg.epochs):
-                order = self.rng.permutation(len(batch))
-                for lo in range(0, len(batch), size):
-                    mb = torch.as_tensor(order[lo : lo + size], device=model.device)
-                    lp = self._logprobs(ids[mb], attn[mb])
-                    mask, a = cmask[mb], advantages[mb].unsqueeze(1)
-                    ratio = torch.exp(lp - old[mb])
+                opt.zero_grad(set_to_none=True)
+                loss_sum = kl_sum = clip_sum = 0.0
+                for ids, attn, mask, old, a, ref in pieces:
+                    lp = self._logprobs(ids, attn, mask)
+                    ratio = torch.exp(lp - old)
                     clipped = torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip)
                     surrogate = -torch.minimum(ratio * a, clipped * a)
-                    delta = ref[mb] - lp
+                    delta = ref - lp
                     kl = torch.exp(delta) - delta - 1
-                    denom = mask.sum().clamp(min=1)
-                    loss = ((surrogate + cfg.kl_coef * kl) * mask).sum() / denom
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    torch.nn.utils.clip_grad_norm_(model.trainable(), cfg.max_grad_norm)
-                    opt.step()
-                    kls.append(float(((kl * mask).sum() / denom).item()))
-                    losses.append(float(loss.item()))
-                    out_of_range = ((ratio - clipped).abs() > 1e-8).float()
-                    clips.append(float(((out_of_range * mask).sum() / denom).item()))
-                    stats.optimizer_steps += 1
+                    part = ((surrogate + cfg.kl_coef * kl) * mask).sum() / denom
+                    part.backward()
+                    loss_sum += float(part.item())
+                    kl_sum += float((kl.detach() * mask).sum().item())
+                    out_of_range = ((ratio.detach() - clipped.detach()).abs() > 1e-8).float()
+                    clip_sum += float((out_of_range * mask).sum().item())
+                torch.nn.utils.clip_grad_norm_(model.trainable(), cfg.max_grad_norm)
+                opt.step()
+                kls.append(kl_sum / denom)
+                losses.append(loss_sum)
+                clips.append(clip_sum / denom)
+                stats.optimizer_steps += 1
+        opt.zero_grad(set_to_none=True)  # the gradients are the size of the adapter: free them
         self.versions[adapter] = version + 1
         stats.kl, stats.loss = kls[0], float(np.mean(losses))
         stats.clip_fraction = float(np.mean(clips))
@@ -365,7 +458,8 @@ class GRPOTrainer:
         """Mean per-token KL (k3) of the current adapter against the base on ``samples``.
 
         Evaluated without dropout and without any update: a diagnostic of how far the adapter
-        has moved from the base model on these completions.
+        has moved from the base model on these completions. It takes the same
+        completion-only, minibatched path as :meth:`step`.
         """
         import torch  # optional `local` extra (torch), loaded on use
 
@@ -374,19 +468,21 @@ class GRPOTrainer:
             raise ValueError("KL is measured for one adapter at a time")
         model = self.model
         model.activate(adapters.pop())
-        ids, attn, cmask, _ = self._batch(samples)
         was_training = model.peft.training
         model.peft.eval()
+        total = tokens = 0.0
         try:
             with torch.no_grad():
-                lp = self._logprobs(ids, attn)
-                with model.reference():
-                    ref = self._logprobs(ids, attn)
+                for _, (ids, attn, cmask, _old) in self._minibatches(samples):
+                    lp = self._logprobs(ids, attn, cmask)
+                    with model.reference():
+                        ref = self._logprobs(ids, attn, cmask)
+                    delta = ref - lp
+                    total += float(((torch.exp(delta) - delta - 1) * cmask).sum().item())
+                    tokens += float(cmask.sum().item())
         finally:
             model.peft.train(was_training)
-        delta = ref - lp
-        kl = (torch.exp(delta) - delta - 1) * cmask
-        return float((kl.sum() / cmask.sum().clamp(min=1)).item())
+        return total / max(tokens, 1.0)
 
     # ------------------------------------------------------------------ state
 

@@ -12,7 +12,18 @@ from dataclasses import dataclass, replace
 
 from cosplay_envs.catalog import resolve_game
 
-__all__ = ["GAME_SCHEDULES", "GRPOConfig", "GameSchedule", "game_schedule"]
+__all__ = ["DEFAULT_MINIBATCH", "GAME_SCHEDULES", "GRPOConfig", "GameSchedule", "game_schedule"]
+
+#: Samples per forward/backward pass of a GRPO update: one, because on a CPU that is both the
+#: smallest and the fastest. With log-probabilities at completion positions only, what a
+#: sample costs is the decoder activations kept for the backward pass: ~0.8 GB for one
+#: 490-token sequence of SmolLM2-135M (30 layers, LoRA on six projections), more in RSS once
+#: the allocator fragments. Measured peak RSS of a step (8 samples of ~470 + 20 tokens, one
+#: CPU thread, model loaded = 1.45 GB): 3.2 GB at 1, 4.5 GB at 2, 8.3 GB at 4, so only 1
+#: stays under 4 GB; and a 490-token sequence already fills the CPU's matmuls, so batching
+#: sequences bought no speed (52 s at 1, 63 s at 2 and 4, on a shared 2-core machine). On a
+#: GPU raise it (``cosplay coevolve --minibatch``); ``benchmarks/grpo_memory.py`` measures it.
+DEFAULT_MINIBATCH = 1
 
 
 @dataclass(frozen=True)
@@ -27,7 +38,10 @@ class GRPOConfig:
         epochs: passes over the batch per update (ratio differs from 1 from the second pass).
         adv_clip: clip normalised advantages to ``[-adv_clip, adv_clip]`` (``None``: no clip).
         max_grad_norm: gradient-norm clip.
-        minibatch: samples per optimiser step (``None``: the whole batch).
+        minibatch: samples per forward/backward pass (``None``: the whole batch at once).
+            Gradients are accumulated over the minibatches of an epoch and the optimiser
+            steps once per epoch, so this changes memory and speed, never the update. The
+            default bounds memory: see the note on ``DEFAULT_MINIBATCH``.
         temperature: sampling temperature; log-probabilities are taken from the same
             temperature-scaled distribution, so the ratio compares like with like.
         max_new_tokens: completion length cap when sampling.
@@ -42,7 +56,7 @@ class GRPOConfig:
     epochs: int = 4
     adv_clip: float | None = None
     max_grad_norm: float = 1.0
-    minibatch: int | None = None
+    minibatch: int | None = DEFAULT_MINIBATCH
     temperature: float = 0.7
     max_new_tokens: int = 64
     group_size: int = 4
@@ -53,6 +67,8 @@ class GRPOConfig:
             raise ValueError(
                 "GRPO needs epochs >= 1 and group_size >= 2 (a group of one has no spread)"
             )
+        if self.minibatch is not None and self.minibatch < 1:
+            raise ValueError("minibatch must be at least 1 sample (or None: the whole batch)")
         if not 0 < self.clip < 1 or self.temperature <= 0:
             raise ValueError("clip must be in (0, 1) and temperature > 0")
 

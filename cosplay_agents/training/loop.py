@@ -4,51 +4,66 @@ One iteration, in this order (rollouts and updates alternate, so no update train
 policy; the trainer refuses stale samples outright):
 
 1. **Rollouts**: the real decision agent (:class:`~cosplay_agents.decision.agent.SkillAgent`
-   over a :class:`~cosplay_agents.training.chat.TrainerChatBackend`) plays ``group_size``
-   episodes from each of ``seeds_per_iteration`` training seeds through the harness's episode
-   loop, with the current bank. Every model call's sampled tokens and log-probabilities are
-   in the step records; trajectories are written as MCAP.
-2. **GRPO on the decision adapters**: ``action_taking`` on episode returns (Appendix D
-   action-taking reward summed over the episode; advantages normalised over the episodes of
-   one seed, each decision gets its episode's advantage) and ``skill_retrieval`` on the
-   reward of each chosen skill (normalised over the selections from one seed).
-3. **Bank update** by the skill-bank agent, whose LLM hooks are a
-   :class:`~cosplay_agents.training.chat.BankSampler`: each hook samples ``G`` completions
-   with its adapter (``segmentation``, ``contract``, ``curator``), acts on the first, and
-   the groups are then scored (:mod:`~cosplay_agents.training.bank_rewards`) and trained on
-   with GRPO, one adapter at a time.
+   over a :class:`~cosplay_agents.training.chat.TrainerChatBackend`) plays Table 4's episodes
+   per step, one training seed each, through the harness's episode loop with the current
+   bank, at the env's step cap unless a shorter (labelled) horizon is set. The env state
+   before every step is kept (:class:`~cosplay_agents.training.groups.SnapshotRecorder`);
+   trajectories are written as MCAP.
+2. **GRPO on the decision adapters**: the action adapter on same-prompt groups with
+   per-decision credit (:func:`~cosplay_agents.training.groups.state_groups`: ``G``
+   completions of one recorded prompt, each played from that decision's state and rewarded by
+   its own step's Appendix D reward plus a short shared lookahead; unusable replies get a
+   format penalty), and the retrieval adapter on the reward of each chosen skill.
+3. **Bank update** by the skill-bank agent over a replay window of the last iterations'
+   trajectories (earlier evidence is re-segmented with the improved bank; older evidence is
+   kept as decoded), with every LLM stage (re-ranking, contracts, protocol writing, curator)
+   served by a :class:`~cosplay_agents.training.chat.BankSampler`: each stage's groups are
+   scored (:mod:`~cosplay_agents.training.bank_rewards`) and trained on with GRPO.
 4. **Validation** on held-out seeds; the best iteration is chosen on validation return, never
    on training reward. Evaluation seeds (used at the end and by the ablations) are disjoint
    from both.
-5. **Checkpoint** (atomic: adapters, optimisers, rng, bank, metrics) and plots.
+5. **Checkpoint** (atomic: adapters, optimisers, rng, bank, metrics) every Table 4 interval,
+   whenever validation improves, and at the end, so the best is always kept and a run killed
+   between checkpoints resumes to the same result.
 
-Single-player games (2048, Tetris, Candy Crush, Super Mario Bros).
+One update per adapter *name*: a merged map (one adapter for every function) trains the
+decision and bank samples of an iteration in one step each. Single-player games (2048,
+Tetris, Candy Crush, Super Mario Bros).
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cosplay_agents.baselines import make_baseline
-from cosplay_agents.core.adapters import BANK_FUNCTIONS, DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.adapters import BANK_FUNCTIONS
 from cosplay_agents.core.seeding import derive_seed
-from cosplay_agents.core.trajectory import Trajectory, write_mcap
+from cosplay_agents.core.trajectory import Trajectory, read_mcap, write_mcap
 from cosplay_agents.decision.agent import SkillAgent
+from cosplay_agents.harness.episode import make_env
+from cosplay_agents.harness.games import game_spec
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.skills.pipeline import SkillBankAgent
-from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+from cosplay_agents.training.adapters import AdapterModel
 from cosplay_agents.training.bank_rewards import score_group
 from cosplay_agents.training.bank_teacher import scripted_bank_examples
 from cosplay_agents.training.chat import BankSampler, TrainerChatBackend
 from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from cosplay_agents.training.grpo import GRPOTrainer, Sample, group_advantages
-from cosplay_agents.training.grpo_config import GRPOConfig, game_schedule
+from cosplay_agents.training.defaults import horizon, reply_budget
+from cosplay_agents.training.groups import (
+    GroupConfig,
+    RecordedEpisode,
+    SnapshotRecorder,
+    state_groups,
+)
+from cosplay_agents.training.grpo import GRPOTrainer, Sample
+from cosplay_agents.training.grpo_config import game_schedule
 from cosplay_agents.training.plots import plot_run
 from cosplay_agents.training.rewards import ActionTakingWeights
 from cosplay_agents.training.rollout import (
@@ -60,108 +75,70 @@ from cosplay_agents.training.rollout import (
     play_episodes,
     recorded_trajectories,
 )
+from cosplay_agents.training.run_config import CoevolveConfig
 from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
-from cosplay_envs.catalog import resolve_game
 
-__all__ = ["CoevolveConfig", "coevolve", "episode_reward", "play_episodes"]
+__all__ = [
+    "CoevolveConfig",
+    "coevolve",
+    "episode_reward",
+    "play_episodes",
+    "replay_window",
+    "rollout_dir",
+]
 
 
-def _seed(*parts: object) -> int:
+def rollout_dir(root: Path, iteration: int) -> Path:
+    """Where an iteration's trajectories are written (iteration 0: the cold start's)."""
+    return root / f"iter-{iteration:04d}"
 
-    return derive_seed(*parts)
 
+def replay_window(root: Path, iteration: int, window: int) -> list[Trajectory]:
+    """The trajectories of the ``window - 1`` iterations before ``iteration``, oldest first.
 
-@dataclass
-class CoevolveConfig:
-    """Everything a co-evolution run depends on (recorded in ``run_dir/config.json``).
-
-    Attributes:
-        game: harness game key (single-player: 2048, tetris, candy, mario).
-        run_dir: output folder (checkpoints, rollouts, metrics, plots).
-        model: local Hugging Face folder, or ``"tiny"`` (random test model).
-        iterations: co-evolution iterations (default: the game's Table 4 total).
-        seeds_per_iteration: training seeds (GRPO groups) per iteration.
-        group_size: rollouts per training seed.
-        max_steps: episode horizon.
-        validation_seeds: held-out seeds that choose the best checkpoint.
-        eval_seeds: seeds of the final evaluation (disjoint from training and validation).
-        sft_episodes: scripted-teacher episodes for cold start (0: no SFT).
-        sft_epochs: cold-start epochs.
-        seed: seed of the trainer's random stream.
-        lora: adapter settings.
-        grpo: GRPO overrides on top of the game's Table 4 row.
-        max_new_tokens: reply length cap.
-        max_prompt_tokens: prompts longer than this keep their last tokens.
-        max_view_chars: how much of the env's text view the agent's prompt shows.
-        skills: False trains without a skill bank (the "GRPO without skills" ablation run).
-        bank_groups: most sampled groups per skill-bank stage per iteration.
-        bank_sft_episodes: scripted episodes the skill-bank adapters' cold start decodes
-            (the decision teacher's episodes count towards it; 0 with ``sft_episodes`` 0).
-        teacher_trajectories: MCAP files or folders of them recorded by any decision agent
-            run (e.g. ``SkillAgent`` over a strong OpenAI-compatible model in the harness);
-            their model calls join the scripted teacher's as cold-start data.
-        dtype: torch dtype the base model loads in (``bfloat16`` halves GPU memory).
-
-    Raises:
-        ValueError: validation and evaluation seeds overlap.
+    A bank update decodes these with the current iteration's own, so evidence gathered under
+    an earlier bank is re-segmented with the improved one (eq. 5's accumulated data), while
+    the window keeps the cost of an update flat; evidence older than the window stays in the
+    bank as it was decoded. They are read from disk, so a resumed run sees the same window.
     """
+    out: list[Trajectory] = []
+    for earlier in range(max(0, iteration - window + 1), iteration):
+        folder = rollout_dir(root, earlier)
+        if folder.is_dir():
+            out += [read_mcap(p) for p in sorted(folder.glob("*.mcap"))]
+    return out
 
-    game: str
-    run_dir: Path
-    model: str = "tiny"
-    iterations: int | None = None
-    seeds_per_iteration: int = 2
-    group_size: int = 4
-    max_steps: int = 20
-    validation_seeds: tuple[int, ...] = (100_000, 100_001)
-    eval_seeds: tuple[int, ...] = (200_000, 200_001, 200_002, 200_003)
-    sft_episodes: int = 2
-    sft_epochs: int = 2
-    seed: int = 0
-    lora: LoraSettings = field(default_factory=LoraSettings)
-    adapters: AdapterMap = DEFAULT_ADAPTERS
-    grpo: dict[str, Any] = field(default_factory=dict)
-    max_new_tokens: int = 8
-    max_prompt_tokens: int = 768
-    max_view_chars: int = 600
-    skills: bool = True
-    bank_groups: int = 4
-    bank_sft_episodes: int = 8
-    teacher_trajectories: tuple[str, ...] = ()
-    dtype: str = "float32"
 
-    def __post_init__(self) -> None:
-        self.game = resolve_game(self.game).key
-        if set(self.validation_seeds) & set(self.eval_seeds):
-            both = sorted(set(self.validation_seeds) & set(self.eval_seeds))
-            raise ValueError(
-                "validation seeds choose the best checkpoint and must be disjoint from the "
-                f"evaluation seeds; both hold {both}"
-            )
-
-    def train_seeds(self, iteration: int) -> list[int]:
-        """Training seeds of an iteration (disjoint from validation and evaluation seeds)."""
-        k = self.seeds_per_iteration
-        seeds = [iteration * k + j for j in range(k)]
-        if set(seeds) & (set(self.validation_seeds) | set(self.eval_seeds)):
-            raise ValueError("training seeds overlap validation/evaluation seeds")
-        return seeds
+def _by_adapter(samples: Sequence[Sample]) -> dict[str, list[Sample]]:
+    out: dict[str, list[Sample]] = {}
+    for sample in samples:
+        out.setdefault(sample.adapter, []).append(sample)
+    return out
 
 
 class _Run:
     """State of one run (built by :func:`coevolve`)."""
 
     def __init__(self, cfg: CoevolveConfig, log: Callable[[str], None]) -> None:
-
         self.cfg, self.log = cfg, log
         self.run_dir = Path(cfg.run_dir)
         schedule = game_schedule(cfg.game)
         self.iterations = cfg.iterations or schedule.total_steps
-        grpo: GRPOConfig = schedule.grpo.with_overrides(
-            group_size=cfg.group_size, max_new_tokens=cfg.max_new_tokens, **cfg.grpo
-        )
+        self.interval = cfg.checkpoint_interval or schedule.checkpoint_interval
+        self.horizon = horizon(cfg.game, cfg.max_steps)
+        if self.horizon.reduced:
+            log(
+                f"reduced horizon: {self.horizon.steps} steps of the env's "
+                f"{self.horizon.env_cap} (not the paper's protocol)"
+            )
         self.model = AdapterModel.from_pretrained(
             cfg.model, names=cfg.adapters.names(), settings=cfg.lora, dtype=cfg.dtype
+        )
+        self.reply = reply_budget(
+            cfg.game, self.model.tokenizer, cfg.adapters, requested=cfg.max_new_tokens
+        )
+        grpo = schedule.grpo.with_overrides(
+            group_size=cfg.group_size, max_new_tokens=self.reply.tokens, **cfg.grpo
         )
         self.trainer = GRPOTrainer(self.model, grpo, seed=cfg.seed)
         self.bank = SkillBank(game=cfg.game)
@@ -169,7 +146,18 @@ class _Run:
         self.best: dict[str, Any] = {"iteration": None, "validation": -np.inf}
         self.weights = ActionTakingWeights()
 
-    def agent(self, bank: Any, seed: int, adapters: bool = True) -> Any:
+    def settings(self) -> dict[str, Any]:
+        """What the run derived from the game and model (recorded beside the config)."""
+        return {
+            "horizon": self.horizon.as_dict(),
+            "reply_budget": self.reply.as_dict(),
+            "iterations": self.iterations,
+            "checkpoint_interval": self.interval,
+            "episodes_per_iteration": len(self.cfg.train_seeds(1)),
+            "grpo": asdict(self.trainer.config),
+        }
+
+    def agent(self, bank: Any, seed: int, adapters: bool = True) -> SkillAgent:
         """The decision agent over the training model (``bank=None``: no skills)."""
         cfg = self.cfg
         backend = TrainerChatBackend(self.trainer, max_prompt_tokens=cfg.max_prompt_tokens)
@@ -179,54 +167,63 @@ class _Run:
             bank=bank,
             skills="bank" if bank is not None else "none",
             use_adapters=adapters,
-            adapters=self.cfg.adapters,
-            max_tokens=cfg.max_new_tokens,
+            adapters=cfg.adapters,
+            max_tokens=self.reply.tokens,
             max_view_chars=cfg.max_view_chars,
             history=3,
             seed=seed,
             name="cosplay-train",
         )
 
-    def current_bank(self) -> Any:
+    def current_bank(self) -> SkillBank | None:
         return self.bank if self.cfg.skills else None
 
     def evaluate(self, seeds: Sequence[int], bank: Any = "current") -> float:
         bank = self.current_bank() if bank == "current" else bank
         eps = play_episodes(
             self.cfg.game,
-            lambda s, k: self.agent(bank, _seed("eval", s)),
+            lambda s, k: self.agent(bank, derive_seed("eval", s)),
             seeds,
-            self.cfg.max_steps,
+            self.horizon.steps,
         )
         return float(np.mean([e.result.returns["player"] for e in eps]))
 
     def cold_start(self) -> dict[str, Any]:
-
         cfg = self.cfg
         seeds = [-(1 + j) % (2**31) for j in range(cfg.sft_episodes)]  # never a train seed
 
-        def teacher(seed: int, k: int) -> Any:
+        def teacher(seed: int, k: int) -> TeacherAgent:
             agent = SkillAgent(
                 TeacherBackend(cfg.adapters),
                 cfg.game,
                 skills="none",
                 use_adapters=True,
-                adapters=self.cfg.adapters,
+                adapters=cfg.adapters,
                 max_view_chars=cfg.max_view_chars,
+                max_prompt_tokens=cfg.max_prompt_tokens,
                 history=3,
                 name="teacher",
             )
             return TeacherAgent(make_baseline("scripted", cfg.game, seed), agent)
 
-        eps = play_episodes(cfg.game, teacher, seeds, cfg.max_steps)
+        eps = play_episodes(cfg.game, teacher, seeds, self.horizon.steps)
         trajs = [self._trajectory(f"teacher-{e.seed}", e, "scripted") for e in eps]
         trajs += recorded_trajectories(cfg.teacher_trajectories, cfg.game)
-        examples = examples_from_trajectories(trajs)
+        examples = examples_from_trajectories(trajs, adapters=cfg.adapters)
         if cfg.skills:
-            examples += scripted_bank_examples(
-                cfg.game, trajs, cfg.bank_sft_episodes, cfg.max_steps, len(seeds)
-            )
-        sft = SFTConfig(epochs=cfg.sft_epochs, seed=cfg.seed, max_length=cfg.max_prompt_tokens)
+            bank_examples, bank, bank_trajs = scripted_bank_examples(
+                cfg.game, trajs, cfg.bank_sft_episodes, self.horizon.steps, len(seeds),
+                adapters=cfg.adapters,
+            )  # fmt: skip
+            examples += bank_examples
+            self.bank = bank
+            for traj in bank_trajs:  # iteration 0 of the bank's replay window
+                write_mcap(self._rollouts(0) / f"{traj.episode_id}.mcap", traj)
+        sft = SFTConfig(
+            epochs=cfg.sft_epochs,
+            seed=cfg.seed,
+            max_length=cfg.max_prompt_tokens + self.reply.tokens,
+        )
         history = train_sft(self.model, examples, sft) if examples else {}
         counts = {a: sum(e.adapter == a for e in examples) for a in self.model.names}
         return {
@@ -234,7 +231,11 @@ class _Run:
             "sft_examples_per_adapter": counts,
             "sft_loss": history.get(str(cfg.adapters.action), []),
             "sft_loss_per_adapter": history,
+            "bank_skills": len(self.bank.active_skills()),
         }
+
+    def _rollouts(self, it: int) -> Path:
+        return rollout_dir(self.run_dir / "rollouts", it)
 
     def _trajectory(self, episode_id: str, ep: Episode, agent: str) -> Trajectory:
         final = ep.result.final_info.get("player", {})
@@ -243,87 +244,108 @@ class _Run:
             episode_id, self.cfg.game, ep.seed, {"player": agent}, ep.result.steps, meta
         )
 
-    def _decision_updates(self, eps: list[Episode]) -> tuple[dict[str, Any], list[float]]:
-        samples, returns, owner = decision_samples(eps, self.current_bank(), self.weights)
-        adv, flat = group_advantages(
-            returns, [f"seed-{e.seed}" for e in eps], adv_clip=self.trainer.config.adv_clip
+    def _decision_updates(self, eps: list[Episode], it: int) -> tuple[dict[str, Any], Any]:
+        cfg, bank = self.cfg, self.current_bank()
+        contracts = (
+            {}
+            if bank is None
+            else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
         )
-        stats: dict[str, Any] = {}
-        if samples["action"]:
-            per = [adv[e] for e in owner]
-            st = self.trainer.step(samples["action"], advantages=per).as_dict()
-            st["zero_spread_groups"] = flat  # counted over seeds (episodes), not samples
-            stats["action"] = st
-        if len(samples["retrieval"]) >= 2:
-            stats["retrieval"] = self.trainer.step(samples["retrieval"]).as_dict()
-        return stats, returns
+        samples: list[Sample] = []
+        report = None
+        if cfg.adapters.action is not None:
+            env = make_env(game_spec(cfg.game), self.horizon.steps, {})
+            try:
+                env.reset(seed=eps[0].seed)
+                recorded = [RecordedEpisode(e.seed, e.result.steps, e.snapshots) for e in eps]
+                groups = GroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
+                samples, report = state_groups(
+                    self.trainer, cfg.adapters.action, recorded, env, contracts, groups,
+                    seed=derive_seed(cfg.seed, "groups", it), weights=self.weights,
+                )  # fmt: skip
+            finally:
+                env.close()
+        by_function, _, _ = decision_samples(eps, bank, self.weights)
+        samples += by_function["retrieval"]
+        stats = {
+            adapter: self.trainer.step(batch).as_dict()
+            for adapter, batch in _by_adapter(samples).items()
+            if len(batch) >= 2
+        }
+        return stats, report
 
-    def _bank_update(self, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
-
+    def _bank_update(self, it: int, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
+        cfg = self.cfg
         sampler = BankSampler(
             self.trainer,
             group_size=self.trainer.config.group_size,
-            max_prompt_tokens=self.cfg.max_prompt_tokens,
-            max_groups=self.cfg.bank_groups,
+            max_prompt_tokens=cfg.max_prompt_tokens,
+            max_groups=cfg.bank_groups,
         )
         agent = SkillBankAgent(
             self.bank,
             reranker=sampler,
             summariser=sampler,
+            protocol_writer=sampler,
             curator=sampler,
-            adapters=self.cfg.adapters,
+            adapters=cfg.adapters,
         )
-        report = agent.update(trajs)
-        stats: dict[str, Any] = {}
+        report = agent.update(replay_window(self.run_dir / "rollouts", it, cfg.bank_window) + trajs)
+        samples: list[Sample] = []
+        groups: dict[str, int] = {}
         for function in BANK_FUNCTIONS:
-            adapter = self.cfg.adapters.adapter_for(function)
-            batch: list[Sample] = []
-            for g in (g for g in sampler.groups if g.stage == function):
+            if cfg.adapters.adapter_for(function) is None:
+                continue
+            stage = [g for g in sampler.groups if g.stage == function]
+            groups[function] = len(stage)
+            for g in stage:
                 g.rewards = score_group(g.stage, g.texts, g.context, self.bank)
                 for s, r in zip(g.samples, g.rewards, strict=True):
                     s.reward = float(r)
-                    batch.append(s)
-            if batch:
-                stats[function] = self.trainer.step(batch).as_dict()
-            else:
-                stats[function] = {"adapter": adapter, "samples": 0, "groups": 0}
+                    samples.append(s)
+        stats: dict[str, Any] = {
+            adapter: self.trainer.step(batch).as_dict()
+            for adapter, batch in _by_adapter(samples).items()
+        }
+        stats["bank_groups"] = groups
+        stats["bank_prompts_too_long"] = sampler.too_long
         return report, stats
 
     def iterate(self, it: int) -> dict[str, Any]:
         cfg = self.cfg
-        seeds = [s for s in cfg.train_seeds(it) for _ in range(cfg.group_size)]
         bank = self.current_bank()
         eps = play_episodes(
             cfg.game,
-            lambda s, k: self.agent(bank, _seed(cfg.seed, "train", it, s, k)),
-            seeds,
-            cfg.max_steps,
+            lambda s, k: self.agent(bank, derive_seed(cfg.seed, "train", it, s, k)),
+            cfg.train_seeds(it),
+            self.horizon.steps,
+            wrap=SnapshotRecorder,
         )
-        grpo, returns = self._decision_updates(eps)
         trajs = []
         for k, ep in enumerate(eps):
             traj = self._trajectory(f"iter{it:04d}-seed{ep.seed}-{k}", ep, "cosplay-train")
-            write_mcap(
-                self.run_dir / "rollouts" / f"iter-{it:04d}" / f"{traj.episode_id}.mcap", traj
-            )
+            write_mcap(self._rollouts(it) / f"{traj.episode_id}.mcap", traj)
             trajs.append(traj)
+        grpo, groups = self._decision_updates(eps, it)
         bank_summary: dict[str, Any] = {}
         if cfg.skills:
-            report, bank_stats = self._bank_update(trajs)
-            grpo.update(bank_stats)
+            report, bank_stats = self._bank_update(it, trajs)
+            grpo.update({k: v for k, v in bank_stats.items() if k not in grpo})
             bank_summary = report.summary()
         validation = self.evaluate(cfg.validation_seeds)
         counts = [e.policy.counts for e in eps]
-        action = grpo.get("action", {})
+        decisions = int(sum(c["decisions"] for c in counts))
+        fallbacks = int(sum(c["fallbacks"] for c in counts))
         return {
             "iteration": it,
             "train_env_return": float(np.mean([e.result.returns["player"] for e in eps])),
-            "train_shaped_return": float(np.mean(returns)),
             "validation_return": validation,
-            "zero_spread_seeds": action.get("zero_spread_groups", 0),
-            "parse_failures": int(sum(c["fallbacks"] for c in counts)),
-            "decisions": int(sum(c["decisions"] for c in counts)),
+            "decisions": decisions,
+            "parse_failures": fallbacks,
+            "fallback_rate": fallbacks / decisions if decisions else 0.0,
+            "truncations": int(sum(c.get("truncations", 0) for c in counts)),
             "skill_switches": int(sum(c["switches"] for c in counts)),
+            "groups": groups.as_dict() if groups is not None else {},
             "bank_skills": len(self.bank.active_skills()),
             "bank": bank_summary,
             "grpo": grpo,
@@ -344,11 +366,24 @@ class _Run:
         )
 
 
+def _log_iteration(run: _Run, row: dict[str, Any]) -> None:
+    action = row["grpo"].get(str(run.cfg.adapters.action), {})
+    run.log(
+        f"iter {row['iteration']}: train return {row['train_env_return']:.2f}, "
+        f"validation {row['validation_return']:.2f}, skills {row['bank_skills']}, "
+        f"fallback rate {row['fallback_rate']:.2f}, kl {action.get('kl', 0.0):.4f}, "
+        f"groups {row['groups'].get('groups', 0)} "
+        f"(unusable {row['groups'].get('unusable_rate', 0.0):.2f}), "
+        f"bank groups {row['grpo'].get('bank_groups', {})}"
+    )
+
+
 def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run (or resume) a co-evolution run; returns the summary also written to ``summary.json``."""
     run = _Run(cfg, log)
     run.run_dir.mkdir(parents=True, exist_ok=True)
-    (run.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1, default=str))
+    config = {**asdict(cfg), "derived": run.settings()}
+    (run.run_dir / "config.json").write_text(json.dumps(config, indent=1, default=str))
     latest = latest_checkpoint(run.run_dir / "checkpoints")
     if latest is not None:
         ck = load_checkpoint(latest, run.model, run.trainer)
@@ -359,9 +394,7 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
     else:
         info = run.cold_start() if cfg.sft_episodes else {"sft_examples": 0, "sft_loss": []}
         validation = run.evaluate(cfg.validation_seeds)
-        run.metrics.append(
-            {"iteration": 0, "validation_return": validation, "bank_skills": 0, **info}
-        )
+        run.metrics.append({"iteration": 0, "validation_return": validation, **info})
         run.best = {"iteration": 0, "validation": validation}
         run.save(0)
         log(
@@ -372,17 +405,14 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
     for it in range(start, run.iterations + 1):
         row = run.iterate(it)
         run.metrics.append(row)
-        if row["validation_return"] > run.best["validation"]:
+        improved = row["validation_return"] > run.best["validation"]
+        if improved:
             run.best = {"iteration": it, "validation": row["validation_return"]}
-        run.save(it)
+        # iteration 1 is always kept too: the ablations read its bank ("+ 1st Skill")
+        if improved or it in (1, run.iterations) or it % run.interval == 0:
+            run.save(it)
         plot_run(run.metrics, run.run_dir / "plots")
-        log(
-            f"iter {it}: train return {row['train_env_return']:.2f}, "
-            f"validation {row['validation_return']:.2f}, skills {row['bank_skills']}, "
-            f"kl {row['grpo'].get('action', {}).get('kl', 0.0):.4f}, "
-            f"flat groups {row['zero_spread_seeds']}, "
-            f"bank groups {[row['grpo'].get(a, {}).get('groups', 0) for a in BANK_FUNCTIONS]}"
-        )
+        _log_iteration(run, row)
     best_dir = run.run_dir / "checkpoints" / f"iter-{run.best['iteration']:04d}"
     ck = load_checkpoint(best_dir, run.model, run.trainer)
     best_bank = SkillBank.from_dict(ck.bank) if ck.bank else SkillBank(game=cfg.game)
@@ -392,6 +422,7 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
         "evaluation_return": evaluation,
         "eval_seeds": list(cfg.eval_seeds),
         "iterations": run.iterations,
+        "horizon": run.horizon.as_dict(),
     }
     (run.run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     plot_run(run.metrics, run.run_dir / "plots")

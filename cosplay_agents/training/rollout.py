@@ -24,7 +24,7 @@ replies GRPO then samples.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -57,17 +57,19 @@ __all__ = [
     "recorded_trajectories",
 ]
 
-#: The call purposes of a decision record that train an adapter, and the function of each.
-_PURPOSE_FUNCTION = {"action": "action", "skill_selection": "retrieval"}
-
 
 @dataclass
 class Episode:
-    """One played episode: the policy, the harness result and its seed."""
+    """One played episode: the policy, the harness result, its seed, and the env's states.
+
+    ``snapshots`` holds the env state before each step when the env was wrapped in a
+    :class:`~cosplay_agents.training.groups.SnapshotRecorder` (else it is empty).
+    """
 
     seed: int
     policy: Any
     result: Any
+    snapshots: list[Any] = field(default_factory=list)
 
 
 def play_episodes(
@@ -75,8 +77,13 @@ def play_episodes(
     policy_for: Callable[[int, int], Any],
     seeds: Sequence[int],
     max_steps: int,
+    wrap: Callable[[Any], Any] | None = None,
 ) -> list[Episode]:
-    """Play one episode per seed through the harness loop (``policy_for(seed, k)`` builds it)."""
+    """Play one episode per seed through the harness loop (``policy_for(seed, k)`` builds it).
+
+    ``wrap`` wraps each fresh env (e.g. in a snapshot recorder); an env with a ``snapshots``
+    list leaves it on the episode.
+    """
     spec = game_spec(game)
     if spec.kind != "gym":
         raise ValueError(
@@ -87,8 +94,11 @@ def play_episodes(
         policy = policy_for(seed, k)
         policy.reset(seed=None)
         env = make_env(spec, max_steps, {})
+        if wrap is not None:
+            env = wrap(env)
         try:
-            out.append(Episode(seed, policy, run_owning_loop(play_gym(env, policy, seed))))
+            result = run_owning_loop(play_gym(env, policy, seed))
+            out.append(Episode(seed, policy, result, list(getattr(env, "snapshots", []))))
         finally:
             env.close()
     return out
@@ -203,10 +213,9 @@ def decision_samples(
         for t, step in enumerate(steps):
             record = _record(step)
             for call in record.calls if record is not None else []:
-                function = _PURPOSE_FUNCTION.get(call.purpose)
-                if call.training is None or function is None:
+                if call.training is None or call.function is None:
                     continue
-                if function == "action":
+                if call.function == "action":
                     out["action"].append(_sample(call.training, f"seed-{ep.seed}", ret))
                     owner.append(e)
                 else:

@@ -92,15 +92,13 @@ def examples_from_trajectories(
     adapter) with the exact chat messages; another step with a plain string ``prompt`` and
     ``completion`` in its extras gives one example for ``adapter``.
     """
-    functions = {"action": "action", "skill_selection": "retrieval"}
     out = []
     for traj in trajectories:
         for step in traj.steps:
             record = DecisionRecord.from_extras(step.extras)
             if record is not None:
                 for call in record.calls:
-                    function = functions.get(call.purpose)
-                    name = adapters.adapter_for(function) if function else None
+                    name = adapters.adapter_for(call.function) if call.function else None
                     if name and call.completion:
                         msgs = tuple((m["role"], m["content"]) for m in call.messages)
                         out.append(SFTExample(name, msgs[-1][1], call.completion, messages=msgs))

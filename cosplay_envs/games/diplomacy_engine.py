@@ -12,6 +12,7 @@ No Gymnasium or PettingZoo here: this is the rules side of the game, like every 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import chain
@@ -21,7 +22,9 @@ from cosplay_envs.games import diplomacy_text as dt
 from cosplay_envs.games.diplomacy_board import phase_parts
 
 __all__ = [
+    "DiplomacySnapshot",
     "PhaseBoard",
+    "copy_game",
     "flat_orders",
     "phase_long",
     "previous_phase",
@@ -216,3 +219,54 @@ def flat_orders(legal: Mapping[str, Sequence[str]]) -> list[str]:
     are one sorted run outside adjustments, which ``sorted`` checks in a single pass.
     """
     return sorted(chain.from_iterable(legal.values()))
+
+
+@dataclass(frozen=True)
+class DiplomacySnapshot:
+    """A Diplomacy game in progress, from the env's ``snapshot()``.
+
+    Attributes:
+        game: a private copy of the engine's ``Game`` (:func:`copy_game`); ``restore`` copies
+            it again, so the snapshot itself is never played on.
+        state: ``(attribute, deep copy)`` pairs of the env: the AEC bookkeeping (agents,
+            ``agent_selection``, rewards, ``_cumulative_rewards``, terminations, truncations,
+            infos) and the turn structure with its per-phase data (phase board, legal orders,
+            press, orders given, queue, rendered-text cache, phases processed).
+        rng: the generator's state, or ``None`` if it was never made (the game draws nothing).
+        config: ``(("max_phases", n), ("negotiation_rounds", k))`` of the env it came from.
+    """
+
+    game: Any
+    state: tuple[tuple[str, Any], ...]
+    rng: dict[str, Any] | None
+    config: tuple[tuple[str, Any], ...]
+
+
+#: Engine caches that are rebuilt (as new objects), never edited, once made: a copy may share them.
+_SHARED_CACHES = ("convoy_paths_possible", "convoy_paths_dest")
+
+
+def copy_game(game: Any) -> Any:
+    """An independent copy of an engine ``Game``, sharing only what the engine never edits.
+
+    The engine's own ``deepcopy`` copies the map once per history table (0.5-0.8 s): phase
+    names in those tables keep a bound method of the map. This copy deep-copies every other
+    attribute with the map pre-seeded in the memo (3 ms at the start, 9 ms after 19 phases,
+    mostly the history tables), shares the map and the convoy caches (the engine replaces
+    those, never edits them) and drops the unit-owner cache, which points at the original's
+    ``Power`` objects and is rebuilt on first use.
+    """
+    memo: dict[int, Any] = {id(game.map): game.map}
+    clone = object.__new__(type(game))
+    for key in game._slots:
+        if key in ("map", "powers", "renderer", "_unit_owner_cache", *_SHARED_CACHES):
+            continue
+        setattr(clone, key, copy.deepcopy(getattr(game, key), memo))
+    for key in _SHARED_CACHES:
+        setattr(clone, key, getattr(game, key))
+    clone.map, clone.renderer, clone._unit_owner_cache = game.map, None, None
+    clone.powers = {}
+    for name, power in game.powers.items():
+        clone.powers[name] = copy.deepcopy(power)  # the engine's Power copy leaves out game
+        clone.powers[name].game = clone
+    return clone

@@ -40,11 +40,13 @@ __all__ = [
     "SevenBag",
     "Shape",
     "TetrisGame",
+    "TetrisState",
     "action_id",
     "bumpiness",
     "column_heights",
     "count_holes",
     "drop",
+    "illegal_reason",
     "legal_mask",
     "lmgame_points",
     "nes_points",
@@ -316,9 +318,15 @@ class SevenBag:
     pure function of the generator's state.
     """
 
-    def __init__(self, rng: np.random.Generator) -> None:
+    def __init__(self, rng: np.random.Generator, pending: Sequence[int] = ()) -> None:
+        """``pending``: pieces left in the current bag (a restored game's), dealt first."""
         self._rng = rng
-        self._bag: deque[int] = deque()
+        self._bag: deque[int] = deque(pending)
+
+    @property
+    def pending(self) -> tuple[int, ...]:
+        """The pieces left in the current bag, in the order they will come."""
+        return tuple(self._bag)
 
     def next(self) -> int:
         """The next piece index (into :data:`PIECES`)."""
@@ -351,6 +359,21 @@ class LockResult:
     nes_points: int
     lmgame_points: int
     placement: Placement
+
+
+@dataclass(frozen=True, eq=False)
+class TetrisState:
+    """A :class:`TetrisGame` without its generator, for snapshots (the board is read-only)."""
+
+    board: np.ndarray
+    current: int
+    queue: tuple[int, ...]
+    bag: tuple[int, ...]
+    preview: int
+    lines: int
+    pieces: int
+    nes_score: int
+    lmgame_score: int
 
 
 class TetrisGame:
@@ -393,6 +416,25 @@ class TetrisGame:
         self.mask = legal_mask(self.heights, self.current)
         self.over = not spawn_fits(self.board, self.current) or not self.mask.any()
 
+    def state(self) -> TetrisState:
+        """The game as a :class:`TetrisState`; :meth:`from_state` rebuilds it."""
+        board = self.board.copy()
+        board.flags.writeable = False
+        return TetrisState(
+            board, self.current, tuple(self.queue), self.bag.pending, self.preview,
+            self.lines, self.pieces, self.nes_score, self.lmgame_score,
+        )  # fmt: skip
+
+    @classmethod
+    def from_state(cls, state: TetrisState, rng: np.random.Generator) -> TetrisGame:
+        """The game ``state`` describes, drawing its next bags from ``rng`` (nothing drawn now)."""
+        game = cls(rng, state.preview, state.board, state.current, state.queue, state.lines)
+        game.bag = SevenBag(rng, state.bag)
+        game.pieces = state.pieces
+        game.nes_score = state.nes_score
+        game.lmgame_score = state.lmgame_score
+        return game
+
     @property
     def level(self) -> int:
         """Level = lines // 10."""
@@ -418,3 +460,19 @@ class TetrisGame:
         self.mask = legal_mask(self.heights, self.current)
         self.over = not spawn_fits(self.board, self.current) or not self.mask.any()
         return LockResult(placed.lines, nes, lm, placed)
+
+
+def illegal_reason(game: TetrisGame, action: int) -> str:
+    """Why placement ``action`` is not legal for ``game``'s current piece, for ``info``."""
+    name = ACTION_NAMES[action]
+    letter = PIECES[game.current]
+    if game.over:
+        return f"{name}: the game is over"
+    rotation, column = divmod(action, COLS)
+    shape = SHAPES[game.current][rotation]
+    if shape is None:
+        return f"{name}: rotation {rotation} of {letter} repeats an earlier rotation"
+    last = COLS - shape.width
+    if column > last:
+        return f"{name}: {letter} rotation {rotation} is {shape.width} wide; last column {last}"
+    return f"{name}: {letter} would stick out above the board"

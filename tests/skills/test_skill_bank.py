@@ -8,11 +8,20 @@ from pathlib import Path
 
 import pytest
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
 from cosplay_agents.core.chat import ChatBackend, ChatResult, Usage, UsageMeter
 from cosplay_agents.skills import BankFormatError, EffectContract, Instance, Skill, SkillBank
 from cosplay_agents.skills.contracts import ContractConfig, consensus, learn_contracts, pass_rate
-from cosplay_agents.skills.llm_hooks import ask_json, choose
+from cosplay_agents.skills.llm_hooks import (
+    LLM_STAGES,
+    LLMCounts,
+    StageCounts,
+    ask_json,
+    choose,
+    stage_model,
+)
 from cosplay_agents.skills.maintenance import MaintenanceConfig, cluster, maintain
+from cosplay_agents.skills.pipeline import UpdateReport
 from cosplay_agents.skills.protocol_text import write_protocol
 from cosplay_agents.skills.stats import gini, reusability
 
@@ -85,6 +94,81 @@ def test_choose_and_ask_json_are_defensive():
     assert b.requests[0]["choices"] == ["approve", "veto"]
     assert [r["adapter"] for r in b.requests] == ["curator", "curator", "contract", "contract"]
     assert b.meter.total.calls == 4
+
+
+def test_stage_counts_sum_and_serialise():
+    row = StageCounts()
+    assert row.as_dict()["fallback_rate"] is None  # never asked: no rate to show
+    for outcome in ("used", "used", "no_reply", "unparseable"):
+        row.record(outcome)
+    assert row.as_dict() == {
+        "asked": 4,
+        "used": 2,
+        "fallbacks": 2,
+        "fallback_rate": 0.5,
+        "no_reply": 1,
+        "unparseable": 1,
+    }
+    a, b = LLMCounts(), LLMCounts()
+    a.record("curator", "used")
+    b.record("curator", "no_reply")
+    b.literals_accepted, b.literals_rejected = 2, 3
+    total = a + b
+    assert list(total.stages) == list(LLM_STAGES)
+    assert (total["curator"].asked, total["curator"].fallbacks) == (2, 1)
+    assert total.as_dict()["contract_literals"] == {"accepted": 2, "rejected": 3}
+    assert a["curator"].asked == 1  # summing leaves the parts alone
+    assert json.loads(json.dumps(total.as_dict())) == total.as_dict()
+
+
+def test_choose_and_ask_json_count_when_bound():
+    replies = ['"approve".', "maybe", "", '{"add": ["x"]}', "no json", "  "]
+    b = ScriptedBackend(replies)
+    counts = LLMCounts()
+    curator = stage_model(b, DEFAULT_ADAPTERS, "curator", counts)
+    contract = stage_model(b, DEFAULT_ADAPTERS, "contract", counts)
+    assert [choose(curator, [], ["approve", "veto"], function="curator") for _ in range(3)] == [
+        "approve",
+        None,
+        None,
+    ]
+    assert [ask_json(contract, [], function="contract") for _ in range(3)] == [
+        {"add": ["x"]},
+        None,
+        None,
+    ]
+    assert counts["curator"].as_dict() == {
+        "asked": 3,
+        "used": 1,
+        "fallbacks": 2,
+        "fallback_rate": 0.666667,
+        "no_reply": 1,
+        "unparseable": 1,
+    }
+    assert (counts["contract"].used, counts["contract"].unparseable) == (1, 1)
+    assert counts["contract"].no_reply == 1  # whitespace only is no reply
+    assert [r["adapter"] for r in b.requests] == ["curator"] * 3 + ["contract"] * 3
+    # ``stage`` picks the row; an object ``accept`` rejects is unusable
+    writer = stage_model(
+        ScriptedBackend(['{"a": 1}', '{"a": 2}']), DEFAULT_ADAPTERS, "contract", counts
+    )
+    wants_a_one = {"function": "contract", "stage": "protocol", "accept": lambda r: r["a"] == 1}
+    assert ask_json(writer, [], **wants_a_one) == {"a": 1}
+    assert ask_json(writer, [], **wants_a_one) is None
+    assert counts["protocol"].used == 1
+    assert counts["protocol"].unparseable == 1
+    # a bare backend asks without counting
+    assert choose(ScriptedBackend(["veto"]), [], ["approve", "veto"], function="curator") == "veto"
+    assert counts["curator"].asked == 3
+
+
+def test_update_report_summary_shows_llm_counts():
+    report = UpdateReport(update=1)
+    report.llm.record("segmentation", "unparseable")
+    summary = report.summary()
+    assert set(summary["llm"]) == {*LLM_STAGES, "contract_literals"}
+    assert summary["llm"]["segmentation"]["fallback_rate"] == 1.0
+    assert summary["llm"]["curator"]["asked"] == 0
 
 
 def test_consensus_drops_infrequent_effects_and_verifies():
@@ -210,6 +294,28 @@ def test_curator_can_veto():
     assert old.active and bank.history[-1].op == "veto"
     assert curator.requests[0]["adapter"] == "curator"
     assert "retire" in curator.requests[0]["messages"][0]["content"]
+
+
+def test_curator_unparseable_reply_vetoes_and_is_counted():
+    bank = SkillBank(updates=5)
+    old = skill_with(bank, [inst("e", 0, ["x"])], add=["x"])
+    old.last_used = 1
+    bank.buffer = [inst(f"b{i}", 0, ["y"]) for i in range(3)]  # would materialise
+    before = bank.to_dict()
+    counts = LLMCounts()
+    curator = stage_model(ScriptedBackend(["hmm", ""]), DEFAULT_ADAPTERS, "curator", counts)
+    done = maintain(bank, MaintenanceConfig(), ContractConfig(), curator=curator)
+    assert done == {"materialise": [], "merge": [], "split": [], "retire": []}
+    assert [(m.op, m.reason) for m in bank.history] == [
+        ("veto", "curator reply unusable, treated as a veto of materialise: "
+                 "buffered segments agree on their effects"),
+        ("veto", "curator reply unusable, treated as a veto of retire: unused for 4 updates"),
+    ]  # fmt: skip
+    assert {k: v for k, v in bank.to_dict().items() if k != "history"} == {
+        k: v for k, v in before.items() if k != "history"
+    }
+    assert (counts["curator"].asked, counts["curator"].unparseable) == (2, 1)
+    assert counts["curator"].no_reply == 1
 
 
 def test_cluster_is_deterministic_and_groups_similar():

@@ -28,7 +28,7 @@ CONFIG = GRPOConfig(
 
 
 def build(seed: int = 0) -> tuple[AdapterModel, GRPOTrainer, list[list[int]], set[int]]:
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)  # small models: a second thread only spins on 2 shared cores
     model, tok = tiny_causal_lm(seed=seed)
     am = AdapterModel(model, tok, settings=LoraSettings(r=8, alpha=16, dropout=0.05))
     emb = am.peft.get_input_embeddings().weight.detach()

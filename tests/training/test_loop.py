@@ -44,15 +44,17 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
             game="2048",
             run_dir=tmp_path,
             iterations=iterations,
-            seeds_per_iteration=1,
+            episodes_per_iteration=2,
+            checkpoint_interval=5,
             group_size=2,
+            group_states=2,
+            lookahead=1,
             max_steps=3,
             validation_seeds=(100_000,),
             eval_seeds=(200_000,),
             sft_episodes=1,
             sft_epochs=1,
             lora=LoraSettings(r=4, alpha=8),
-            max_new_tokens=4,
         )
 
     lines: list[str] = []
@@ -73,9 +75,17 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     assert sum(cold.values()) == metrics[0]["sft_examples"]
     assert summary["best"]["iteration"] in (0, 1, 2)
     assert summary["eval_seeds"] == [200_000]
-    assert metrics[1]["grpo"]["action"]["samples"] == 2 * 3  # 2 rollouts x 3 decisions
-    assert metrics[1]["decisions"] == 6
-    assert set(metrics[1]["grpo"]) >= {"action", "segmentation", "contract", "curator"}
+    assert metrics[1]["decisions"] == 6  # 2 rollouts x 3 decisions
+    assert metrics[1]["groups"]["groups"] == 2 and metrics[1]["groups"]["samples"] == 4
+    assert metrics[1]["grpo"]["action_taking"]["samples"] >= 4  # the groups (+ retrievals)
+    assert "bank_groups" in metrics[1]["grpo"] and "llm" in metrics[1]["bank"]
+    config_json = json.loads((tmp_path / "config.json").read_text())
+    derived = config_json["derived"]
+    assert derived["horizon"] == {"steps": 3, "env_cap": 200, "reduced": True}
+    assert derived["reply_budget"]["tokens"] >= derived["reply_budget"]["needed"] > 10
+    assert any(line.startswith("reduced horizon: 3 steps of the env's 200") for line in lines)
+    # checkpoints: cold start, iteration 1 (always) and the last one, whatever the interval
+    assert {p.name for p in ck.iterdir()} >= {"iter-0000", "iter-0001", "iter-0002"}
 
     from cosplay_agents.training.ablation import ROWS, run_ablations
 
@@ -96,6 +106,7 @@ def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path
         CoevolveConfig("2048", tmp_path, validation_seeds=(5, 7), eval_seeds=(7, 8))
     with pytest.raises(ValueError, match="overlap"):
         CoevolveConfig("2048", tmp_path, validation_seeds=(1,), eval_seeds=(9,)).train_seeds(0)
+    assert CoevolveConfig("2048", tmp_path).train_seeds(2) == list(range(16, 24))  # Table 4: 8
     steps = [Step(0, "player", "", 0, "up", 1.0, {"score": 0})]
     write_mcap(tmp_path / "a" / "x.mcap", Trajectory("x", "2048", 3, {"player": "m"}, steps))
     write_mcap(

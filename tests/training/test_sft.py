@@ -79,8 +79,8 @@ def test_bank_teacher_keeps_the_deterministic_bank_and_covers_three_adapters() -
         bank_examples(trajs, "2048", passes=0)
     from cosplay_agents.training.bank_teacher import scripted_bank_examples
 
-    assert scripted_bank_examples("2048", trajs, 4, 20) == examples  # enough: nothing played
-    topped = Counter(e.adapter for e in scripted_bank_examples("2048", [], 4, 20))
+    assert scripted_bank_examples("2048", trajs, 4, 20)[0] == examples  # enough: nothing played
+    topped = Counter(e.adapter for e in scripted_bank_examples("2048", [], 4, 20)[0])
     assert topped == {"segmentation": 1, "contract": 1, "curator": 1}
 
 
@@ -94,7 +94,7 @@ def test_sft_lowers_reply_loss_and_touches_only_the_trained_adapter() -> None:
     from cosplay_agents.training.models import tiny_causal_lm
     from cosplay_agents.training.sft import SFTConfig, reply_loss, train_sft
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)  # small models: a second thread only spins on 2 shared cores
     examples, _ = bank_examples(_scripted_trajectories(), "2048")
     model, tok = tiny_causal_lm(seed=0)
     am = AdapterModel(model, tok, settings=LoraSettings(r=8, alpha=16))

@@ -1,0 +1,111 @@
+"""What a co-evolution run depends on: one dataclass, written to the run's ``config.json``.
+
+Kept apart from the loop (:mod:`cosplay_agents.training.loop`) so that reading, writing and
+validating a run's settings needs neither the model nor the loop's machinery.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.training.adapters import LoraSettings
+from cosplay_agents.training.grpo_config import game_schedule
+from cosplay_envs.catalog import resolve_game
+
+__all__ = ["CoevolveConfig"]
+
+
+@dataclass
+class CoevolveConfig:
+    """Everything a co-evolution run depends on (recorded in ``run_dir/config.json``).
+
+    Attributes:
+        game: any name of a single-player game (2048, tetris, candy, mario).
+        run_dir: output folder (checkpoints, rollouts, metrics, plots).
+        model: local Hugging Face folder, ``"smollm2"`` (embedded) or ``"tiny"`` (random).
+        iterations: co-evolution iterations (default: the game's Table 4 total).
+        episodes_per_iteration: rollout episodes per iteration, one training seed each
+            (default: Table 4's episodes per step).
+        checkpoint_interval: iterations between regular checkpoints (default: Table 4's);
+            the best iteration and the last one are always saved.
+        group_size: completions sampled per decision state (the G of GRPO).
+        group_states: decision states per iteration that get a group.
+        lookahead: env steps after a completion's action, shared by its group, that join its
+            reward (0: the step's own reward only).
+        max_steps: episode horizon (default: the env's step cap, the paper's protocol; a
+            shorter one is recorded as reduced).
+        validation_seeds: held-out seeds that choose the best checkpoint.
+        eval_seeds: seeds of the final evaluation (disjoint from training and validation).
+        sft_episodes: scripted-teacher episodes for cold start (0: no SFT).
+        sft_epochs: cold-start epochs.
+        seed: seed of the trainer's random stream.
+        lora: adapter settings.
+        adapters: function -> adapter name (``AdapterMap.merged()`` for one adapter).
+        grpo: GRPO overrides on top of the game's Table 4 row.
+        max_new_tokens: reply budget (default: derived from the teacher's replies; a value
+            that cannot hold them is refused).
+        max_prompt_tokens: the prompt budget; prompts are fitted to it (view, then history
+            shrink; instructions, state, skill block and legal actions never do).
+        max_view_chars: how much of the env's text view the agent's prompt shows.
+        skills: False trains without a skill bank (the "GRPO without skills" ablation run).
+        bank_groups: most sampled groups per skill-bank stage per iteration.
+        bank_window: iterations of trajectories each bank update re-decodes.
+        bank_sft_episodes: scripted episodes the skill-bank cold start decodes (they also
+            seed the run's bank, so the bank stages have skills to work on from iteration 1).
+        teacher_trajectories: MCAP files or folders of them recorded by any decision agent
+            run; their model calls join the scripted teacher's as cold-start data.
+        dtype: torch dtype the base model loads in (``bfloat16`` halves GPU memory).
+
+    Raises:
+        ValueError: an unknown game, or validation and evaluation seeds that overlap.
+    """
+
+    game: str
+    run_dir: Path
+    model: str = "tiny"
+    iterations: int | None = None
+    episodes_per_iteration: int | None = None
+    checkpoint_interval: int | None = None
+    group_size: int = 4
+    group_states: int = 16
+    lookahead: int = 2
+    max_steps: int | None = None
+    validation_seeds: tuple[int, ...] = (100_000, 100_001)
+    eval_seeds: tuple[int, ...] = (200_000, 200_001, 200_002, 200_003)
+    sft_episodes: int = 2
+    sft_epochs: int = 2
+    seed: int = 0
+    lora: LoraSettings = field(default_factory=LoraSettings)
+    adapters: AdapterMap = DEFAULT_ADAPTERS
+    grpo: dict[str, Any] = field(default_factory=dict)
+    max_new_tokens: int | None = None
+    max_prompt_tokens: int = 1536
+    max_view_chars: int = 1200
+    skills: bool = True
+    bank_groups: int = 4
+    bank_window: int = 3
+    bank_sft_episodes: int = 8
+    teacher_trajectories: tuple[str, ...] = ()
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        self.game = resolve_game(self.game).key
+        if set(self.validation_seeds) & set(self.eval_seeds):
+            both = sorted(set(self.validation_seeds) & set(self.eval_seeds))
+            raise ValueError(
+                "validation seeds choose the best checkpoint and must be disjoint from the "
+                f"evaluation seeds; both hold {both}"
+            )
+        if self.bank_window < 1:
+            raise ValueError(f"bank_window must be at least 1 iteration, got {self.bank_window}")
+
+    def train_seeds(self, iteration: int) -> list[int]:
+        """Training seeds of an iteration (disjoint from validation and evaluation seeds)."""
+        k = self.episodes_per_iteration or game_schedule(self.game).episodes_per_step
+        seeds = [iteration * k + j for j in range(k)]
+        if set(seeds) & (set(self.validation_seeds) | set(self.eval_seeds)):
+            raise ValueError("training seeds overlap validation/evaluation seeds")
+        return seeds
