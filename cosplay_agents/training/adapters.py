@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
+from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.training.models import load_base
 
 __all__ = ["MANIFEST", "AdapterModel", "LoraSettings", "atomic_directory"]
@@ -101,6 +102,9 @@ class AdapterModel:
         tokenizer: its tokenizer.
         names: adapter names (default: the five COS-PLAY adapters).
         settings: LoRA settings used for every adapter.
+        seed: seeds each adapter's initialisation (LoRA's random ``A``), per adapter name, on
+            a forked torch stream: the same seed gives the same adapters in any process and
+            after any earlier use of torch, and the caller's global stream is left untouched.
     """
 
     def __init__(
@@ -110,6 +114,7 @@ class AdapterModel:
         names: Sequence[str] = DEFAULT_ADAPTERS.names(),
         settings: LoraSettings = LoraSettings(),  # noqa: B008 (frozen)
         *,
+        seed: int = 0,
         _peft: Any = None,
     ) -> None:
         if not names:
@@ -120,12 +125,16 @@ class AdapterModel:
         self.settings = settings
         self.tokenizer = tokenizer
         if _peft is None:
+            import torch  # optional `local` extra (torch), loaded on use
             from peft import get_peft_model  # optional `local` extra (torch), loaded on use
 
             cfg = settings.peft_config()
-            _peft = get_peft_model(model, cfg, adapter_name=self.names[0])
-            for name in self.names[1:]:
-                _peft.add_adapter(name, cfg)
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(derive_seed(seed, "lora", self.names[0]))
+                _peft = get_peft_model(model, cfg, adapter_name=self.names[0])
+                for name in self.names[1:]:
+                    torch.manual_seed(derive_seed(seed, "lora", name))
+                    _peft.add_adapter(name, cfg)
         self.peft = _peft
         self.active: str = self.names[0]
         self.activate(self.names[0])
@@ -137,10 +146,17 @@ class AdapterModel:
         names: Sequence[str] = DEFAULT_ADAPTERS.names(),
         settings: LoraSettings = LoraSettings(),  # noqa: B008
         dtype: str = "float32",
+        *,
+        device: str = "cpu",
+        seed: int = 0,
     ) -> AdapterModel:
-        """Load a base (a local folder, or ``"tiny"``; never downloads) and add fresh adapters."""
+        """Load a base (a local folder, or ``"tiny"``; never downloads) and add fresh adapters.
+
+        ``device`` is where the weights live (``"cuda"`` on a GPU); ``seed`` seeds the
+        adapters' initialisation.
+        """
         model, tokenizer = load_base(spec, dtype=dtype)
-        return cls(model, tokenizer, names, settings)
+        return cls(model.to(device), tokenizer, names, settings, seed=seed)
 
     @property
     def device(self) -> Any:

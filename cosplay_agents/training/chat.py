@@ -208,14 +208,24 @@ class BankSampler:
         #: Protocol-writer replies sampled in this update (bounded like a stage's groups).
         self.untrained_replies = 0
 
+    def _declined(self, adapter: str | None) -> ChatResult:
+        """No texts: the stage keeps its deterministic answer and counts the fallback."""
+        return ChatResult([], Usage(calls=0), self.name, adapter)
+
+    def _ids(self, messages: Sequence[Mapping[str, str]]) -> list[int] | None:
+        """The prompt's token ids, or None (counted) when it is over the budget."""
+        try:
+            return prompt_ids(self.trainer.model.tokenizer, messages, self.max_prompt_tokens)
+        except PromptTooLong:
+            self.too_long += 1
+            return None
+
     def _reply(self, messages: Sequence[Mapping[str, str]], adapter: str) -> ChatResult:
         """One completion, not kept: for a stage with no reward to train on (protocol prose)."""
         tok = self.trainer.model.tokenizer
-        try:
-            ids = prompt_ids(tok, messages, self.max_prompt_tokens)
-        except PromptTooLong:
-            self.too_long += 1
-            return ChatResult([], Usage(calls=0), self.name, adapter)
+        ids = self._ids(messages)
+        if ids is None:
+            return self._declined(adapter)
         (sample,) = self.trainer.sample(adapter, ids, n=1, group="untrained")
         usage = Usage(len(ids), len(sample.completion_ids))
         self.meter.record(usage, adapter)
@@ -242,23 +252,19 @@ class BankSampler:
         per update. A prompt over the budget gets no texts.
         """
         if adapter is None:
-            return ChatResult([], Usage(calls=0), self.name, adapter)
+            return self._declined(adapter)
         if "stage" not in context:
             if self.untrained_replies >= self.max_groups:
-                return ChatResult([], Usage(calls=0), self.name, adapter)
+                return self._declined(adapter)
             self.untrained_replies += 1
             return self._reply(messages, adapter)
         stage = str(context["stage"])
         if sum(g.stage == stage for g in self.groups) >= self.max_groups:
-            if stage == "curator":
-                return self._reply(messages, adapter)
-            return ChatResult([], Usage(calls=0), self.name, adapter)
+            return self._reply(messages, adapter) if stage == "curator" else self._declined(adapter)
         tok = self.trainer.model.tokenizer
-        try:
-            ids = prompt_ids(tok, messages, self.max_prompt_tokens)
-        except PromptTooLong:
-            self.too_long += 1
-            return ChatResult([], Usage(calls=0), self.name, adapter)
+        ids = self._ids(messages)
+        if ids is None:
+            return self._declined(adapter)
         samples = self.trainer.sample(
             adapter, ids, n=self.group_size, group=f"{stage}-{len(self.groups)}"
         )

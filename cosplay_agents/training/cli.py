@@ -110,6 +110,7 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--lora-dropout", type=float, default=0.05)
     p.add_argument("--dtype", default="float32", help="base model dtype (e.g. bfloat16 on GPU)")
+    p.add_argument("--device", default="cpu", help="where the model runs: cpu or cuda")
     p.add_argument(
         "--teacher-trajectories",
         nargs="*",
@@ -166,6 +167,7 @@ def coevolve_command(args: argparse.Namespace) -> int:
         lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha, dropout=args.lora_dropout),
         teacher_trajectories=tuple(args.teacher_trajectories),
         dtype=args.dtype,
+        device=args.device,
         grpo={k: v for k, v in grpo.items() if v is not None},
         max_new_tokens=args.max_new_tokens,
         max_prompt_tokens=args.max_prompt_tokens,

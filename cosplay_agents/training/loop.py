@@ -132,7 +132,12 @@ class _Run:
                 f"{self.horizon.env_cap} (not the paper's protocol)"
             )
         self.model = AdapterModel.from_pretrained(
-            cfg.model, names=cfg.adapters.names(), settings=cfg.lora, dtype=cfg.dtype
+            cfg.model,
+            names=cfg.adapters.names(),
+            settings=cfg.lora,
+            dtype=cfg.dtype,
+            device=cfg.device,
+            seed=cfg.seed,
         )
         self.reply = reply_budget(
             cfg.game, self.model.tokenizer, cfg.adapters, requested=cfg.max_new_tokens

@@ -58,6 +58,7 @@ class CoevolveConfig:
         teacher_trajectories: MCAP files or folders of them recorded by any decision agent
             run; their model calls join the scripted teacher's as cold-start data.
         dtype: torch dtype the base model loads in (``bfloat16`` halves GPU memory).
+        device: where the model runs (``"cpu"``, ``"cuda"``).
 
     Raises:
         ValueError: an unknown game, or validation and evaluation seeds that overlap.
@@ -90,6 +91,7 @@ class CoevolveConfig:
     bank_sft_episodes: int = 8
     teacher_trajectories: tuple[str, ...] = ()
     dtype: str = "float32"
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         self.game = resolve_game(self.game).key

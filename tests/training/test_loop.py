@@ -118,3 +118,48 @@ def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path
         recorded_trajectories([str(tmp_path / "a")], "candy")
     with pytest.raises(FileNotFoundError, match="do not exist"):
         recorded_trajectories([str(tmp_path / "missing")], "2048")
+
+
+def _clock_free(value):
+    """``value`` without its wall-clock fields (step timings), which no rerun reproduces."""
+    if isinstance(value, dict):
+        return {k: _clock_free(v) for k, v in value.items() if k != "seconds"}
+    if isinstance(value, list):
+        return [_clock_free(v) for v in value]
+    return value
+
+
+@pytest.mark.local
+@pytest.mark.slow
+def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
+    tmp_path: Path,
+) -> None:
+    pytest.importorskip("torch")
+    from cosplay_agents.training.adapters import LoraSettings
+    from cosplay_agents.training.loop import CoevolveConfig, coevolve
+
+    def config(run_dir: Path) -> CoevolveConfig:
+        return CoevolveConfig(
+            game="2048", run_dir=run_dir, iterations=3, episodes_per_iteration=1,
+            checkpoint_interval=5, group_size=2, group_states=2, lookahead=1, max_steps=3,
+            validation_seeds=(100_000,), eval_seeds=(200_000,), sft_episodes=1, sft_epochs=1,
+            bank_sft_episodes=2, lora=LoraSettings(r=4, alpha=8),
+        )  # fmt: skip
+
+    whole = coevolve(config(tmp_path / "whole"), log=lambda line: None)
+
+    class Killed(Exception):
+        pass
+
+    def kill_after_iteration_2(line: str) -> None:
+        if line.startswith("iter 2:"):
+            raise Killed
+
+    with pytest.raises(Killed):
+        coevolve(config(tmp_path / "killed"), log=kill_after_iteration_2)
+    lines: list[str] = []
+    resumed = coevolve(config(tmp_path / "killed"), log=lines.append)
+    assert any(line.startswith("resumed from iter-") for line in lines)
+    assert resumed == whole
+    metrics = [json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("whole", "killed")]
+    assert _clock_free(metrics[0]) == _clock_free(metrics[1])
