@@ -26,6 +26,7 @@ from cosplay_agents.harness.suite import SuiteError, load_suite
 from cosplay_agents.harness.tables import to_csv, to_latex
 from cosplay_agents.skills import cli as skills_cli
 from cosplay_agents.training import cli as training_cli
+from cosplay_agents.training import retention as retention_cli
 
 __all__ = ["build_parser", "main", "register_subcommand"]
 
@@ -234,7 +235,7 @@ register_subcommand("replay", "print an episode from its MCAP file", _configure_
 register_subcommand(
     "play", "play a game in the terminal, seeing the agent's text", _configure_play, _run_play
 )
-for _command in (*skills_cli.SUBCOMMANDS, *training_cli.SUBCOMMANDS):
+for _command in (*skills_cli.SUBCOMMANDS, *training_cli.SUBCOMMANDS, *retention_cli.SUBCOMMANDS):
     register_subcommand(*_command)
 
 
