@@ -219,9 +219,17 @@ def main(argv: list[str] | None = None) -> int:
     env.reset(seed=0)
     taught_train, taught_eval = teacher_records(train), teacher_records(held_out)
     results: dict[str, Any] = {}
+
+    def save() -> None:
+        """Write what is done so far, so a long run that is stopped keeps its finished stages."""
+        if args.out:
+            doc = {"args": vars(args) | {"out": str(args.out)}, "results": results}
+            args.out.write_text(json.dumps(doc, indent=1, default=float))
+
     results["base"] = evaluate(
         trainer, held_out, False, budget.tokens, env, taught_eval, args.max_prompt_tokens
     )
+    save()
     started = time.perf_counter()
     examples = [
         SFTExample(
@@ -242,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     results["sft"]["train_seconds"] = sft_seconds
     results["sft"]["loss"] = sft_loss.get("action_taking", [])
+    save()
     started = time.perf_counter()
     episodes = [
         RecordedEpisode(
@@ -325,14 +334,7 @@ def main(argv: list[str] | None = None) -> int:
         mean, half = t_interval(diff)
         results[f"{a} - {b}"] = {"mean": mean, "half_width": half}
         print(f"| {a} - {b} | {mean:+.3f} ± {half:.3f} | {'yes' if mean - half > 0 else 'no'} |")
-    if args.out:
-        args.out.write_text(
-            json.dumps(
-                {"args": vars(args) | {"out": str(args.out)}, "results": results},
-                indent=1,
-                default=float,
-            )
-        )
+    save()
     return 0
 
 
