@@ -120,7 +120,6 @@ def agent_names() -> list[str]:
 
 def _baseline(name: str) -> AgentFactory:
     def factory(game: str, seed: int | None = None, **options: Any) -> Policy:
-
         if options:
             raise ValueError(f"agent {name!r} takes no options, got {sorted(options)}")
         return make_baseline(name, game, seed)
@@ -129,12 +128,10 @@ def _baseline(name: str) -> AgentFactory:
 
 
 def _cosplay(game: str, seed: int | None = None, **options: Any) -> Policy:
-
     return make_cosplay_agent(game, seed, **options)
 
 
 def _cosplay_check(options: Mapping[str, Any]) -> None:
-
     try:
         check_cosplay_options(options)
     except ValueError as exc:
@@ -145,7 +142,6 @@ def _cosplay_check(options: Mapping[str, Any]) -> None:
 
 
 def _cosplay_available(options: Mapping[str, Any]) -> str | None:
-
     return cosplay_availability(options)
 
 

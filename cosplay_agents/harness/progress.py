@@ -54,7 +54,6 @@ class RichProgress:
     """A rich progress bar on stderr with ETA and running means."""
 
     def __init__(self) -> None:
-
         self._bar = _RichProgress(
             TextColumn("[bold]bench"),
             BarColumn(),

@@ -43,7 +43,6 @@ def make_backend(spec: str, **kwargs: Any) -> ChatBackend:
 
 
 def _fake(model: str, kwargs: dict[str, Any]) -> ChatBackend:
-
     server_keys = set(inspect.signature(FakeChatServer).parameters)
     server_kw = {k: kwargs.pop(k) for k in list(kwargs) if k in server_keys}
     server_kw.setdefault("models", [model])
