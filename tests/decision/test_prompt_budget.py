@@ -49,7 +49,7 @@ def test_the_view_then_the_history_shrink_and_the_protected_parts_stay() -> None
     assert cut.prompt_tokens <= bare + 2 and cut.limit == bare + 2
     # with a little more room some view comes back before any history does
     _, roomier = PromptBudget(bare + 400).fit(_build, ctx)
-    assert roomier.view_chars[1] > 0 and roomier.history == (5, 5) or roomier.view_chars[1] == 0
+    assert 0 < roomier.view_chars[1] < 4000 and roomier.history == (5, 5)
 
 
 def test_protected_parts_over_the_budget_are_an_error_not_a_cut() -> None:
