@@ -136,6 +136,7 @@ class AdapterModel:
                     torch.manual_seed(derive_seed(seed, "lora", name))
                     _peft.add_adapter(name, cfg)
         self.peft = _peft
+        self._split_checked = False  # see split_lm
         self.active: str = self.names[0]
         self.activate(self.names[0])
 
@@ -185,6 +186,42 @@ class AdapterModel:
     def trainable(self) -> list[Any]:
         """The parameters an optimiser may update now (the active adapter's only)."""
         return [p for p in self.peft.parameters() if p.requires_grad]
+
+    def split_lm(self) -> tuple[Any, Any]:
+        """The causal LM's decoder (LoRA layers inside it) and its LM head.
+
+        Running them separately is what lets GRPO's log-probabilities and SFT's loss apply the
+        head to the scored positions only (no ``[batch, width, vocab]`` tensor). That is the
+        model's own computation only if its forward is exactly ``head(decoder(x))``: true of
+        Llama, Qwen, Mistral and SmolLM, not of a model that post-processes its logits
+        (Gemma-2's soft-capping, Cohere's logit scale). So the split is checked once against
+        the model's own forward on a two-token probe, and a model that fails it is refused
+        rather than trained on wrong log-probabilities.
+
+        Raises:
+            ValueError: the model's logits are not ``head(decoder(x))``.
+        """
+        import torch  # optional `local` extra (torch), loaded on use
+
+        causal = self.peft.get_base_model()
+        decoder, head = causal.get_decoder(), causal.get_output_embeddings()
+        if not self._split_checked:
+            probe = torch.tensor([[0, 1]], device=self.device)
+            was_training = self.peft.training
+            self.peft.eval()
+            try:
+                with torch.no_grad():
+                    split = head(decoder(input_ids=probe, use_cache=False).last_hidden_state)
+                    full = self.peft(input_ids=probe, use_cache=False).logits
+            finally:
+                self.peft.train(was_training)
+            if not torch.allclose(split.float(), full.float(), rtol=1e-4, atol=1e-4):
+                raise ValueError(
+                    f"{type(causal).__name__}'s logits are not lm_head(decoder(x)) (its forward "
+                    "post-processes them); completion-only log-probs and losses would be wrong"
+                )
+            self._split_checked = True
+        return decoder, head
 
     @contextmanager
     def reference(self) -> Iterator[Any]:

@@ -165,7 +165,6 @@ class GRPOTrainer:
         self.config = config
         self.rng = np.random.default_rng(seed)
         self.versions: dict[str, int] = dict.fromkeys(model.names, 0)
-        self._split_checked = False  # see _split_lm
         self.optimizers: dict[str, Any] = {}
         for name in model.names:
             params = list(model.parameters(name).values())
@@ -208,15 +207,22 @@ class GRPOTrainer:
         eos = model.tokenizer.eos_token_id
         was_training = model.peft.training
         model.peft.eval()
-        ids = torch.tensor([list(prompt_ids)] * n, dtype=torch.long, device=model.device)
+        ids = torch.tensor([list(prompt_ids)], dtype=torch.long, device=model.device)
         tokens: list[list[int]] = [[] for _ in range(n)]
         lps: list[list[float]] = [[] for _ in range(n)]
         done = [False] * n
         try:
             with torch.no_grad():
-                out = model.peft(input_ids=ids, use_cache=True)
+                # The prompt is run once, with the LM head on its last position only; its KV
+                # cache is then copied to the n rows that sample (n x less prompt compute, no
+                # [n, prompt, vocab] logits).
+                decoder, head = model.split_lm()
+                out = decoder(input_ids=ids, use_cache=True)
+                logits = head(out.last_hidden_state[:, -1:]).expand(n, -1, -1)
+                cache = _cache_kwargs(out)
+                next(iter(cache.values())).batch_repeat_interleave(n)
                 for _ in range(max(1, limit)):
-                    logp = torch.log_softmax(out.logits[:, -1].float() / cfg.temperature, dim=-1)
+                    logp = torch.log_softmax(logits[:, -1].float() / cfg.temperature, dim=-1)
                     nxt = torch.multinomial(logp.exp().cpu(), 1, generator=gen).to(ids.device)
                     chosen = logp.gather(1, nxt).squeeze(1).tolist()
                     for i, (tok, lp) in enumerate(
@@ -228,7 +234,8 @@ class GRPOTrainer:
                             done[i] = tok == eos
                     if all(done):
                         break
-                    out = model.peft(input_ids=nxt, use_cache=True, **_cache_kwargs(out))
+                    out = model.peft(input_ids=nxt, use_cache=True, **cache)
+                    logits, cache = out.logits, _cache_kwargs(out)
         finally:
             model.peft.train(was_training)
         version = self.versions[adapter]
@@ -280,41 +287,6 @@ class GRPOTrainer:
         pieces = [order[lo : lo + size] for lo in range(0, len(order), size)]
         return [(p, self._batch([samples[i] for i in p])) for p in pieces]
 
-    def _split_lm(self) -> tuple[Any, Any]:
-        """The causal LM's decoder (LoRA layers inside it) and its LM head.
-
-        Running them separately is what lets :meth:`_logprobs` apply the head to completion
-        positions only. That is the model's own computation only if its forward is exactly
-        ``head(decoder(x))``: true of Llama, Qwen, Mistral and SmolLM, not of a model that
-        post-processes its logits (Gemma-2's soft-capping, Cohere's logit scale). So the split
-        is checked once against the model's own forward on a two-token probe, and a model that
-        fails it is refused rather than trained on wrong log-probabilities.
-
-        Raises:
-            ValueError: the model's logits are not ``head(decoder(x))``.
-        """
-        import torch  # optional `local` extra (torch), loaded on use
-
-        causal = self.model.peft.get_base_model()
-        decoder, head = causal.get_decoder(), causal.get_output_embeddings()
-        if not self._split_checked:
-            probe = torch.tensor([[0, 1]], device=self.model.device)
-            was_training = self.model.peft.training
-            self.model.peft.eval()
-            try:
-                with torch.no_grad():
-                    split = head(decoder(input_ids=probe, use_cache=False).last_hidden_state)
-                    full = self.model.peft(input_ids=probe, use_cache=False).logits
-            finally:
-                self.model.peft.train(was_training)
-            if not torch.allclose(split.float(), full.float(), rtol=1e-4, atol=1e-4):
-                raise ValueError(
-                    f"{type(causal).__name__}'s logits are not lm_head(decoder(x)) (its forward "
-                    "post-processes them); GRPO's completion-only log-probs would be wrong"
-                )
-            self._split_checked = True
-        return decoder, head
-
     def _logprobs(self, ids: Any, attn: Any, mask: Any = None) -> Any:
         """Log-probability of each next token, at the positions ``mask`` marks only.
 
@@ -328,7 +300,7 @@ class GRPOTrainer:
         """
         import torch  # optional `local` extra (torch), loaded on use
 
-        decoder, head = self._split_lm()
+        decoder, head = self.model.split_lm()
         where = (attn[:, 1:] if mask is None else mask).bool()
         hidden = decoder(input_ids=ids, attention_mask=attn, use_cache=False).last_hidden_state
         logits = head(hidden[:, :-1][where]).float() / self.config.temperature  # [tokens, vocab]

@@ -5,11 +5,15 @@ adapters, :class:`~cosplay_agents.training.rollout.TeacherAgent` around a script
 the recorded calls of a strong OpenAI-compatible model's harness run; for the skill-bank
 adapters, the deterministic pipeline's own decisions
 (:mod:`cosplay_agents.training.bank_teacher`). Unlike the reference code, the loss covers only
-the reply tokens: the prompt is given, not something to imitate.
+the reply tokens: the prompt is given, not something to imitate. The LM head runs at the
+reply positions only (:meth:`~cosplay_agents.training.adapters.AdapterModel.split_lm`), so a
+batch never holds a ``[batch, width, vocab]`` tensor, and an example over ``max_length`` is
+left out with a warning, never cut: a prompt cut from the left loses the rules and the state.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -53,7 +57,8 @@ class SFTConfig:
         lr: AdamW learning rate.
         epochs: passes over the examples.
         batch_size: examples per optimiser step.
-        max_length: prompt + reply tokens kept (the prompt is cut from the left).
+        max_length: the most prompt + reply tokens of an example; longer ones are left out
+            (with a warning), never cut.
         seed: shuffling seed.
     """
 
@@ -65,7 +70,11 @@ class SFTConfig:
 
 
 def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[int], int]:
-    """Token ids of prompt + reply + end-of-turn, and how many of them are prompt."""
+    """Token ids of prompt + reply + end-of-turn, and how many of them are prompt.
+
+    Raises:
+        ValueError: more than ``max_length`` tokens (0: no limit).
+    """
     messages = [{"role": r, "content": c} for r, c in example.messages] or [
         {"role": "system", "content": example.system},
         {"role": "user", "content": example.prompt},
@@ -74,9 +83,46 @@ def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[i
     if not isinstance(prompt, list):
         prompt = list(prompt["input_ids"])
     reply = tokenizer(example.reply, add_special_tokens=False).input_ids + [tokenizer.eos_token_id]
-    room = max(1, max_length - len(reply))
-    prompt = list(prompt)[-room:]
-    return prompt + reply, len(prompt)
+    if max_length and len(prompt) + len(reply) > max_length:
+        raise ValueError(
+            f"an SFT example for adapter {example.adapter!r} has {len(prompt) + len(reply)} "
+            f"tokens, over max_length={max_length}"
+        )
+    return list(prompt) + reply, len(prompt)
+
+
+def _encode_all(
+    tokenizer: Any, examples: Sequence[SFTExample], max_length: int
+) -> list[tuple[list[int], int]]:
+    """:func:`encode` of each example; the over-long ones are left out with one warning."""
+    out, too_long = [], 0
+    for ex in examples:
+        try:
+            out.append(encode(tokenizer, ex, max_length))
+        except ValueError:
+            too_long += 1
+    if too_long:
+        warnings.warn(
+            f"{too_long} of {len(examples)} SFT examples are over max_length={max_length} "
+            "tokens and were left out (prompts are never cut)",
+            stacklevel=3,
+        )
+    return out
+
+
+def _reply_loss(model: AdapterModel, ids: Any, attn: Any, labels: Any) -> Any:
+    """Mean next-token cross-entropy over the labelled (reply) positions.
+
+    Equal to the model's own ``labels=`` loss, with the LM head applied to those rows only.
+    """
+    import torch  # optional `local` extra (torch), loaded on use
+
+    decoder, head = model.split_lm()
+    hidden = decoder(input_ids=ids, attention_mask=attn, use_cache=False).last_hidden_state
+    targets = labels[:, 1:]
+    where = targets != -100
+    logits = head(hidden[:, :-1][where]).float()
+    return torch.nn.functional.cross_entropy(logits, targets[where])
 
 
 def examples_from_trajectories(
@@ -147,14 +193,14 @@ def reply_loss(
         with torch.no_grad():
             for ex in examples:
                 model.activate(ex.adapter)
-                ids, attn, labels = _pack(
-                    [encode(model.tokenizer, ex, max_length)], pad, model.device
-                )
-                out = model.peft(input_ids=ids, attention_mask=attn, labels=labels)
-                losses.append(float(out.loss.item()))
+                for encoded in _encode_all(model.tokenizer, [ex], max_length):
+                    ids, attn, labels = _pack([encoded], pad, model.device)
+                    losses.append(float(_reply_loss(model, ids, attn, labels).item()))
     finally:
         model.activate(active)
         model.peft.train(was_training)
+    if not losses:
+        raise ValueError(f"every example is over max_length={max_length} tokens")
     return float(np.mean(losses))
 
 
@@ -179,7 +225,9 @@ def train_sft(
     pad = model.tokenizer.pad_token_id or 0
     for name in sorted(by_adapter):
         model.activate(name)
-        encoded = [encode(model.tokenizer, ex, config.max_length) for ex in by_adapter[name]]
+        encoded = _encode_all(model.tokenizer, by_adapter[name], config.max_length)
+        if not encoded:
+            continue
         opt = torch.optim.AdamW(model.trainable(), lr=config.lr, weight_decay=0.0)
         history[name] = []
         with torch.random.fork_rng(devices=[]):
@@ -191,11 +239,11 @@ def train_sft(
                 for lo in range(0, len(order), config.batch_size):
                     chunk = [encoded[i] for i in order[lo : lo + config.batch_size]]
                     ids, attn, labels = _pack(chunk, pad, model.device)
-                    out = model.peft(input_ids=ids, attention_mask=attn, labels=labels)
+                    loss = _reply_loss(model, ids, attn, labels)
                     opt.zero_grad(set_to_none=True)
-                    out.loss.backward()
+                    loss.backward()
                     torch.nn.utils.clip_grad_norm_(model.trainable(), 1.0)
                     opt.step()
-                    losses.append(float(out.loss.item()))
+                    losses.append(float(loss.item()))
                 history[name].append(float(np.mean(losses)))
     return history

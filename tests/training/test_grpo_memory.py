@@ -191,7 +191,7 @@ def test_lm_head_sees_completion_positions_only() -> None:
     pytest.importorskip("torch")
     am, trainer = _build(minibatch=2, epochs=2)
     samples = _samples(am, trainer)
-    trainer._split_lm()  # the one-time two-token probe that checks the split, before hooks
+    am.split_lm()  # the one-time two-token probe that checks the split, before hooks
     causal = am.peft.get_base_model()
     vocab = causal.config.vocab_size
     head_rows: list[int] = []
