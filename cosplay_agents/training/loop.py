@@ -13,7 +13,8 @@ policy; the trainer refuses stale samples outright):
    per-decision credit (:func:`~cosplay_agents.training.groups.state_groups`: ``G``
    completions of one recorded prompt, each played from that decision's state and rewarded by
    its own step's Appendix D reward plus a short shared lookahead; unusable replies get a
-   format penalty), and the retrieval adapter on the reward of each chosen skill.
+   format penalty), and the retrieval adapter on same-prompt groups of recorded skill
+   selections (:func:`~cosplay_agents.training.selection_groups.selection_groups`).
 3. **Bank update** by the skill-bank agent over a replay window of the last iterations'
    trajectories (earlier evidence is re-segmented with the improved bank; older evidence is
    kept as decoded), with every LLM stage (re-ranking, contracts, protocol writing, curator)
@@ -58,6 +59,7 @@ from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoin
 from cosplay_agents.training.defaults import horizon, reply_budget
 from cosplay_agents.training.groups import (
     GroupConfig,
+    GroupReport,
     RecordedEpisode,
     SnapshotRecorder,
     state_groups,
@@ -70,12 +72,12 @@ from cosplay_agents.training.rollout import (
     Episode,
     TeacherAgent,
     TeacherBackend,
-    decision_samples,
     episode_reward,
     play_episodes,
     recorded_trajectories,
 )
 from cosplay_agents.training.run_config import CoevolveConfig
+from cosplay_agents.training.selection_groups import selection_groups
 from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
 
 __all__ = [
@@ -249,35 +251,50 @@ class _Run:
             episode_id, self.cfg.game, ep.seed, {"player": agent}, ep.result.steps, meta
         )
 
-    def _decision_updates(self, eps: list[Episode], it: int) -> tuple[dict[str, Any], Any]:
+    def _decision_updates(
+        self, eps: list[Episode], it: int
+    ) -> tuple[dict[str, Any], GroupReport | None, GroupReport | None]:
+        """One GRPO step per decision adapter, on same-prompt groups of this iteration's states.
+
+        Returns the per-adapter step stats and the action and skill-selection group reports
+        (``None`` where that adapter does not train).
+        """
         cfg, bank = self.cfg, self.current_bank()
         contracts = (
             {}
             if bank is None
             else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
         )
+        recorded = [RecordedEpisode(e.seed, e.result.steps, e.snapshots) for e in eps]
         samples: list[Sample] = []
-        report = None
+        actions = selections = None
         if cfg.adapters.action is not None:
             env = make_env(game_spec(cfg.game), self.horizon.steps, {})
             try:
                 env.reset(seed=eps[0].seed)
-                recorded = [RecordedEpisode(e.seed, e.result.steps, e.snapshots) for e in eps]
                 groups = GroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
-                samples, report = state_groups(
+                found, actions = state_groups(
                     self.trainer, cfg.adapters.action, recorded, env, contracts, groups,
                     seed=derive_seed(cfg.seed, "groups", it), weights=self.weights,
                 )  # fmt: skip
+                samples += found
             finally:
                 env.close()
-        by_function, _, _ = decision_samples(eps, bank, self.weights)
-        samples += by_function["retrieval"]
+        if cfg.adapters.retrieval is not None and bank is not None:
+            finals = [
+                dict(e.result.final_info.get("player", {}).get("predicates", {})) for e in eps
+            ]
+            found, selections = selection_groups(
+                self.trainer, cfg.adapters.retrieval, recorded, bank, cfg.group_states,
+                seed=derive_seed(cfg.seed, "selection-groups", it), final=finals,
+            )  # fmt: skip
+            samples += found
         stats = {
             adapter: self.trainer.step(batch).as_dict()
             for adapter, batch in _by_adapter(samples).items()
             if len(batch) >= 2
         }
-        return stats, report
+        return stats, actions, selections
 
     def _bank_update(self, it: int, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
         cfg = self.cfg
@@ -331,7 +348,7 @@ class _Run:
             traj = self._trajectory(f"iter{it:04d}-seed{ep.seed}-{k}", ep, "cosplay-train")
             write_mcap(self._rollouts(it) / f"{traj.episode_id}.mcap", traj)
             trajs.append(traj)
-        grpo, groups = self._decision_updates(eps, it)
+        grpo, groups, selections = self._decision_updates(eps, it)
         bank_summary: dict[str, Any] = {}
         if cfg.skills:
             report, bank_stats = self._bank_update(it, trajs)
@@ -351,6 +368,7 @@ class _Run:
             "truncations": int(sum(c.get("truncations", 0) for c in counts)),
             "skill_switches": int(sum(c["switches"] for c in counts)),
             "groups": groups.as_dict() if groups is not None else {},
+            "selection_groups": selections.as_dict() if selections is not None else {},
             "bank_skills": len(self.bank.active_skills()),
             "bank": bank_summary,
             "grpo": grpo,

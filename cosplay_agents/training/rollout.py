@@ -1,17 +1,15 @@
-"""Rollouts with the real decision agent, and turning its records into GRPO samples.
+"""Rollouts with the real decision agent, and the rewards read from its records.
 
 Training plays :class:`~cosplay_agents.decision.agent.SkillAgent` through the harness's one
 episode loop (:func:`~cosplay_agents.harness.episode.play_gym`) with a
 :class:`~cosplay_agents.training.chat.TrainerChatBackend`, so the prompts, parsing, skill
 retrieval and switching trained on are exactly those the benchmark runs. Each decision's
 ``extras["calls"]`` holds the sampled tokens and log-probabilities of every model call
-(``training``); :func:`decision_samples` reads them back as
-:class:`~cosplay_agents.training.grpo.Sample` objects:
-
-* function ``action``: one sample per action call, credited with its episode's action-taking
-  return (env reward + 0.1 x contract shaping + switching cost, Appendix D);
-* function ``retrieval``: one sample per skill-selection call, rewarded when that skill ends
-  (:func:`~cosplay_agents.training.rewards.skill_retrieval_reward`).
+(``training``). :func:`episode_reward` is an episode's Appendix D action-taking return (env
+reward + 0.1 x contract shaping + switching cost), the run's headline training signal;
+:func:`retrieval_reward_at` is the measured reward of one skill choice, over the steps that
+skill stayed active. GRPO's groups are built from these records elsewhere, one prompt per
+group (:mod:`~cosplay_agents.training.groups`, :mod:`~cosplay_agents.training.selection_groups`).
 
 Steps are read through the typed :class:`~cosplay_agents.core.records.DecisionRecord`, never
 by string keys, so the agent and training cannot drift apart silently.
@@ -34,12 +32,11 @@ from cosplay_agents.core.adapters import DECISION_FUNCTIONS, DEFAULT_ADAPTERS, A
 from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
 from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.core.policy import legal_action_ids
-from cosplay_agents.core.records import DecisionRecord, SampledTokens
+from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import Step, Trajectory, read_mcap
 from cosplay_agents.decision.state import rule_intention
 from cosplay_agents.harness.episode import make_env, play_gym
 from cosplay_agents.harness.games import game_spec
-from cosplay_agents.training.grpo import Sample
 from cosplay_agents.training.reward_parts import satisfied_effects
 from cosplay_agents.training.rewards import (
     ActionTakingWeights,
@@ -51,10 +48,10 @@ __all__ = [
     "Episode",
     "TeacherAgent",
     "TeacherBackend",
-    "decision_samples",
     "episode_reward",
     "play_episodes",
     "recorded_trajectories",
+    "retrieval_reward_at",
 ]
 
 
@@ -145,24 +142,14 @@ def _skill_of(step: Step) -> str:
     return record.skill if record is not None else ""
 
 
-def _sample(tokens: SampledTokens, group: str, reward: float = 0.0) -> Sample:
-    return Sample(
-        list(tokens.prompt_ids),
-        list(tokens.completion_ids),
-        list(tokens.logprobs),
-        group,
-        tokens.adapter,
-        tokens.version,
-        reward,
-    )
-
-
 def _selects(step: Step) -> bool:
     record = _record(step)
     return record is not None and any(c.purpose == "skill_selection" for c in record.calls)
 
 
-def _retrieval_reward(steps: Sequence[Step], t: int, bank: Any, final: Mapping[str, Any]) -> float:
+def retrieval_reward_at(
+    steps: Sequence[Step], t: int, bank: Any, final: Mapping[str, Any]
+) -> float:
     """Reward of the skill chosen at step ``t``, measured over the steps it stayed active."""
     record = _record(steps[t])
     assert record is not None  # only called for a step whose record holds a selection
@@ -187,41 +174,6 @@ def _retrieval_reward(steps: Sequence[Step], t: int, bank: Any, final: Mapping[s
         aborted_precondition=aborted,
         confidence=confidence,
     ).total
-
-
-def decision_samples(
-    episodes: Sequence[Episode], bank: Any, weights: ActionTakingWeights
-) -> tuple[dict[str, list[Sample]], list[float], list[int]]:
-    """GRPO samples per function, episode returns, and each action sample's episode index.
-
-    Groups are seeds: the episodes of one seed share a starting point. Action samples carry
-    their episode's return as reward (the trainer then normalises within the seed's episodes;
-    see :func:`~cosplay_agents.training.grpo.group_advantages`); selection samples carry the
-    reward of the skill they chose.
-    """
-    contracts = (
-        {} if bank is None else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
-    )
-    out: dict[str, list[Sample]] = {f: [] for f in DECISION_FUNCTIONS}
-    returns: list[float] = []
-    owner: list[int] = []
-    for e, ep in enumerate(episodes):
-        steps = ep.result.steps
-        final = dict(ep.result.final_info.get("player", {}).get("predicates", {}))
-        ret = episode_reward(steps, contracts, weights, final)
-        returns.append(ret)
-        for t, step in enumerate(steps):
-            record = _record(step)
-            for call in record.calls if record is not None else []:
-                if call.training is None or call.function is None:
-                    continue
-                if call.function == "action":
-                    out["action"].append(_sample(call.training, f"seed-{ep.seed}", ret))
-                    owner.append(e)
-                else:
-                    r = _retrieval_reward(steps, t, bank, final)
-                    out["retrieval"].append(_sample(call.training, f"seed-{ep.seed}", r))
-    return out, returns, owner
 
 
 def recorded_trajectories(paths: Sequence[str], game: str) -> list[Trajectory]:
