@@ -23,7 +23,15 @@ from cosplay_agents.decision.parsing import (
 )
 from cosplay_agents.decision.prompts import action_messages, orders_messages
 
-__all__ = ["ActionChoice", "ChatRequest", "call_record", "choose_action", "served_adapters"]
+__all__ = [
+    "ActionChoice",
+    "ChatRequest",
+    "call_record",
+    "choose_action",
+    "complete_orders",
+    "reply_action",
+    "served_adapters",
+]
 
 
 @dataclass(frozen=True)
@@ -104,16 +112,8 @@ def choose_action(
         result = yield request
         calls.append(call_record(request, result))
         chosen, method = parse_diplomacy_orders(result.text, legal_orders, flat)
-        orders = []
-        for unit in sorted(legal_orders):
-            legal = sorted(legal_orders[unit])
-            if unit in chosen:
-                orders.append(chosen[unit])
-            elif legal:
-                hold = f"{unit} H"
-                orders.append(hold if hold in legal else legal[0])
-                counts["units_defaulted"] += 1
-        text = "\n".join(orders)
+        text, defaulted = complete_orders(chosen, legal_orders)
+        counts["units_defaulted"] += defaulted
         return ActionChoice(text, text, method, int(not chosen), result, flat, flat, cut)
     if isinstance(observation, Mapping) and "action_mask" in observation:
         ids = [int(i) for i in legal_action_ids(observation)]
@@ -157,6 +157,44 @@ def choose_action(
         return ActionChoice(action, action, method, 0, result, concrete, concrete, cut)
     default = concrete[0] if concrete else ""
     return ActionChoice(default, default, "fallback", 1, result, concrete, concrete, cut)
+
+
+def complete_orders(chosen: Mapping[str, str], legal_orders: Mapping[str, Any]) -> tuple[str, int]:
+    """One order per unit (the reply's, else hold), as the env's text; and how many defaulted."""
+    orders, defaulted = [], 0
+    for unit in sorted(legal_orders):
+        legal = sorted(legal_orders[unit])
+        if unit in chosen:
+            orders.append(chosen[unit])
+        elif legal:
+            hold = f"{unit} H"
+            orders.append(hold if hold in legal else legal[0])
+            defaulted += 1
+    return "\n".join(orders), defaulted
+
+
+def reply_action(
+    text: str, observation: Any, info: Mapping[str, Any], options: list[str]
+) -> Any | None:
+    """The env action a reply asks for, read as :func:`choose_action` reads it.
+
+    ``None`` when the agent would have fallen back. ``options`` are the decision record's
+    (what the prompt numbered). Training uses this to play a sampled completion of a
+    recorded prompt from the restored state, so a completion is credited with exactly the
+    action the agent would have taken.
+    """
+    legal_orders = info.get("legal_orders")
+    if isinstance(legal_orders, Mapping) and legal_orders:
+        chosen, _ = parse_diplomacy_orders(text, legal_orders, options)
+        return complete_orders(chosen, legal_orders)[0] if chosen else None
+    if isinstance(observation, Mapping) and "action_mask" in observation:
+        ids = [int(i) for i in legal_action_ids(observation)]
+        parsed = parse_choice(text, options)
+        return ids[int(parsed.index)] if parsed.ok else None  # type: ignore[arg-type]
+    valid = [str(v) for v in info.get("valid_actions") or []]
+    templates = [str(t) for t in info.get("action_templates") or []]
+    templates += [v for v in valid if "<" in v and v not in templates]
+    return parse_message_action(text, options, templates)[0]
 
 
 def served_adapters(backend: Any) -> set[str]:

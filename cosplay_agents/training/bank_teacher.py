@@ -30,7 +30,7 @@ from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
 from cosplay_agents.core.trajectory import Trajectory
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.skills.pipeline import SkillBankAgent
-from cosplay_agents.training.rollout import play_episodes
+from cosplay_agents.training.rollout import episode_trajectory, play_episodes
 from cosplay_agents.training.sft import SFTExample
 
 __all__ = ["BankTeacher", "bank_examples", "scripted_bank_examples", "teacher_reply"]
@@ -142,9 +142,10 @@ def scripted_bank_examples(
     game: str,
     trajectories: Sequence[Trajectory],
     episodes: int,
-    max_steps: int,
+    max_steps: int | None,
     skip: int = 0,
     adapters: AdapterMap = DEFAULT_ADAPTERS,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> tuple[list[SFTExample], SkillBank, list[Trajectory]]:
     """Cold-start data of the skill-bank adapters: the deterministic pipeline on teacher play.
 
@@ -159,15 +160,14 @@ def scripted_bank_examples(
     """
     extra = max(0, episodes - len(trajectories))
     seeds = [-(1 + skip + j) % (2**31) for j in range(extra)]
-    played = play_episodes(game, lambda s, k: make_baseline("scripted", game, s), seeds, max_steps)
+    played = play_episodes(
+        game,
+        lambda s, k: make_baseline("scripted", game, s),
+        seeds,
+        max_steps,
+        env_kwargs=env_kwargs,
+    )
     out = list(trajectories)
-    for ep in played:
-        final = ep.result.final_info.get("player", {}).get("predicates", {})
-        meta = {"final_predicates": {"player": dict(final)}}
-        out.append(
-            Trajectory(
-                f"teacher-{ep.seed}", game, ep.seed, {"player": "scripted"}, ep.result.steps, meta
-            )
-        )
+    out += [episode_trajectory(f"teacher-{ep.seed}", game, ep, "scripted") for ep in played]
     examples, bank = bank_examples(out, game, adapters=adapters)
     return examples, bank, out

@@ -26,7 +26,9 @@ _HELP = "co-evolve the decision agent's adapter and the skill bank on one game (
 
 def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     """Add the ``coevolve`` arguments to ``p``."""
-    p.add_argument("--game", required=True, help="2048, tetris, candy or mario (any alias)")
+    p.add_argument(
+        "--game", required=True, help="2048, tetris, candy, mario, avalon or diplomacy (any alias)"
+    )
     p.add_argument(
         "--run-dir", type=Path, default=None, help="output folder (default runs/coevolve-GAME)"
     )
@@ -51,7 +53,10 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
         "--group-states", type=int, default=16, help="decision states per iteration given a group"
     )
     p.add_argument(
-        "--lookahead", type=int, default=2, help="shared play-out steps in a completion's reward"
+        "--lookahead",
+        type=int,
+        help="shared play-out steps in a completion's reward (default: 2; avalon: to the "
+        "game's end; diplomacy: 28 decisions)",
     )
     p.add_argument(
         "--max-steps",
@@ -105,12 +110,31 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max-prompt-tokens",
         type=int,
-        default=1536,
-        help="prompt budget: the view and history shrink to fit it, nothing else is cut",
+        help="prompt budget: the view and history shrink to fit it, nothing else is cut "
+        "(default: 1536; avalon 3072; diplomacy 8192)",
     )
     p.add_argument("--lora-dropout", type=float, default=0.05)
     p.add_argument("--dtype", default="float32", help="base model dtype (e.g. bfloat16 on GPU)")
     p.add_argument("--device", default="cpu", help="where the model runs: cpu or cuda")
+    p.add_argument(
+        "--env-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env keyword (repeatable; VALUE read as JSON, else text), e.g. max_phases=4",
+    )
+    p.add_argument(
+        "--train-opponents",
+        help="avalon/diplomacy: agent for the other seats of training episodes "
+        "(default: self-play, every seat the trained agent)",
+    )
+    p.add_argument("--train-opponent-llm", help="the training opponent's llm, e.g. openai:MODEL")
+    p.add_argument("--train-opponent-base-url", help="the training opponent's server URL")
+    p.add_argument(
+        "--validation-opponents",
+        default="scripted",
+        help="avalon/diplomacy: fixed agent for the other seats in validation and evaluation",
+    )
     p.add_argument(
         "--teacher-trajectories",
         nargs="*",
@@ -145,7 +169,41 @@ def coevolve_command(args: argparse.Namespace) -> int:
         "epochs": args.epochs,
         "minibatch": args.minibatch,
     }
-    cfg = CoevolveConfig(
+    opponent = {"llm": args.train_opponent_llm, "base_url": args.train_opponent_base_url}
+    try:
+        cfg = _build_config(
+            args,
+            grpo,
+            env_kwargs=_env_kwargs(args.env_kwarg),
+            train_opponents=args.train_opponents,
+            train_opponent_options={k: v for k, v in opponent.items() if v is not None},
+            validation_opponents=args.validation_opponents,
+        )
+        summary = coevolve(cfg, log=lambda line: print(line, file=sys.stderr))
+    except (KeyError, ValueError, FileNotFoundError) as exc:
+        print(f"cosplay coevolve: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=1, default=float))
+    return 0
+
+
+def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
+    """``["max_phases=4", ...]`` as keyword arguments (values read as JSON, else text)."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--env-kwarg {pair!r}: expected KEY=VALUE, e.g. max_phases=4")
+        try:
+            out[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.strip()] = raw
+    return out
+
+
+def _build_config(args: argparse.Namespace, grpo: dict[str, Any], **extra: Any) -> CoevolveConfig:
+    """The run's config from the parsed arguments (``extra``: the multi-player settings)."""
+    return CoevolveConfig(
         game=args.game,
         run_dir=args.run_dir or Path(f"runs/coevolve-{args.game}"),
         model=args.model,
@@ -172,14 +230,8 @@ def coevolve_command(args: argparse.Namespace) -> int:
         max_new_tokens=args.max_new_tokens,
         max_prompt_tokens=args.max_prompt_tokens,
         skills=not args.no_skills,
+        **extra,
     )
-    try:
-        summary = coevolve(cfg, log=lambda line: print(line, file=sys.stderr))
-    except (KeyError, ValueError, FileNotFoundError) as exc:
-        print(f"cosplay coevolve: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(summary, indent=1, default=float))
-    return 0
 
 
 _ABLATE_HELP = "evaluate the paper's ablation rows of a finished coevolve run via the harness"

@@ -35,9 +35,13 @@ _PROBE_STEPS = 60
 
 @dataclass(frozen=True)
 class Horizon:
-    """An episode horizon and how it compares with the env's step cap."""
+    """An episode horizon and how it compares with the env's step cap.
 
-    steps: int
+    In Avalon and Diplomacy ``steps`` counts decisions of all seats, and ``None`` (with no
+    ``env_cap``) means the game's own end: the rules end Avalon, ``max_phases`` Diplomacy.
+    """
+
+    steps: int | None
     env_cap: int | None
     reduced: bool
 
@@ -52,7 +56,12 @@ def horizon(game: str, requested: int | None) -> Horizon:
     Raises:
         ValueError: ``requested`` < 1, or no cap is registered and none was given.
     """
-    target = game_spec(game).target
+    spec = game_spec(game)
+    if spec.kind != "gym":
+        if requested is not None and requested < 1:
+            raise ValueError(f"the horizon must be at least 1 decision, got {requested}")
+        return Horizon(requested, None, requested is not None)
+    target = spec.target
     # Candy Crush ends by itself after its move budget (a registration kwarg), not a TimeLimit.
     cap = default_cap(target) or gym.spec(target).kwargs.get("moves")
     if requested is not None:

@@ -47,6 +47,7 @@ from cosplay_agents.core.adapters import BANK_FUNCTIONS
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, read_mcap, write_mcap
 from cosplay_agents.decision.agent import SkillAgent
+from cosplay_agents.harness.agents import make_agent
 from cosplay_agents.harness.episode import make_env
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.skills.bank import SkillBank
@@ -70,13 +71,16 @@ from cosplay_agents.training.plots import plot_run
 from cosplay_agents.training.rewards import ActionTakingWeights
 from cosplay_agents.training.rollout import (
     Episode,
+    SeatsFor,
     TeacherAgent,
     TeacherBackend,
     episode_reward,
+    episode_trajectory,
     play_episodes,
     recorded_trajectories,
 )
 from cosplay_agents.training.run_config import CoevolveConfig
+from cosplay_agents.training.seat_groups import AECSnapshotRecorder, SeatGroupConfig, seat_groups
 from cosplay_agents.training.selection_groups import selection_groups
 from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
 
@@ -127,11 +131,12 @@ class _Run:
         schedule = game_schedule(cfg.game)
         self.iterations = cfg.iterations or schedule.total_steps
         self.interval = cfg.checkpoint_interval or schedule.checkpoint_interval
+        self.multiplayer = game_spec(cfg.game).multiplayer
         self.horizon = horizon(cfg.game, cfg.max_steps)
         if self.horizon.reduced:
             log(
                 f"reduced horizon: {self.horizon.steps} steps of the env's "
-                f"{self.horizon.env_cap} (not the paper's protocol)"
+                f"{self.horizon.env_cap or 'rules-defined end'} (not the paper's protocol)"
             )
         self.model = AdapterModel.from_pretrained(
             cfg.model,
@@ -186,14 +191,38 @@ class _Run:
         return self.bank if self.cfg.skills else None
 
     def evaluate(self, seeds: Sequence[int], bank: Any = "current") -> float:
+        """Mean return of the trained agent over :meth:`evaluation_episodes`."""
+        return float(np.mean([e.trained_return() for e in self.evaluation_episodes(seeds, bank)]))
+
+    def evaluation_episodes(self, seeds: Sequence[int], bank: Any = "current") -> list[Episode]:
+        """One episode per seed of the agent with ``bank`` (``"current"``: the run's own).
+
+        In a multi-player game it takes one seat per episode (rotating) against the fixed
+        validation opponents, never against itself: a moving self-play opponent would make
+        two iterations' numbers incomparable.
+        """
         bank = self.current_bank() if bank == "current" else bank
-        eps = play_episodes(
-            self.cfg.game,
+        cfg = self.cfg
+
+        def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
+            seats = game_spec(cfg.game).seats
+            seat = seats[k % len(seats)]
+            policies = {
+                s: self.agent(bank, derive_seed("eval", seed, s))
+                if s == seat
+                else make_agent(cfg.validation_opponents, cfg.game, derive_seed(seed, s))
+                for s in seats
+            }
+            return policies, [seat]
+
+        return play_episodes(
+            cfg.game,
             lambda s, k: self.agent(bank, derive_seed("eval", s)),
             seeds,
             self.horizon.steps,
+            seats_for=seats_for if self.multiplayer else None,
+            env_kwargs=cfg.env_kwargs,
         )
-        return float(np.mean([e.result.returns["player"] for e in eps]))
 
     def cold_start(self) -> dict[str, Any]:
         cfg = self.cfg
@@ -213,14 +242,14 @@ class _Run:
             )
             return TeacherAgent(make_baseline("scripted", cfg.game, seed), agent)
 
-        eps = play_episodes(cfg.game, teacher, seeds, self.horizon.steps)
+        eps = play_episodes(cfg.game, teacher, seeds, self.horizon.steps, env_kwargs=cfg.env_kwargs)
         trajs = [self._trajectory(f"teacher-{e.seed}", e, "scripted") for e in eps]
         trajs += recorded_trajectories(cfg.teacher_trajectories, cfg.game)
         examples = examples_from_trajectories(trajs, adapters=cfg.adapters)
         if cfg.skills:
             bank_examples, bank, bank_trajs = scripted_bank_examples(
                 cfg.game, trajs, cfg.bank_sft_episodes, self.horizon.steps, len(seeds),
-                adapters=cfg.adapters,
+                adapters=cfg.adapters, env_kwargs=cfg.env_kwargs,
             )  # fmt: skip
             examples += bank_examples
             self.bank = bank
@@ -245,11 +274,7 @@ class _Run:
         return rollout_dir(self.run_dir / "rollouts", it)
 
     def _trajectory(self, episode_id: str, ep: Episode, agent: str) -> Trajectory:
-        final = ep.result.final_info.get("player", {})
-        meta = {"final_predicates": {"player": dict(final.get("predicates", {}))}}
-        return Trajectory(
-            episode_id, self.cfg.game, ep.seed, {"player": agent}, ep.result.steps, meta
-        )
+        return episode_trajectory(episode_id, self.cfg.game, ep, agent)
 
     def _decision_updates(
         self, eps: list[Episode], it: int
@@ -265,25 +290,18 @@ class _Run:
             if bank is None
             else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
         )
-        recorded = [RecordedEpisode(e.seed, e.result.steps, e.snapshots) for e in eps]
         samples: list[Sample] = []
         actions = selections = None
         if cfg.adapters.action is not None:
-            env = make_env(game_spec(cfg.game), self.horizon.steps, {})
-            try:
-                env.reset(seed=eps[0].seed)
-                groups = GroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
-                found, actions = state_groups(
-                    self.trainer, cfg.adapters.action, recorded, env, contracts, groups,
-                    seed=derive_seed(cfg.seed, "groups", it), weights=self.weights,
-                )  # fmt: skip
-                samples += found
-            finally:
-                env.close()
+            samples, actions = self._action_groups(eps, it, contracts)
         if cfg.adapters.retrieval is not None and bank is not None:
-            finals = [
-                dict(e.result.final_info.get("player", {}).get("predicates", {})) for e in eps
-            ]
+            recorded, finals = [], []
+            for e in eps:  # one sequence per trained seat: a skill lasts within its seat
+                for seat in e.trained:
+                    steps = [s for s in e.result.steps if s.agent == seat]
+                    recorded.append(RecordedEpisode(e.seed, steps, []))
+                    info = e.result.final_info.get(seat, {})
+                    finals.append(dict(info.get("predicates", {})))
             found, selections = selection_groups(
                 self.trainer, cfg.adapters.retrieval, recorded, bank, cfg.group_states,
                 seed=derive_seed(cfg.seed, "selection-groups", it), final=finals,
@@ -295,6 +313,31 @@ class _Run:
             if len(batch) >= 2
         }
         return stats, actions, selections
+
+    def _action_groups(
+        self, eps: list[Episode], it: int, contracts: dict[str, frozenset[str]]
+    ) -> tuple[list[Sample], GroupReport]:
+        """Same-prompt groups of the action adapter (single-player or one seat's decisions)."""
+        cfg = self.cfg
+        assert cfg.adapters.action is not None and cfg.lookahead is not None
+        seed = derive_seed(cfg.seed, "groups", it)
+        env = make_env(game_spec(cfg.game), self.horizon.steps, cfg.env_kwargs)
+        try:
+            env.reset(seed=eps[0].seed)
+            if self.multiplayer:
+                config = SeatGroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
+                return seat_groups(
+                    self.trainer, cfg.adapters.action, cfg.game, eps, env, contracts, config,
+                    seed=seed, weights=self.weights,
+                )  # fmt: skip
+            recorded = [RecordedEpisode(e.seed, e.result.steps, e.snapshots) for e in eps]
+            groups = GroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
+            return state_groups(
+                self.trainer, cfg.adapters.action, recorded, env, contracts, groups,
+                seed=seed, weights=self.weights,
+            )  # fmt: skip
+        finally:
+            env.close()
 
     def _bank_update(self, it: int, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
         cfg = self.cfg
@@ -333,6 +376,29 @@ class _Run:
         stats["bank_prompts_too_long"] = sampler.too_long
         return report, stats
 
+    def _opponent_seats(self, bank: Any, it: int) -> SeatsFor:
+        """Training episodes against fixed opponents: the trained seat rotates over the seats."""
+        cfg = self.cfg
+        assert cfg.train_opponents is not None
+
+        def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
+            seats = game_spec(cfg.game).seats
+            seat = seats[k % len(seats)]
+            policies = {
+                s: self.agent(bank, derive_seed(cfg.seed, "train", it, seed, k))
+                if s == seat
+                else make_agent(
+                    cfg.train_opponents,
+                    cfg.game,
+                    derive_seed(seed, s),  # type: ignore[arg-type]
+                    cfg.train_opponent_options,
+                )
+                for s in seats
+            }
+            return policies, [seat]
+
+        return seats_for
+
     def iterate(self, it: int) -> dict[str, Any]:
         cfg = self.cfg
         bank = self.current_bank()
@@ -341,7 +407,9 @@ class _Run:
             lambda s, k: self.agent(bank, derive_seed(cfg.seed, "train", it, s, k)),
             cfg.train_seeds(it),
             self.horizon.steps,
-            wrap=SnapshotRecorder,
+            wrap=AECSnapshotRecorder if self.multiplayer else SnapshotRecorder,
+            seats_for=self._opponent_seats(bank, it) if cfg.train_opponents else None,
+            env_kwargs=cfg.env_kwargs,
         )
         trajs = []
         for k, ep in enumerate(eps):
@@ -355,12 +423,12 @@ class _Run:
             grpo.update({k: v for k, v in bank_stats.items() if k not in grpo})
             bank_summary = report.summary()
         validation = self.evaluate(cfg.validation_seeds)
-        counts = [e.policy.counts for e in eps]
+        counts = [e.seat_policies()[s].counts for e in eps for s in e.trained]
         decisions = int(sum(c["decisions"] for c in counts))
         fallbacks = int(sum(c["fallbacks"] for c in counts))
         return {
             "iteration": it,
-            "train_env_return": float(np.mean([e.result.returns["player"] for e in eps])),
+            "train_env_return": float(np.mean([e.trained_return() for e in eps])),
             "validation_return": validation,
             "decisions": decisions,
             "parse_failures": fallbacks,

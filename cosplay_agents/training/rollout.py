@@ -33,9 +33,10 @@ from cosplay_agents.core.chat import ChatResult, Usage, UsageMeter
 from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.core.records import DecisionRecord
+from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Step, Trajectory, read_mcap
 from cosplay_agents.decision.state import rule_intention
-from cosplay_agents.harness.episode import make_env, play_gym
+from cosplay_agents.harness.episode import make_env, play_aec, play_gym
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.training.reward_parts import satisfied_effects
 from cosplay_agents.training.rewards import (
@@ -49,56 +50,103 @@ __all__ = [
     "TeacherAgent",
     "TeacherBackend",
     "episode_reward",
+    "episode_trajectory",
     "play_episodes",
     "recorded_trajectories",
     "retrieval_reward_at",
+    "teacher_answer",
 ]
 
 
 @dataclass
 class Episode:
-    """One played episode: the policy, the harness result, its seed, and the env's states.
+    """One played episode: its policies, the harness result, its seed, and the env's states.
 
-    ``snapshots`` holds the env state before each step when the env was wrapped in a
-    :class:`~cosplay_agents.training.groups.SnapshotRecorder` (else it is empty).
+    ``policy`` is the single-player policy, or seat -> policy in a multi-player game;
+    ``trained`` lists the seats played by the policy being trained (all of them in
+    self-play). ``snapshots`` holds the env state before each decision when the env was
+    wrapped in a snapshot recorder (else it is empty).
     """
 
     seed: int
     policy: Any
     result: Any
     snapshots: list[Any] = field(default_factory=list)
+    trained: tuple[str, ...] = ("player",)
+
+    def seat_policies(self) -> dict[str, Any]:
+        """Seat -> policy, for either kind of game."""
+        return dict(self.policy) if isinstance(self.policy, Mapping) else {"player": self.policy}
+
+    def trained_return(self) -> float:
+        """Mean return of the trained seats."""
+        return float(np.mean([self.result.returns[s] for s in self.trained]))
+
+
+#: ``seats_for(seed, k) -> (seat -> policy, trained seats)`` for one multi-player episode.
+SeatsFor = Callable[[int, int], tuple[Mapping[str, Any], Sequence[str]]]
 
 
 def play_episodes(
     game: str,
     policy_for: Callable[[int, int], Any],
     seeds: Sequence[int],
-    max_steps: int,
+    max_steps: int | None,
     wrap: Callable[[Any], Any] | None = None,
+    *,
+    seats_for: SeatsFor | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> list[Episode]:
     """Play one episode per seed through the harness loop (``policy_for(seed, k)`` builds it).
 
-    ``wrap`` wraps each fresh env (e.g. in a snapshot recorder); an env with a ``snapshots``
-    list leaves it on the episode.
+    In a multi-player game every seat gets its own ``policy_for(derive_seed(seed, seat), k)``
+    (self-play: all seats trained) unless ``seats_for`` gives the seats' policies and which
+    of them are trained; ``max_steps`` then caps the decisions (``None``: the game's own end).
+    ``wrap`` wraps each fresh env (a snapshot recorder); an env with a ``snapshots`` list
+    leaves it on the episode.
     """
     spec = game_spec(game)
-    if spec.kind != "gym":
-        raise ValueError(
-            f"the co-evolution loop drives single-player games; {game!r} is {spec.kind}"
-        )
     out = []
     for k, seed in enumerate(seeds):
-        policy = policy_for(seed, k)
-        policy.reset(seed=None)
-        env = make_env(spec, max_steps, {})
+        env = make_env(spec, max_steps if spec.kind == "gym" else None, dict(env_kwargs or {}))
         if wrap is not None:
             env = wrap(env)
         try:
-            result = run_owning_loop(play_gym(env, policy, seed))
-            out.append(Episode(seed, policy, result, list(getattr(env, "snapshots", []))))
+            if spec.kind == "gym":
+                policy = policy_for(seed, k)
+                policy.reset(seed=None)
+                result = run_owning_loop(play_gym(env, policy, seed))
+                trained: tuple[str, ...] = ("player",)
+            else:
+                if seats_for is not None:
+                    seats, chosen = seats_for(seed, k)
+                    policy, trained = dict(seats), tuple(chosen)
+                else:
+                    policy = {s: policy_for(derive_seed(seed, s), k) for s in spec.seats}
+                    trained = tuple(spec.seats)
+                for seat_policy in policy.values():
+                    seat_policy.reset(seed=None)  # each keeps the seed it was built with
+                result = run_owning_loop(play_aec(env, policy, seed, max_steps))
+            snapshots = list(getattr(env, "snapshots", []))
+            out.append(Episode(seed, policy, result, snapshots, trained))
         finally:
             env.close()
     return out
+
+
+def episode_trajectory(episode_id: str, game: str, ep: Episode, agent: str) -> Trajectory:
+    """The episode as a trajectory: trained seats named ``agent``, others by policy name."""
+    names = {
+        seat: agent if seat in ep.trained else str(getattr(p, "name", type(p).__name__))
+        for seat, p in ep.seat_policies().items()
+    }
+    finals = {
+        seat: dict(info.get("predicates", {}))
+        for seat, info in ep.result.final_info.items()
+        if isinstance(info, Mapping)
+    }
+    return Trajectory(episode_id, game, ep.seed, names, ep.result.steps,
+                      {"final_predicates": finals})  # fmt: skip
 
 
 def _after(steps: Sequence[Step], t: int, final: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -249,12 +297,23 @@ class TeacherAgent:
 
     def act(self, observation: Any, info: Mapping[str, Any]) -> Any:
         """Teacher's action, replayed through the agent so its prompt is recorded."""
-        action = int(np.asarray(self.teacher.act(observation, info)))
-        ids = [int(i) for i in legal_action_ids(observation)]
-        k = ids.index(action) + 1 if action in ids else 1
+        answer = teacher_answer(self.teacher.act(observation, info), observation, info)
         intention = rule_intention(self.agent.game, dict(info.get("predicates") or {}))
         self.backend.replies = {
-            "action": f"INTENTION: {intention}\nACTION: {k}",
+            "action": f"INTENTION: {intention}\nACTION: {answer}",
             "skill": "SKILL: 1",
         }
         return self.agent.act(observation, info)
+
+
+def teacher_answer(action: Any, observation: Any, info: Mapping[str, Any]) -> str:
+    """What follows ``ACTION:`` in a reply that asks for ``action``, in the prompt's format.
+
+    A Discrete action is its option number; Diplomacy orders are their canonical lines (the
+    parser reads each line); an Avalon or press action is its own text.
+    """
+    if isinstance(observation, Mapping) and "action_mask" in observation:
+        ids = [int(i) for i in legal_action_ids(observation)]
+        chosen = int(np.asarray(action))
+        return str(ids.index(chosen) + 1 if chosen in ids else 1)
+    return str(action).strip()

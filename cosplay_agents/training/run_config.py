@@ -17,13 +17,17 @@ from cosplay_envs.catalog import resolve_game
 
 __all__ = ["CoevolveConfig"]
 
+#: Default lookahead and prompt budget of the multi-player games (see the attributes).
+_LOOKAHEAD = {"avalon": 200, "diplomacy": 28}
+_PROMPT_TOKENS = {"avalon": 3072, "diplomacy": 8192}
+
 
 @dataclass
 class CoevolveConfig:
     """Everything a co-evolution run depends on (recorded in ``run_dir/config.json``).
 
     Attributes:
-        game: any name of a single-player game (2048, tetris, candy, mario).
+        game: any game name (2048, tetris, candy, mario, avalon, diplomacy).
         run_dir: output folder (checkpoints, rollouts, metrics, plots).
         model: local Hugging Face folder, ``"smollm2"`` (embedded) or ``"tiny"`` (random).
         iterations: co-evolution iterations (default: the game's Table 4 total).
@@ -33,8 +37,10 @@ class CoevolveConfig:
             the best iteration and the last one are always saved.
         group_size: completions sampled per decision state (the G of GRPO).
         group_states: decision states per iteration that get a group.
-        lookahead: env steps after a completion's action, shared by its group, that join its
-            reward (0: the step's own reward only).
+        lookahead: steps after a completion's action, shared by its group, that join its
+            reward (0: the step's own reward only). Default: 2 env steps of a seeded random
+            policy in single-player games; in Avalon and Diplomacy, decisions of the scripted
+            bots in every seat (Avalon: to the game's end; Diplomacy: about two phases).
         max_steps: episode horizon (default: the env's step cap, the paper's protocol; a
             shorter one is recorded as reduced).
         validation_seeds: held-out seeds that choose the best checkpoint.
@@ -48,7 +54,19 @@ class CoevolveConfig:
         max_new_tokens: reply budget (default: derived from the teacher's replies; a value
             that cannot hold them is refused).
         max_prompt_tokens: the prompt budget; prompts are fitted to it (view, then history
-            shrink; instructions, state, skill block and legal actions never do).
+            shrink; instructions, state, skill block and legal actions never do). Default:
+            1536 tokens, 3072 for Avalon and 8192 for Diplomacy (its legal orders alone can
+            take several thousand).
+        env_kwargs: keyword arguments of the env (e.g. Diplomacy's ``max_phases``; a run on
+            a smaller game than the default says so in its config).
+        train_opponents: multi-player only. ``None`` (default): self-play, every seat is
+            the current decision agent (one shared model and adapters); else the agent
+            name (``"scripted"``, ``"random"``, ``"cosplay"``, ...) that plays the other seats
+            of each training episode, the trained seat rotating over the seats.
+        train_opponent_options: that agent's options (e.g. ``llm``, ``base_url``).
+        validation_opponents: multi-player only: who fills the other seats in validation
+            and the final evaluation, never the moving self-play policy (default: the
+            scripted bots).
         max_view_chars: how much of the env's text view the agent's prompt shows.
         skills: False trains without a skill bank (the "GRPO without skills" ablation run).
         bank_groups: most sampled groups per skill-bank stage per iteration.
@@ -72,7 +90,7 @@ class CoevolveConfig:
     checkpoint_interval: int | None = None
     group_size: int = 4
     group_states: int = 16
-    lookahead: int = 2
+    lookahead: int | None = None
     max_steps: int | None = None
     validation_seeds: tuple[int, ...] = (100_000, 100_001)
     eval_seeds: tuple[int, ...] = (200_000, 200_001, 200_002, 200_003)
@@ -83,7 +101,7 @@ class CoevolveConfig:
     adapters: AdapterMap = DEFAULT_ADAPTERS
     grpo: dict[str, Any] = field(default_factory=dict)
     max_new_tokens: int | None = None
-    max_prompt_tokens: int = 1536
+    max_prompt_tokens: int | None = None
     max_view_chars: int = 1200
     skills: bool = True
     bank_groups: int = 4
@@ -92,6 +110,10 @@ class CoevolveConfig:
     teacher_trajectories: tuple[str, ...] = ()
     dtype: str = "float32"
     device: str = "cpu"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    train_opponents: str | None = None
+    train_opponent_options: dict[str, Any] = field(default_factory=dict)
+    validation_opponents: str = "scripted"
 
     def __post_init__(self) -> None:
         self.game = resolve_game(self.game).key
@@ -101,6 +123,17 @@ class CoevolveConfig:
                 "validation seeds choose the best checkpoint and must be disjoint from the "
                 f"evaluation seeds; both hold {both}"
             )
+        multiplayer = resolve_game(self.game).multiplayer
+        if not multiplayer and (self.train_opponents or self.train_opponent_options):
+            raise ValueError(f"{self.game} is single-player; train_opponents apply to "
+                             "avalon and diplomacy")  # fmt: skip
+        if self.train_opponent_options and not self.train_opponents:
+            raise ValueError("train_opponent_options need train_opponents (the agent they "
+                             "configure)")  # fmt: skip
+        if self.lookahead is None:
+            self.lookahead = _LOOKAHEAD.get(self.game, 2)
+        if self.max_prompt_tokens is None:
+            self.max_prompt_tokens = _PROMPT_TOKENS.get(self.game, 1536)
         if self.bank_window < 1:
             raise ValueError(f"bank_window must be at least 1 iteration, got {self.bank_window}")
 
