@@ -18,11 +18,13 @@ from pathlib import Path
 from cosplay_agents.core.seeding import seeds_argument
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import play, replay
+from cosplay_agents.harness.opponents import OpponentSpec
 from cosplay_agents.harness.progress import make_progress
 from cosplay_agents.harness.records import trajectory_path
 from cosplay_agents.harness.report import build_report
 from cosplay_agents.harness.runner import run_suite
 from cosplay_agents.harness.suite import SuiteError, load_suite
+from cosplay_agents.harness.suite_overrides import merge_options
 from cosplay_agents.harness.tables import to_csv, to_latex
 from cosplay_agents.skills import cli as skills_cli
 from cosplay_agents.training import cli as training_cli
@@ -64,7 +66,6 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=seeds_argument, help="explicit seeds, e.g. 0-15 or 3,5,8")
     p.add_argument("--seed-start", type=int, help="first seed (with --episodes)")
     p.add_argument("--concurrency", type=int, help="episodes in flight")
-    p.add_argument("--opponents", help="agent filling the other seats of avalon/diplomacy")
     p.add_argument("--max-steps", type=int, help="override the step cap of every game")
     p.add_argument("--no-trajectories", action="store_true", help="skip the MCAP files")
     llm = p.add_argument_group(
@@ -82,9 +83,45 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
         help="environment variable holding the server's key (default: COSPLAY_LLM_API_KEY, "
         "then OPENAI_API_KEY); keys are never taken on the command line",
     )
+    _configure_opponents(p, default=None)
     p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     _configure_report_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _configure_opponents(p: argparse.ArgumentParser, default: str | None) -> None:
+    """``--opponents`` and the flags setting the opponent agent's backend (bench and play)."""
+    group = p.add_argument_group(
+        "opponents", "the agent filling the other seats of avalon/diplomacy, and its backend"
+    )
+    group.add_argument(
+        "--opponents",
+        metavar="AGENT",
+        default=default,
+        help="agent name (scripted, random, cosplay, package.module:Class)"
+        + (f"; default {default}" if default else "; default: the suite's"),
+    )
+    group.add_argument(
+        "--opponent-llm", metavar="SPEC", help="the opponent's llm option, e.g. openai:MODEL"
+    )
+    group.add_argument(
+        "--opponent-base-url", metavar="URL", help="OpenAI-compatible server of the opponent"
+    )
+    group.add_argument(
+        "--opponent-api-key-env",
+        metavar="NAME",
+        help="environment variable holding the opponent server's key",
+    )
+
+
+def _opponent_options(args: argparse.Namespace) -> dict[str, str]:
+    """The ``--opponent-*`` flags given, as the opponent agent's options."""
+    flags = (
+        ("llm", args.opponent_llm),
+        ("base_url", args.opponent_base_url),
+        ("api_key_env", args.opponent_api_key_env),
+    )
+    return {key: value for key, value in flags if value is not None}
 
 
 def _configure_report_options(p: argparse.ArgumentParser) -> None:
@@ -120,6 +157,7 @@ def _run_bench(args: argparse.Namespace) -> int:
             max_steps=args.max_steps,
             trajectories=False if args.no_trajectories else None,
             agent_options={"cosplay": llm_options} if llm_options else None,
+            opponent_options=_opponent_options(args),
         )
     except SuiteError as exc:
         print(f"cosplay bench: {exc}", file=sys.stderr)
@@ -201,7 +239,7 @@ def _configure_play(p: argparse.ArgumentParser) -> None:
     p.add_argument("game", help="2048, tetris, candy, mario, avalon or diplomacy")
     p.add_argument("--seed", type=int, default=0, help="env seed")
     p.add_argument("--seat", help="your seat in avalon/diplomacy (default: the first)")
-    p.add_argument("--opponents", default="scripted", help="agent for the other seats")
+    _configure_opponents(p, default="scripted")
 
 
 def _run_play(args: argparse.Namespace) -> int:
@@ -214,15 +252,24 @@ def _run_play(args: argparse.Namespace) -> int:
     if reason is not None:
         print(f"cosplay play: {spec.key} cannot run here: {reason}", file=sys.stderr)
         return 2
-    return play(
-        spec,
-        seed=args.seed,
-        seat=args.seat,
-        opponents=args.opponents,
-        inp=sys.stdin,
-        out=sys.stdout,
-        err=sys.stderr,
-    )
+    try:
+        extra = _opponent_options(args)
+        options = merge_options(args.opponents, {}, extra, "opponent-", "--opponents")
+    except SuiteError as exc:
+        print(f"cosplay play: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return play(
+            spec,
+            seed=args.seed,
+            seat=args.seat,
+            opponents=OpponentSpec(args.opponents, options),
+            inp=sys.stdin,
+            out=sys.stdout,
+            err=sys.stderr,
+        )
+    finally:
+        _close_llm_backends()
 
 
 register_subcommand(

@@ -13,6 +13,7 @@ Agents are named in suites; register new ones with :func:`register_agent`.
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.harness.agents import make_agent, register_agent
 from cosplay_agents.harness.games import GAMES, GameSpec, game_spec
+from cosplay_agents.harness.opponents import OpponentSpec
 from cosplay_agents.harness.report import Report, build_report, build_tables
 from cosplay_agents.harness.runner import RunSummary, arun_suite, run_episode, run_suite
 from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci
@@ -22,6 +23,7 @@ __all__ = [
     "GAMES",
     "EpisodeSpec",
     "GameSpec",
+    "OpponentSpec",
     "Report",
     "RunSummary",
     "Suite",

@@ -127,6 +127,20 @@ def _baseline(name: str) -> AgentFactory:
     return factory
 
 
+def _no_options(name: str) -> OptionCheck:
+    """The load-time check of an agent that takes no options (the baselines).
+
+    Without it an option given to ``random`` (say ``--opponent-llm`` with the scripted
+    opponents) would only fail once per episode, at build time, instead of at load.
+    """
+
+    def check(options: Mapping[str, Any]) -> None:
+        for key in options:
+            raise OptionError(key, f"agent {name!r} takes no options")
+
+    return check
+
+
 def _cosplay(game: str, seed: int | None = None, **options: Any) -> Policy:
     return make_cosplay_agent(game, seed, **options)
 
@@ -145,8 +159,8 @@ def _cosplay_available(options: Mapping[str, Any]) -> str | None:
     return cosplay_availability(options)
 
 
-register_agent("random", _baseline("random"))
-register_agent("scripted", _baseline("scripted"))
+register_agent("random", _baseline("random"), check=_no_options("random"))
+register_agent("scripted", _baseline("scripted"), check=_no_options("scripted"))
 register_agent("cosplay", _cosplay, check=_cosplay_check, available=_cosplay_available)
 
 

@@ -3,7 +3,8 @@
 ``play`` writes to ``out`` exactly the text observation the acting seat receives and nothing
 else; prompts, rewards and rejection notes go to ``err``. So ``cosplay play 2048 < moves.txt``
 prints the same bytes an agent would read, which is how prompts and text views get checked by
-eye (and by the tests). The other seats of Avalon and Diplomacy are filled by bots.
+eye (and by the tests). The other seats of Avalon and Diplomacy are filled by bots: any
+agent, with options (an :class:`~cosplay_agents.harness.opponents.OpponentSpec`), as in a suite.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.harness.agents import make_agent
 from cosplay_agents.harness.episode import decide, make_env
 from cosplay_agents.harness.games import GameSpec
+from cosplay_agents.harness.opponents import OpponentSpec
 
 __all__ = ["parse_discrete", "play", "replay"]
 
@@ -59,18 +61,24 @@ def play(
     *,
     seed: int = 0,
     seat: str | None = None,
-    opponents: str = "scripted",
+    opponents: str | OpponentSpec = "scripted",
     inp: IO[str],
     out: IO[str],
     err: IO[str],
 ) -> int:
-    """Play one episode from ``inp``; returns 0 at the end of the game or on EOF / ``quit``."""
+    """Play one episode from ``inp``; returns 0 at the end of the game or on EOF / ``quit``.
+
+    ``opponents`` is an agent name or an :class:`OpponentSpec` (an agent with options, e.g.
+    the decision agent on a served model).
+    """
     env = make_env(spec, None, {})
     try:
         if spec.kind == "gym":
             return _play_gym(env, seed, inp, out, err)
         return run_owning_loop(
-            _play_aec(env, spec, seed, seat or spec.seats[0], opponents, inp, out, err)
+            _play_aec(
+                env, spec, seed, seat or spec.seats[0], OpponentSpec.of(opponents), inp, out, err
+            )
         )
     finally:
         env.close()
@@ -107,7 +115,7 @@ async def _play_aec(
     spec: GameSpec,
     seed: int,
     seat: str,
-    opponents: str,
+    opponents: OpponentSpec,
     inp: IO[str],
     out: IO[str],
     err: IO[str],
@@ -115,7 +123,9 @@ async def _play_aec(
     if seat not in spec.seats:
         raise ValueError(f"unknown seat {seat!r} for {spec.key}; accepted: {', '.join(spec.seats)}")
     bots = {
-        s: make_agent(opponents, spec.key, derive_seed(seed, s)) for s in spec.seats if s != seat
+        s: make_agent(opponents.name, spec.key, derive_seed(seed, s), opponents.options)
+        for s in spec.seats
+        if s != seat
     }
     env.reset(seed=seed)
     total = 0.0

@@ -6,7 +6,10 @@ Servant, Good avg., Assassin, Minion, Evil avg., overall) and the Diplomacy per-
 A ``summary`` table (episodes, failures, return, native score, length) is added for checking,
 and, when the run has skill banks, the skill-reusability table (the paper's Table 3) and each
 bank's growth (:mod:`cosplay_agents.harness.skills_report`).
-Only ``ok`` records of the agent under test count; opponents' seats never do.
+Only ``ok`` records of the agent under test count; opponents' seats never do. The per-role and
+per-power tables say whom they were measured against (a note naming the opponents' labels,
+e.g. ``cosplay (openai:MODEL)``, and how often an LLM opponent fell back to its default move),
+since a win rate means nothing without its opponent.
 """
 
 from __future__ import annotations
@@ -57,6 +60,48 @@ class Report:
         return "\n".join(parts)
 
 
+class _Against:
+    """Opponent labels and opponent fallbacks per agent, in agent first-seen order."""
+
+    def __init__(self) -> None:
+        self.labels: dict[str, dict[str, None]] = defaultdict(dict)
+        self.fallbacks: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+
+    def add(self, agent: str, record: Mapping[str, Any]) -> None:
+        """Note the opponents of one record (old records name them in ``opponents`` only)."""
+        described = record.get("opponent_agents")
+        if isinstance(described, Mapping) and described:
+            labels = [
+                str(a.get("label") or a.get("name"))
+                for a in described.values()
+                if isinstance(a, Mapping)
+            ]
+        else:
+            labels = [str(name) for name in (record.get("opponents") or {}).values()]
+        for label in sorted(set(labels)):
+            self.labels[agent][label] = None
+        counted = record.get("opponent_fallbacks")
+        if isinstance(counted, Mapping):
+            self.fallbacks[agent][0] += int(counted.get("fallbacks", 0))
+            self.fallbacks[agent][1] += int(counted.get("decisions", 0))
+
+    def note(self) -> str:
+        """``"Opponents: scripted."``, or per agent when the rows had different opponents."""
+        named = {agent: ", ".join(labels) for agent, labels in self.labels.items() if labels}
+        if not named:
+            return ""
+
+        def fell_back(agents: Iterable[str]) -> str:
+            fallbacks = sum(self.fallbacks[a][0] for a in agents if a in self.fallbacks)
+            decisions = sum(self.fallbacks[a][1] for a in agents if a in self.fallbacks)
+            return f" (fell back in {fallbacks} of {decisions} decisions)" if decisions else ""
+
+        if len(set(named.values())) == 1:
+            return f"Opponents: {next(iter(named.values()))}{fell_back(named)}."
+        rows = [f"{agent} vs {labels}{fell_back([agent])}" for agent, labels in named.items()]
+        return f"Opponents: {'; '.join(rows)}."
+
+
 class _Values:
     """Values per (agent, key), in agent first-seen order."""
 
@@ -70,6 +115,7 @@ class _Values:
 def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tuple[dict, int]:
     """Aggregate records into the tables; returns ``(tables, n_failed)``."""
     main, avalon, diplomacy, summary = _Values(), _Values(), _Values(), _Values()
+    against = {"avalon": _Against(), "diplomacy": _Against()}
     failed = 0
     for record in records:
         agent, game = str(record["agent"]), str(record["game"])
@@ -84,6 +130,8 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
         if record.get("score") is not None:
             summary.add(agent, f"{game}:score", float(record["score"]))
         outcome = record.get("outcome", {})
+        if game in against:
+            against[game].add(agent, record)
         if game == "avalon":
             win = spec.metric_value(record)
             role, side = str(outcome.get("role", "")), str(outcome.get("side", ""))
@@ -110,6 +158,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             cell,
             order=["merlin", "servant", "good", "assassin", "minion", "evil", "overall"],
             supergroups=(("Avalon", 6), ("Overall", 1)),
+            note=against["avalon"].note(),
         ),
         "diplomacy": _keyed_table(
             "diplomacy",
@@ -119,6 +168,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             diplomacy,
             cell,
             decimals=2,
+            note=against["diplomacy"].note(),
         ),
         "summary": _summary_table(summary, cell),
     }
@@ -157,12 +207,14 @@ def _keyed_table(
     order: list[str] | None = None,
     decimals: int = 1,
     supergroups: tuple[tuple[str, int], ...] = (),
+    note: str = "",
 ) -> Table:
     by_key = {
         key: Column(key, title, metric, group, decimals) for key, title, metric, group in spec
     }
     keys = order or [key for key, *_ in spec]
-    table = Table(name, caption, [by_key[k] for k in keys], supergroups=supergroups)
+    columns = [by_key[k] for k in keys]
+    table = Table(name, caption, columns, supergroups=supergroups, note=note)
     for agent, per_key in values.data.items():
         table.rows.append((agent, {k: cell(per_key.get(k)) for k in keys}))
     return table

@@ -8,8 +8,13 @@ the run goes on.
 
 LLM policies report their token usage and latency through ``drain_usage()``; the runner puts
 it into the record per seat (``usage``), never into env infos or trajectories, since
-latencies are clock readings. An agent that cannot run here (a local model without its extra)
-is skipped like a game without its extra: loudly, in ``skipped.json`` as ``agent <label>``.
+latencies are clock readings. Opponents are agents with options too: the record names each
+one with its model (``opponent_agents``) and totals their fallbacks (``opponent_fallbacks``),
+so a result is never read without knowing whom it was measured against and whether that
+opponent really played or mostly fell back to its deterministic default. An agent that
+cannot run here (a local model without its extra) is skipped like a game without its extra:
+loudly, in ``skipped.json`` as ``agent <label>``; a game whose opponent cannot run here is
+skipped with that reason.
 
 Memory stays flat in the number of episodes: specs are generated lazily, results go straight
 to disk, and only per-(agent, game) running sums are kept.
@@ -71,7 +76,8 @@ def _spec_header(spec: EpisodeSpec) -> dict[str, Any]:
         "seat": spec.seat,
         "seed": spec.seed,
         "policy_seed": spec.policy_seed,
-        "opponents": spec.opponents,
+        "opponents": {seat: o.name for seat, o in spec.opponents.items()},
+        "opponent_agents": {seat: o.describe() for seat, o in spec.opponents.items()},
         "max_steps": spec.max_steps,
     }
 
@@ -86,8 +92,9 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
     try:
         seat_policy = make_agent(spec.agent_name, spec.game, spec.policy_seed, spec.agent_options)
         policies[spec.seat] = seat_policy
-        for seat, name in spec.opponents.items():
-            policies[seat] = make_agent(name, spec.game, derive_seed(spec.seed, seat))
+        for seat, opponent in spec.opponents.items():
+            seed = derive_seed(spec.seed, seat)
+            policies[seat] = make_agent(opponent.name, spec.game, seed, opponent.options)
         for seat, policy in policies.items():  # the seat under test: derive_seed == policy_seed
             policy.reset(seed=derive_seed(spec.seed, seat))
         env = make_env(game, spec.max_steps if game.kind == "gym" else None, spec.env_kwargs)
@@ -125,12 +132,17 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
             record["seat_outcomes"] = {
                 s: game.outcome(result.final_info.get(s, {}), r) for s, r in result.returns.items()
             }
+    for seat, opponent in spec.opponents.items():
+        record["opponent_agents"][seat] = opponent.describe(_model(policies.get(seat)))
     usage = _drain_usage(policies)
     if usage:
         record["usage"] = usage
+    fallbacks = _opponent_fallbacks(usage, spec.opponents)
+    if fallbacks is not None:
+        record["opponent_fallbacks"] = fallbacks
     record["wall_seconds"] = round(time.perf_counter() - started, 6)
     if trajectories and result is not None:
-        agents = {spec.seat: spec.agent, **spec.opponents}
+        agents = {spec.seat: spec.agent, **{s: o.label for s, o in spec.opponents.items()}}
         meta = {k: record[k] for k in ("suite", "seat", "status", "return", "outcome")}
         # The state after each seat's last action (a step stores the state *before* its
         # action), so the skill bank also sees what the final action changed.
@@ -154,6 +166,32 @@ def _drain_usage(policies: Mapping[str, Any]) -> dict[str, Any]:
         if callable(drain):
             usage[seat] = drain()
     return usage
+
+
+def _model(policy: Any) -> str | None:
+    """What the policy's chat backend calls itself (``openai:MODEL``), if it has one."""
+    name = getattr(getattr(policy, "backend", None), "name", None)
+    return name if isinstance(name, str) and name else None
+
+
+def _opponent_fallbacks(
+    usage: Mapping[str, Any], opponents: Mapping[str, Any]
+) -> dict[str, int] | None:
+    """Fallbacks and decisions summed over the opponent seats that count them, or None.
+
+    An LLM opponent whose replies never parse plays its deterministic fallback every turn;
+    a win rate against it is a win rate against that fallback, and this says so.
+    """
+    counts = [
+        usage[seat].get("counts") for seat in opponents if isinstance(usage.get(seat), Mapping)
+    ]
+    counts = [c for c in counts if isinstance(c, Mapping)]
+    if not counts:
+        return None
+    return {
+        "fallbacks": sum(int(c.get("fallbacks", 0)) for c in counts),
+        "decisions": sum(int(c.get("decisions", 0)) for c in counts),
+    }
 
 
 def _announce_skips(skipped: dict[str, str], notify: Callable[[str], None]) -> None:
@@ -184,7 +222,12 @@ async def arun_suite(
     notify = notify or (lambda message: print(message, file=sys.stderr))
     summary = RunSummary()
     for entry in suite.games:
-        reason = availability(game_spec(entry.game))
+        game = game_spec(entry.game)
+        reason = availability(game)
+        if reason is None and game.multiplayer:
+            opponents = entry.opponents
+            why = agent_availability(opponents.name, opponents.options)
+            reason = None if why is None else f"opponent {opponents.label}: {why}"
         if reason is not None:
             summary.skipped_games[entry.game] = reason
     for agent in suite.agents:

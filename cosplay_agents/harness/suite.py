@@ -13,8 +13,15 @@ A suite file (see ``benchmarks/suites/*.toml`` and ``docs/harness.md``)::
 
     [games.avalon]
     episodes = 1
-    opponents = "scripted"                   # who fills the other seats
+    opponents = "scripted"                   # who fills the other seats (an agent name)
     seats = ["player_0", "player_1"]         # optional: seats the agent under test takes
+
+    [games.diplomacy.opponents]              # or an agent table: name, label, options
+    name = "cosplay"
+    options = { llm = "openai:MODEL", base_url = "http://127.0.0.1:8000/v1" }
+
+    [opponents]                              # the default of every multi-player game
+    name = "random"
 
     [[agents]]                               # an agent under test with its own budget
     name = "cosplay"
@@ -40,14 +47,15 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.seeding import derive_seed
-from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.opponents import DEFAULT_OPPONENT, OpponentSpec
 from cosplay_agents.harness.suite_entries import (
     AgentEntry,
     GameEntry,
     default_cap,
     parse_agent,
     parse_game,
+    parse_opponent,
 )
 from cosplay_agents.harness.suite_fields import (
     SuiteError,
@@ -58,12 +66,18 @@ from cosplay_agents.harness.suite_fields import (
     read_str,
     read_table,
 )
+from cosplay_agents.harness.suite_overrides import (
+    merge_options,
+    option_flag,
+    override_opponents,
+)
 
 __all__ = [
     "SUITES_DIR",
     "AgentEntry",
     "EpisodeSpec",
     "GameEntry",
+    "OpponentSpec",
     "Suite",
     "SuiteError",
     "load_suite",
@@ -73,15 +87,17 @@ __all__ = [
 #: Where the named presets (smoke, default, paper) live in a source checkout.
 SUITES_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "suites"
 
-_TOP_KEYS = {"name", "description", "agents", "games", "concurrency", "trajectories"}
-#: Agent options that configure a backend; ``--llm`` naming another backend drops them.
-_BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options")
+_TOP_KEYS = {"name", "description", "agents", "games", "concurrency", "trajectories", "opponents"}
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """Everything that determines one episode; its id and fingerprint derive from it."""
+    """Everything that determines one episode; its id and fingerprint derive from it.
+
+    ``opponents`` maps each other seat to its :class:`OpponentSpec` (a bare agent name is
+    accepted and converted, as code written before opponents had options passes one).
+    """
 
     suite: str
     agent: str
@@ -90,9 +106,13 @@ class EpisodeSpec:
     game: str
     seat: str
     seed: int
-    opponents: dict[str, str]
+    opponents: dict[str, OpponentSpec]
     max_steps: int | None
     env_kwargs: dict[str, Any]
+
+    def __post_init__(self) -> None:
+        opponents = {seat: OpponentSpec.of(o) for seat, o in self.opponents.items()}
+        object.__setattr__(self, "opponents", opponents)
 
     @property
     def episode_id(self) -> str:
@@ -106,11 +126,15 @@ class EpisodeSpec:
         return derive_seed(self.seed, self.seat)
 
     def fingerprint(self) -> str:
-        """Hash of every field that changes the episode; a record with another one is stale."""
+        """Hash of every field that changes the episode; a record with another one is stale.
+
+        An opponent without options hashes as its bare name, the payload of the days when
+        opponents were strings, so those suites' run folders still resume.
+        """
         payload = {
             "agent_name": self.agent_name,
             "agent_options": self.agent_options,
-            "opponents": self.opponents,
+            "opponents": {s: o.fingerprint_value() for s, o in self.opponents.items()},
             "max_steps": self.max_steps,
             "env_kwargs": self.env_kwargs,
             "seed": self.seed,
@@ -123,7 +147,11 @@ class EpisodeSpec:
 
 @dataclass(frozen=True)
 class Suite:
-    """A validated suite: agents x games x seeds plus run options."""
+    """A validated suite: agents x games x seeds plus run options.
+
+    ``opponents`` is the suite's default opponent (top-level ``opponents``): each game entry
+    already carries its own, and a game added by ``--games`` gets this one.
+    """
 
     name: str
     agents: tuple[AgentEntry, ...]
@@ -131,6 +159,7 @@ class Suite:
     description: str = ""
     concurrency: int = 8
     trajectories: bool = True
+    opponents: OpponentSpec = DEFAULT_OPPONENT
 
     def episodes(self) -> Iterator[EpisodeSpec]:
         """Yield the episodes lazily, agent by agent, game by game, seat by seat, seed by seed.
@@ -176,10 +205,11 @@ class Suite:
         seeds: list[int] | None = None,
         seed_start: int | None = None,
         concurrency: int | None = None,
-        opponents: str | None = None,
+        opponents: str | OpponentSpec | None = None,
         max_steps: int | None = None,
         trajectories: bool | None = None,
         agent_options: Mapping[str, Mapping[str, Any]] | None = None,
+        opponent_options: Mapping[str, Any] | None = None,
     ) -> Suite:
         """Apply command-line overrides; validated like the file, errors name the flag.
 
@@ -190,6 +220,12 @@ class Suite:
         backend first drops the entry's backend settings (``base_url``, ``api_key_env``,
         ``backend_options``), which belong to the old one. An option error names the flag
         (``--llm: ...``).
+
+        ``opponents`` replaces every multi-player game's opponent; a name equal to the one the
+        game has keeps its options. ``opponent_options`` (``--opponent-llm``,
+        ``--opponent-base-url``) then merge into every multi-player game's opponent by the
+        same rules, and its label is recomputed from the new options; an opponent agent that
+        does not take them is an error naming the flag.
         """
         suite = self
         if agents is not None:
@@ -199,25 +235,13 @@ class Suite:
             )
             suite = replace(suite, agents=_unique_labels(entries, "--agents"))
         for name, extra in (agent_options or {}).items():
-            flags = ", ".join(f"--{k.replace('_', '-')}" for k in extra)
+            flags = ", ".join(option_flag("", k) for k in extra)
             if not any(a.name == name for a in suite.agents):
                 raise fail(flags, f"no {name!r} agent in the suite; add --agents {name}")
             entries = []
             for agent in suite.agents:
                 if agent.name == name:
-                    options = dict(agent.options)
-                    if "llm" in extra and extra["llm"] != options.get("llm"):
-                        # another backend: the entry's settings of the old one do not apply
-                        for key in _BACKEND_SETTINGS:
-                            options.pop(key, None)
-                    options.update(extra)
-                    try:
-                        check_agent_options(name, options)
-                    except OptionError as exc:
-                        flag = f"--{exc.key.replace('_', '-')}" if exc.key in extra else None
-                        raise fail(
-                            flag or f"{agent.label}.options.{exc.key}", exc.message
-                        ) from None
+                    options = merge_options(name, agent.options, extra, "", agent.label)
                     agent = replace(agent, options=options)
                 entries.append(agent)
             suite = replace(suite, agents=tuple(entries))
@@ -226,8 +250,14 @@ class Suite:
             chosen = []
             for raw in games:
                 key = read_game(raw, "--games")
-                chosen.append(known.get(key) or GameEntry(game=key, seeds=(0,)))
+                new = GameEntry(game=key, seeds=(0,), opponents=suite.opponents)
+                chosen.append(known.get(key) or new)
             suite = replace(suite, games=tuple(chosen))
+        if opponents is not None or opponent_options:
+            if opponents is not None and not isinstance(opponents, OpponentSpec):
+                opponents = OpponentSpec(read_str(opponents, "--opponents"))
+            entries = override_opponents(suite.games, opponents, opponent_options or {})
+            suite = replace(suite, games=entries, opponents=opponents or suite.opponents)
         new_games = []
         for entry in suite.games:
             if seeds is not None:
@@ -244,8 +274,6 @@ class Suite:
                     else (entry.seeds[0] if entry.seeds else 0)
                 )
                 entry = replace(entry, seeds=tuple(range(start, start + n)))
-            if opponents is not None:
-                entry = replace(entry, opponents=read_str(opponents, "--opponents"))
             if max_steps is not None:
                 entry = replace(entry, max_steps=read_int(max_steps, "--max-steps", 1))
             new_games.append(entry)
@@ -279,7 +307,10 @@ def parse_suite(data: Mapping[str, Any], default_name: str = "suite") -> Suite:
     games_table = read_table(data.get("games", {}), "games")
     if not games_table:
         raise fail("games", "must list at least one game table, e.g. [games.tetris]")
-    games = tuple(parse_game(k, v) for k, v in games_table.items())
+    opponents = (
+        parse_opponent(data["opponents"], "opponents") if "opponents" in data else DEFAULT_OPPONENT
+    )
+    games = tuple(parse_game(k, v, opponents) for k, v in games_table.items())
     trajectories = data.get("trajectories", True)
     if not isinstance(trajectories, bool):
         raise fail("trajectories", f"must be true or false, got {trajectories!r}")
@@ -290,6 +321,7 @@ def parse_suite(data: Mapping[str, Any], default_name: str = "suite") -> Suite:
         description=str(data.get("description", "")),
         concurrency=read_int(data.get("concurrency", 8), "concurrency", 1),
         trajectories=trajectories,
+        opponents=opponents,
     )
 
 

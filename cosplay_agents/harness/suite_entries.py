@@ -1,8 +1,10 @@
 """The two kinds of entry in a suite file, agents and games, and how each is read.
 
 An agent entry is an agent under test with its row label and optional budget; a game entry
-is a game's seeds, step cap and (multi-player) seat plan. :mod:`cosplay_agents.harness.suite`
-combines them into a :class:`~cosplay_agents.harness.suite.Suite`. Every value is read with
+is a game's seeds, step cap and (multi-player) seat plan and opponents, an
+:class:`~cosplay_agents.harness.opponents.OpponentSpec` read like an agent entry (same option
+checks). :mod:`cosplay_agents.harness.suite` combines them into a
+:class:`~cosplay_agents.harness.suite.Suite`. Every value is read with
 :mod:`cosplay_agents.harness.suite_fields`, so errors start with the key
 (``agents[2].max_steps: ...``).
 """
@@ -17,6 +19,7 @@ import gymnasium as gym
 
 from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.opponents import DEFAULT_OPPONENT, OpponentSpec
 from cosplay_agents.harness.suite_fields import (
     check_keys,
     fail,
@@ -34,9 +37,12 @@ __all__ = [
     "default_cap",
     "parse_agent",
     "parse_game",
+    "parse_opponent",
+    "read_agent_options",
 ]
 
 AGENT_KEYS = {"name", "label", "episodes", "max_steps", "options", "games"}
+OPPONENT_KEYS = {"name", "label", "options"}
 GAME_KEYS = {"episodes", "seeds", "seed_start", "max_steps", "opponents", "seats", "env_kwargs"}
 
 
@@ -85,11 +91,7 @@ def parse_agent(raw: Any, key: str) -> AgentEntry:
     episodes = read_int(episodes, f"{key}.episodes", 1) if episodes is not None else None
     max_steps = table.get("max_steps")
     max_steps = read_int(max_steps, f"{key}.max_steps", 1) if max_steps is not None else None
-    options = read_table(table.get("options", {}), f"{key}.options")
-    try:
-        check_agent_options(name, options)
-    except OptionError as exc:
-        raise fail(f"{key}.options.{exc.key}", exc.message) from None
+    options = read_agent_options(name, table.get("options", {}), f"{key}.options")
     if "label" in table:
         label = read_str(table["label"], f"{key}.label")
     else:
@@ -104,20 +106,66 @@ def parse_agent(raw: Any, key: str) -> AgentEntry:
     )
 
 
+def read_agent_options(name: str, raw: Any, key: str) -> dict[str, Any]:
+    """Agent ``name``'s options table found at ``key``, checked by the agent's own check.
+
+    Agents under test and opponents share it, so a typo in either fails the suite load with
+    the same message, naming the option (``games.avalon.opponents.options.temprature``).
+    """
+    options = read_table(raw, key)
+    try:
+        check_agent_options(name, options)
+    except OptionError as exc:
+        raise fail(f"{key}.{exc.key}", exc.message) from None
+    return options
+
+
+def parse_opponent(raw: Any, key: str) -> OpponentSpec:
+    """Validate an ``opponents`` value found at ``key``: an agent name or a table.
+
+    The table has an agent entry's identity keys (``name``, ``label``, ``options``); a budget
+    (``episodes``, ``max_steps``, ``games``) belongs to the agent under test, not to the
+    seats around it, and is refused.
+    """
+    if isinstance(raw, str):
+        return OpponentSpec(read_str(raw, key))
+    table = read_table(raw, key)
+    check_keys(table, OPPONENT_KEYS, key)
+    if "name" not in table:
+        raise fail(f"{key}.name", "is required")
+    name = read_str(table["name"], f"{key}.name")
+    options = read_agent_options(name, table.get("options", {}), f"{key}.options")
+    label = read_str(table["label"], f"{key}.label") if "label" in table else ""
+    return OpponentSpec(name, options, label)
+
+
 @dataclass(frozen=True)
 class GameEntry:
-    """One game of a suite: seeds, optional step cap, and (multi-player) the seat plan."""
+    """One game of a suite: seeds, optional step cap, and (multi-player) the seat plan.
+
+    ``opponents`` also takes an agent name (the shorthand), turned into an
+    :class:`OpponentSpec`, so code written when it was a string keeps working.
+    """
 
     game: str
     seeds: tuple[int, ...]
     max_steps: int | None = None
-    opponents: str = "scripted"
+    opponents: OpponentSpec = DEFAULT_OPPONENT
     seats: tuple[str, ...] | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "opponents", OpponentSpec.of(self.opponents))
 
-def parse_game(raw_key: str, raw: Any) -> GameEntry:
-    """Validate one ``[games.KEY]`` table (any game name the game table accepts as KEY)."""
+
+def parse_game(
+    raw_key: str, raw: Any, default_opponents: OpponentSpec = DEFAULT_OPPONENT
+) -> GameEntry:
+    """Validate one ``[games.KEY]`` table (any game name the game table accepts as KEY).
+
+    ``default_opponents`` (the suite's top-level ``opponents``) fills a multi-player game
+    that names none.
+    """
     where = f"games.{raw_key}"
     key = read_game(raw_key, where)
     spec = game_spec(key)
@@ -145,11 +193,14 @@ def parse_game(raw_key: str, raw: Any) -> GameEntry:
     if "opponents" in table and not spec.multiplayer:
         raise fail(f"{where}.opponents", f"{key} is single-player; it has no opponents")
     max_steps = table.get("max_steps")
+    opponents = default_opponents if spec.multiplayer else DEFAULT_OPPONENT
+    if "opponents" in table:
+        opponents = parse_opponent(table["opponents"], f"{where}.opponents")
     return GameEntry(
         game=key,
         seeds=seeds,
         max_steps=read_int(max_steps, f"{where}.max_steps", 1) if max_steps is not None else None,
-        opponents=read_str(table.get("opponents", "scripted"), f"{where}.opponents"),
+        opponents=opponents,
         seats=seats,
         env_kwargs=read_table(table.get("env_kwargs", {}), f"{where}.env_kwargs"),
     )

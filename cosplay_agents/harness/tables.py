@@ -39,7 +39,9 @@ class Table:
     ``row_header`` titles the label column (``"Model"``, or ``"Game"`` for the skill table).
     ``supergroups`` (LaTeX only) adds a header row above the column groups, as the paper's
     Avalon table puts "Avalon" over "Good" and "Evil": ``(title, number of columns)`` pairs
-    that must cover every column.
+    that must cover every column. ``note`` is a line under the caption (Markdown) or a
+    comment under the table (LaTeX): what the numbers were measured against, e.g. the
+    opponents of a multi-player table, which the caption of a fixed layout cannot say.
     """
 
     name: str
@@ -49,6 +51,7 @@ class Table:
     highlight: bool = True
     row_header: str = "Model"
     supergroups: tuple[tuple[str, int], ...] = ()
+    note: str = ""
 
     def best(self, key: str) -> float | None:
         """Largest mean in column ``key``, or ``None`` when fewer than two rows compete.
@@ -85,7 +88,10 @@ def _is_best(table: Table, column: Column, cell: Cell) -> bool:
 def to_markdown(table: Table) -> str:
     """GitHub-flavoured Markdown: caption line, header, one row per agent."""
     header = [table.row_header] + [f"{c.title} {c.metric}".strip() for c in table.columns]
-    lines = [f"**{table.caption}**", "", "| " + " | ".join(header) + " |"]
+    lines = [f"**{table.caption}**", ""]
+    if table.note:
+        lines += [table.note, ""]
+    lines.append("| " + " | ".join(header) + " |")
     lines.append("|" + "|".join([":---"] + [":---:"] * len(table.columns)) + "|")
     for label, cells in table.rows:
         out = [label]
@@ -193,4 +199,6 @@ def to_latex(table: Table) -> str:
                 out.append(f"${text}$")
         lines.append(" & ".join(out) + " \\\\")
     lines += ["\\bottomrule", "\\end{tabular}"]
+    if table.note:  # a comment: the paper's own caption says it in prose
+        lines.append(f"% {table.note}")
     return "\n".join(lines) + "\n"

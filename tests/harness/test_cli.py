@@ -112,3 +112,27 @@ def test_progress_bar_quiet_when_not_a_tty(monkeypatch):
     assert isinstance(make_progress(), NullProgress)
     assert isinstance(make_progress(quiet=True), NullProgress)
     assert isinstance(make_progress(quiet=False), RichProgress)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["bench", "--suite", "smoke", "--opponent-llm", "openai:m"],
+         "cosplay bench: --opponent-llm: agent 'random' takes no options; these flags need an "
+         "LLM opponent, e.g. --opponents cosplay\n"),
+        (["bench", "--suite", "smoke", "--opponents", "cosplay", "--opponent-base-url", "x"],
+         "cosplay bench: --opponent-base-url: must be an http(s) URL, got 'x'\n"),
+        (["bench", "--suite", "smoke", "--games", "2048", "--opponent-llm", "openai:m"],
+         "cosplay bench: --opponent-llm: the suite has no multi-player game (avalon, diplomacy) "
+         "to seat them\n"),
+        (["play", "avalon", "--opponent-llm", "openai:m"],
+         "cosplay play: --opponent-llm: agent 'scripted' takes no options; these flags need an "
+         "LLM opponent, e.g. --opponents cosplay\n"),
+        (["play", "avalon", "--opponents", "cosplay", "--opponent-llm", "gpt4"],
+         "cosplay play: --opponent-llm: unknown backend spec 'gpt4'; accepted forms: "),
+    ],
+)  # fmt: skip
+def test_opponent_flags_an_opponent_cannot_take_exit_2(tmp_path, capsys, argv, message):
+    assert main([*argv, *(["--run-dir", str(tmp_path)] if argv[0] == "bench" else [])]) == 2
+    assert capsys.readouterr().err.startswith(message)
+    assert not (tmp_path / "records").exists()

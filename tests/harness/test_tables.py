@@ -122,3 +122,52 @@ def test_avalon_latex_has_the_papers_three_header_rows():
     )
     assert tex[5] == "\\cmidrule(lr){2-4}\\cmidrule(lr){5-7}\\cmidrule(lr){8-8}"
     assert tex[-3] == "a & $100.0$ & -- & $100.0$ & -- & -- & -- & $100.0$ \\\\"
+
+
+def test_note_renders_under_the_markdown_caption_and_as_a_latex_comment():
+    table = _table()
+    table.note = "Opponents: scripted."
+    assert to_markdown(table).startswith(
+        "**Caption.**\n\nOpponents: scripted.\n\n| Model | 2048 Reward |"
+    )
+    assert to_latex(table).endswith("\\end{tabular}\n% Opponents: scripted.\n")
+    assert to_csv(table) == to_csv(_table())  # a grid stays a grid
+
+
+def _against(agent, game, seat, described=None, fallbacks=None, **outcome):
+    record = _rec(agent, game, seat, 1.0, **outcome)
+    seats = ["a", "b"]
+    if described is None:  # a record written before opponents had options
+        record["opponents"] = dict.fromkeys(seats, "scripted")
+    else:
+        record["opponents"] = dict.fromkeys(seats, described["name"])
+        record["opponent_agents"] = dict.fromkeys(seats, described)
+    if fallbacks is not None:
+        record["opponent_fallbacks"] = {"fallbacks": fallbacks[0], "decisions": fallbacks[1]}
+    return record
+
+
+LLM = {"name": "cosplay", "label": "cosplay (openai:m)", "options": {}, "model": "openai:m"}
+WON = {"role": "merlin", "side": "good", "won": True}
+
+
+def test_multiplayer_tables_name_their_opponents():
+    old = [_against("a", "avalon", "player_0", **WON), _against("a", "diplomacy", "france")]
+    tables, _ = build_tables(old)
+    assert tables["avalon"].note == "Opponents: scripted."
+    assert tables["diplomacy"].note == "Opponents: scripted."
+    assert tables["main"].note == tables["summary"].note == ""
+    llm = [
+        _against("a", "avalon", "player_0", LLM, (3, 10), **WON),
+        _against("b", "avalon", "player_1", LLM, (1, 6), **WON),
+    ]
+    tables, _ = build_tables(llm)
+    assert (
+        tables["avalon"].note == "Opponents: cosplay (openai:m) (fell back in 4 of 16 decisions)."
+    )
+    assert tables["diplomacy"].note == ""  # no Diplomacy records, no rows
+    mixed = [*llm, _against("c", "avalon", "player_2", **WON)]
+    assert build_tables(mixed)[0]["avalon"].note == (
+        "Opponents: a vs cosplay (openai:m) (fell back in 3 of 10 decisions); "
+        "b vs cosplay (openai:m) (fell back in 1 of 6 decisions); c vs scripted."
+    )
