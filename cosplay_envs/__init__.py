@@ -8,7 +8,8 @@ Importing this package registers the single-player games with Gymnasium::
     env = gym.make("cosplay/2048-v0")
 
 The multi-player games are PettingZoo AEC environments: ``cosplay_envs.avalon_v0.env()`` and
-``cosplay_envs.diplomacy_v0.env()``. Step caps follow the COS-PLAY paper and live in the
+``cosplay_envs.diplomacy_v0.env()``; ``parallel_env()`` in the same modules gives each as a
+``ParallelEnv`` (:mod:`cosplay_envs.parallel`). Step caps follow the COS-PLAY paper and live in the
 registration, so ``gym.make(..., max_episode_steps=N)`` overrides them. The game table
 (:mod:`cosplay_envs.catalog`) names every game: ``resolve_game("Super_Mario")`` gives its
 key, env id, seats and extra.

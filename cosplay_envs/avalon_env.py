@@ -4,11 +4,13 @@ The rules live in :mod:`cosplay_envs.games.avalon` (state machine) and
 :mod:`cosplay_envs.games.avalon_text` (parsing and views); this module only maps them onto the
 AEC API. ``env()`` is the entry point; ``raw_env`` is the unwrapped class.
 
-There is deliberately no ``parallel_env()``: apart from the team vote and the quest, every
-phase has exactly one actor (speakers talk one after another and hear each other, the leader
-proposes, the Assassin names a target), so a parallel form would make four of five agents send
-dummy actions on most steps. That is not a clean parallel game, so ``metadata`` says
-``is_parallelizable=False``.
+``parallel_env()`` is the same game as a PettingZoo ``ParallelEnv``
+(:mod:`cosplay_envs.parallel`): the team vote and the quest are one parallel step each (votes
+and cards are secret until all are in); every other turn has one actor (speakers talk one after
+another and hear each other, the leader proposes, the Assassin names a target), so most steps
+read one seat's action and ignore the rest. ``metadata["is_parallelizable"]`` stays ``False``:
+it tells PettingZoo's generic ``aec_to_parallel`` that it may not convert this env (it expects
+every agent to act once per cycle); use ``parallel_env()`` instead.
 """
 
 from __future__ import annotations
@@ -20,18 +22,18 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle, seeding
-from pettingzoo import AECEnv
+from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from cosplay_envs import parallel as turns
+from cosplay_envs.avalon_scenario import load_scenario
 from cosplay_envs.core import (
     AEC_STATE_FIELDS,
-    ScenarioError,
     apply_state,
     capture_state,
     check_snapshot,
     json_safe,
     printable,
-    require_field,
     rng_from_state,
     rng_state,
     text_observation_space,
@@ -40,7 +42,7 @@ from cosplay_envs.core import (
 from cosplay_envs.games import avalon as rules
 from cosplay_envs.games import avalon_text as views
 
-__all__ = ["ACTION_MAX_LENGTH", "PETTINGZOO_ID", "AvalonSnapshot", "env", "raw_env"]
+__all__ = ["ACTION_MAX_LENGTH", "PETTINGZOO_ID", "AvalonSnapshot", "env", "parallel_env", "raw_env"]
 
 #: Id under which ``cosplay_envs`` registers ``env`` in PettingZoo's registry (pettingzoo>=1.27).
 PETTINGZOO_ID = "cosplay/Avalon-v0"
@@ -64,7 +66,7 @@ class AvalonSnapshot:
             terminations, truncations, infos, scores and each agent's last outcome.
         rng: the generator's state (:func:`~cosplay_envs.core.rng_state`), or ``None`` when
             none was made; it deals the next ``reset()`` without a seed.
-        config: ``(("rounds", n),)`` of the env it came from.
+        config: ``(("rounds", n), ("max_cycles", m))`` of the env it came from.
     """
 
     state: tuple[tuple[str, Any], ...]
@@ -80,6 +82,14 @@ def env(**kwargs: Any) -> AECEnv:
     characters outside the Text charset; the env cleans them rather than rejecting them).
     """
     return OrderEnforcingWrapper(raw_env(**kwargs))
+
+
+def parallel_env(**kwargs: Any) -> ParallelEnv:
+    """Avalon as a PettingZoo ``ParallelEnv``: one vote, quest or single turn per step.
+
+    Takes ``raw_env``'s arguments; see :class:`cosplay_envs.parallel.ParallelTurnEnv`.
+    """
+    return turns.ParallelTurnEnv(raw_env(**kwargs))
 
 
 class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
@@ -132,8 +142,9 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
     0 on every step; at the end +1 to each player of the winning side and 0 to the others.
 
     ## Episode end
-    All agents terminate together when a side wins; there is no truncation (a game is finite:
-    at most 25 proposals).
+    All agents terminate together when a side wins (a game is finite: at most 25 proposals).
+    With ``max_cycles`` set, all are truncated after that many cycles (a vote or a quest is
+    one cycle, any other turn is one: a cycle is one step of ``parallel_env()``).
 
     ## Info
     Per agent: ``valid_actions``, ``action_templates``, ``predicates``, ``score`` (reward so
@@ -178,17 +189,18 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
     (0-4) to start mid-game. Without a state, roles and the first leader come from the seed.
 
     ## Arguments
-    ``cosplay_envs.avalon_v0.env(render_mode=None, rounds=1)``: ``rounds`` discussion rounds
-    per proposal (0 turns discussion off). ``render_mode="ansi"`` makes ``render()`` return
-    the text observation of the agent to act.
+    ``cosplay_envs.avalon_v0.env(render_mode=None, rounds=1, max_cycles=None)``: ``rounds``
+    discussion rounds per proposal (0 turns discussion off); ``max_cycles`` see Episode end.
+    ``render()`` gives the text observation of the agent to act: returned with
+    ``render_mode="ansi"``, printed with ``"human"``. ``parallel_env()`` takes the same.
 
     ## Snapshots
     ``snapshot()`` returns a frozen :class:`AvalonSnapshot` (deep copies of the game and of
-    the AEC bookkeeping, the generator's state); ``restore(snap)`` puts the env back, so
-    ``last()`` and ``observe()`` give what they gave then (``None``, as ``reset`` returns).
-    One snapshot restores any number of times. A snapshot of another game, or of an env with
-    other ``rounds``, raises ``ScenarioError``; ``cosplay_envs.core.restore_env`` also works
-    through the wrapper.
+    the AEC bookkeeping and cycle count, the generator's state); ``restore(snap)`` puts the env
+    back, so ``last()`` and ``observe()`` give what they gave then (``None``, as ``reset``
+    returns). One snapshot restores any number of times. A snapshot of another game, or of an
+    env with other ``rounds`` or ``max_cycles``, raises ``ScenarioError``;
+    ``cosplay_envs.core.restore_env`` also works through the wrapper.
 
     ## Version history
     v0: first version (official rules, table talk, text actions).
@@ -196,13 +208,15 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
 
     metadata = {
         "name": "avalon_v0",
-        "render_modes": ["ansi"],
+        "render_modes": ["human", "ansi"],
         "render_fps": 4,
-        "is_parallelizable": False,
+        "is_parallelizable": False,  # not by aec_to_parallel: see parallel_env()
     }
 
-    def __init__(self, render_mode: str | None = None, rounds: int = 1) -> None:
-        EzPickle.__init__(self, render_mode=render_mode, rounds=rounds)
+    def __init__(
+        self, render_mode: str | None = None, rounds: int = 1, max_cycles: int | None = None
+    ) -> None:
+        EzPickle.__init__(self, render_mode=render_mode, rounds=rounds, max_cycles=max_cycles)
         super().__init__()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
@@ -210,6 +224,7 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
             raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
         self.render_mode = render_mode
         self.rounds = rounds
+        self.max_cycles = turns.check_max_cycles(max_cycles)
         self.possible_agents = list(_AGENTS)
         numeric = spaces.Box(0, rules.OBS_HIGH, dtype=np.int8)
         self.observation_spaces = {agent: text_observation_space(numeric) for agent in _AGENTS}
@@ -231,7 +246,7 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
             self._np_random, _ = seeding.np_random(seed)
         state = (options or {}).get("state")
         self.game = (
-            _scenario(state, self.rounds)
+            load_scenario(state, self.rounds)
             if state is not None
             else rules.AvalonGame.random(self._np_random, rounds=self.rounds)
         )
@@ -242,6 +257,7 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
         self.truncations = {agent: False for agent in self.agents}
         self._scores = {agent: 0.0 for agent in self.agents}
         self._outcomes: dict[str, rules.Outcome] = {}
+        self._cycles = turns.CycleCount()
         self.agent_selection = _AGENTS[self._game.current_player or 0]
         self._refresh_infos()
 
@@ -259,6 +275,7 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
             "text": printable(views.render_text(self._game, seat)),
         }
 
+    @turns.count_cycles
     def step(self, action: str | None) -> None:
         """Apply the text action of ``agent_selection`` (``None`` for a finished agent)."""
         agent = self.agent_selection
@@ -292,13 +309,13 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
         if self.game is None:
             raise RuntimeError("call reset() before snapshot(): there is no game to capture")
         rng = None if self._np_random is None else rng_state(self._np_random)
-        return AvalonSnapshot(
-            capture_state(self, _SNAPSHOT_FIELDS), rng, (("rounds", self.rounds),)
-        )
+        config = (("rounds", self.rounds), ("max_cycles", self.max_cycles))
+        return AvalonSnapshot(capture_state(self, _SNAPSHOT_FIELDS), rng, config)
 
     def restore(self, snapshot: AvalonSnapshot) -> None:
         """Go back to ``snapshot`` (PettingZoo style: returns ``None``, read ``last()``)."""
-        check_snapshot(snapshot, AvalonSnapshot, self, {"rounds": self.rounds})
+        config = {"rounds": self.rounds, "max_cycles": self.max_cycles}
+        check_snapshot(snapshot, AvalonSnapshot, self, config)
         apply_state(self, snapshot.state)
         self._np_random = None if snapshot.rng is None else rng_from_state(snapshot.rng)
 
@@ -306,12 +323,29 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
         game = self._game
         self.infos = {agent: _info(game, seat_of(agent), self) for agent in self.agents}
 
+    def acting_agents(self) -> list[str]:
+        """The actors of the group (parallel step) that starts now, in AEC order.
+
+        A vote or a quest is one group, since votes and cards stay secret until all are in:
+        the seats still to act, in the order from the leader; any other turn has one actor.
+        """
+        game = self._game
+        seat = game.current_player
+        if seat is None:
+            return []
+        if game.phase not in {"vote", "quest"}:
+            return [_AGENTS[seat]]
+        group = range(rules.N_PLAYERS) if game.phase == "vote" else game.proposal or ()
+        order = sorted(group, key=lambda s: (s - game.leader) % rules.N_PLAYERS)
+        return [_AGENTS[s] for s in order[order.index(seat) :]]
+
     def render(self) -> str | None:
-        """The text observation of the agent to act (``None`` unless ``render_mode="ansi"``)."""
-        if self.render_mode != "ansi":
+        """The text observation of the agent to act: printed (``human``) or returned (``ansi``)."""
+        if self.render_mode is None:
             return None
         seat = self._game.current_player
-        return printable(views.render_text(self._game, 0 if seat is None else seat))
+        text = printable(views.render_text(self._game, 0 if seat is None else seat))
+        return turns.present(self.render_mode, text)
 
     def close(self) -> None:
         """Nothing to release; defined because PettingZoo requires it next to ``render``."""
@@ -365,40 +399,3 @@ def _info(game: rules.AvalonGame, seat: int, owner: raw_env) -> dict[str, Any]:
             assassination_target=game.assassination_target,
         )
     return json_safe(info)
-
-
-def _scenario(state: Any, rounds: int) -> rules.AvalonGame:
-    """Build a game from a scenario state, raising :class:`ScenarioError` naming bad fields."""
-    roles = require_field(state, "roles", f"a list of 5 role names: {list(rules.DEFAULT_ROLES)}")
-    if (
-        not isinstance(roles, list | tuple)
-        or not all(isinstance(role, str) for role in roles)
-        or sorted(roles) != sorted(rules.DEFAULT_ROLES)
-    ):
-        raise ScenarioError(
-            f"field 'roles' must be a permutation of {list(rules.DEFAULT_ROLES)}, got {roles!r}"
-        )
-    leader = require_field(state, "leader", "a seat 0-4")
-    if isinstance(leader, bool) or not isinstance(leader, int | np.integer) or not 0 <= leader < 5:
-        raise ScenarioError(f"field 'leader' must be a seat 0-4, got {leader!r}")
-    fails = state.get("fails", [])
-    if not isinstance(fails, list | tuple) or not all(
-        # At most one Fail card per evil player on the team: 0..min(team size, 2).
-        isinstance(count, int)
-        and not isinstance(count, bool)
-        and 0 <= count <= min(size, len(rules.EVIL_ROLES))
-        for count, size in zip(fails, rules.TEAM_SIZES, strict=False)
-    ):
-        raise ScenarioError(
-            "field 'fails' must list Fail counts (0..2, at most the team size) of played "
-            f"quests, got {fails!r}"
-        )
-    decided = sum(c == 0 for c in fails) >= 3 or sum(c > 0 for c in fails) >= 3
-    if len(fails) > 4 or decided:
-        raise ScenarioError(f"field 'fails' {list(fails)!r} describes a game already decided")
-    rejections = state.get("rejections", 0)
-    if isinstance(rejections, bool) or not isinstance(rejections, int) or not 0 <= rejections < 5:
-        raise ScenarioError(f"field 'rejections' must be 0-4, got {rejections!r}")
-    return rules.AvalonGame(
-        roles, int(leader), rounds=rounds, fails=list(fails), rejections=rejections
-    )

@@ -200,7 +200,8 @@ def json_safe(value: Any) -> Any:
 # ---------------------------------------------------------------------------------- snapshots
 
 #: The AECEnv bookkeeping that ``step``, ``last()`` and the dead-agent steps read; an AEC env's
-#: snapshot holds all of it next to the game's own state.
+#: snapshot holds all of it next to the game's own state. ``_cycles`` is the group count that
+#: ``max_cycles`` limits (:class:`cosplay_envs.parallel.CycleCount`).
 AEC_STATE_FIELDS: tuple[str, ...] = (
     "agents",
     "agent_selection",
@@ -210,6 +211,7 @@ AEC_STATE_FIELDS: tuple[str, ...] = (
     "truncations",
     "infos",
     "_skip_agent_selection",
+    "_cycles",
 )
 
 

@@ -9,16 +9,15 @@ text: :mod:`~cosplay_envs.games.diplomacy_text`; predicates and the numeric boar
 
 from __future__ import annotations
 
-import importlib
 import warnings
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import DependencyNotInstalled
 from gymnasium.utils import seeding
-from pettingzoo import AECEnv
+from pettingzoo import AECEnv, ParallelEnv
 
+from cosplay_envs import parallel as turns
 from cosplay_envs.core import (
     AEC_STATE_FIELDS,
     apply_state,
@@ -28,35 +27,14 @@ from cosplay_envs.core import (
     rng_state,
     text_space,
 )
+from cosplay_envs.diplomacy_loader import load_engine
 from cosplay_envs.games import diplomacy_board as board
 from cosplay_envs.games import diplomacy_engine as de
 from cosplay_envs.games import diplomacy_text as dt
 from cosplay_envs.games.diplomacy_engine import DiplomacySnapshot, copy_game
 from cosplay_envs.wrappers import OrderEnforcing
 
-__all__ = ["DiplomacySnapshot", "env", "load_engine", "raw_env"]
-
-_INSTALL_HINT = (
-    'the Diplomacy env needs the optional engine: pip install "cosplay[diplomacy]" '
-    "(the `diplomacy` package, licensed AGPLv3)"
-)
-
-
-def load_engine() -> Any:
-    """Import the engine, hiding the warnings its import raises on new Pythons.
-
-    ``diplomacy.utils.common`` calls the deprecated ``datetime.utcfromtimestamp`` at import
-    and the convoy-path cache is opened without being closed; neither is ours to fix, and
-    users asked for warnings-as-errors should not fail on them.
-    """
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            warnings.simplefilter("ignore", ResourceWarning)
-            return importlib.import_module("diplomacy")
-    except ImportError as exc:  # tested by hiding the module (test_missing_engine_...)
-        raise DependencyNotInstalled(_INSTALL_HINT) from exc
-
+__all__ = ["DiplomacySnapshot", "env", "load_engine", "parallel_env", "raw_env"]
 
 #: Longest text observation: a full view is about 6,000 characters, press can add more.
 TEXT_LENGTH = 65536
@@ -75,6 +53,11 @@ _SNAPSHOT_FIELDS = (
 def env(**kwargs: Any) -> AECEnv:
     """The Diplomacy env wrapped in PettingZoo's order-enforcing wrapper."""
     return OrderEnforcing(raw_env(**kwargs))
+
+
+def parallel_env(**kwargs: Any) -> ParallelEnv:
+    """Diplomacy as a ``ParallelEnv``: a press round or a phase's orders per step."""
+    return turns.ParallelTurnEnv(raw_env(**kwargs))
 
 
 class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
@@ -111,8 +94,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     ## Episode end
     Truncation after ``max_phases`` processed phases (movement, retreat and adjustment phases
-    all count); termination when the engine ends the game (solo win or draw) or, for one
-    power, when it is eliminated (no units, centres or retreats).
+    all count) or, with ``max_cycles``, after that many cycles (a round of press or a phase's
+    orders: one step of ``parallel_env()``); termination when the engine ends the game (solo
+    win or draw) or, for one power, when it is eliminated (no units, centres or retreats).
 
     ## Info
     ``power``, ``valid_actions`` (orders turn: sorted flat list of legal orders; negotiation turn:
@@ -145,7 +129,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     units or centres; ``phases_processed`` (optional) counts towards ``max_phases``.
 
     ## Arguments
-    ``cosplay_envs.diplomacy_v0.env(max_phases=20, negotiation_rounds=1, render_mode=None)``.
+    ``cosplay_envs.diplomacy_v0.env(max_phases=20, negotiation_rounds=1, render_mode=None,
+    max_cycles=None)``; ``render()`` returns (``ansi``) or prints (``human``) the text.
 
     ## Snapshots
     ``snapshot()`` returns a frozen ``DiplomacySnapshot`` (a copy of the engine game, deep
@@ -153,21 +138,26 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     ``restore(snap)`` puts the env back, so ``last()`` and ``observe()`` give what they gave
     then (it returns ``None``, as ``reset`` does). Each takes a few ms (copying the engine's
     history). One snapshot restores any number of times; a snapshot of another game, or of an
-    env with other ``max_phases`` or ``negotiation_rounds``, raises ``ScenarioError``.
+    env with other ``max_phases``, ``negotiation_rounds`` or ``max_cycles``, raises
+    ``ScenarioError``.
 
     ## Version history
     * v0: initial release.
     """
 
     metadata = {
-        "render_modes": ["ansi"],
+        "render_modes": ["human", "ansi"],
         "render_fps": 4,
         "name": "diplomacy_v0",
-        "is_parallelizable": False,
+        "is_parallelizable": False,  # not by aec_to_parallel: see parallel_env()
     }
 
     def __init__(
-        self, max_phases: int = 20, negotiation_rounds: int = 1, render_mode: str | None = None
+        self,
+        max_phases: int = 20,
+        negotiation_rounds: int = 1,
+        render_mode: str | None = None,
+        max_cycles: int | None = None,
     ) -> None:
         super().__init__()
         if max_phases < 1 or negotiation_rounds < 0:
@@ -176,6 +166,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self._engine = load_engine()
         self.max_phases, self.negotiation_rounds = max_phases, negotiation_rounds
+        self.max_cycles = turns.check_max_cycles(max_cycles)
         self.render_mode = render_mode
         self.possible_agents = list(dt.AGENTS)
         self._game = self._engine.Game()
@@ -233,6 +224,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self.truncations = {a: False for a in self.agents}
         self._feedback: dict[str, dict[str, Any]] = {p: {} for p in dt.POWERS}
         self._previous: dict[str, Any] | None = None
+        self._cycles = turns.CycleCount()
         powers = self._game.powers
         self._centre_history = {p: len(powers[p].centers) for p in dt.POWERS}
         self._begin_phase()
@@ -268,7 +260,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     def _config(self) -> dict[str, Any]:
         """The constructor arguments a snapshot must share with the env it is restored into."""
-        return {"max_phases": self.max_phases, "negotiation_rounds": self.negotiation_rounds}
+        phases, rounds, cycles = self.max_phases, self.negotiation_rounds, self.max_cycles
+        return {"max_phases": phases, "negotiation_rounds": rounds, "max_cycles": cycles}
 
     # ------------------------------------------------------------------ the turn structure
     def _begin_phase(self, finished: bool = False) -> None:
@@ -332,6 +325,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
                 self.truncations[agent] = True
         self._begin_phase(finished)
 
+    @turns.count_cycles
     def step(self, action: Any) -> None:
         """Take the selected power's messages or orders; resolve when the turn is complete."""
         agent = self.agent_selection
@@ -377,6 +371,10 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             self._start_orders()
         else:
             self._resolve()
+
+    def acting_agents(self) -> list[str]:
+        """Who acts in the press round or orders turn now (the turn's queue), in AEC order."""
+        return [power.lower() for power in self._queue]
 
     # ------------------------------------------------------------------ views
     def _refresh_infos(self, only: list[str] | None = None) -> None:
@@ -484,7 +482,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             )
             return None
         agent = self.agent_selection if self.agents else self.possible_agents[0]
-        return self._text(agent.upper())
+        return turns.present(self.render_mode, self._text(agent.upper()))
 
     def close(self) -> None:
         """Nothing to release: the engine holds no external resources."""

@@ -60,9 +60,17 @@ def test_seed_test_passes_without_warnings():
         seed_test(lambda: avalon_v0.env(rounds=0), num_cycles=300)
 
 
-def test_no_parallel_form_is_offered():
+def test_parallel_form_is_our_own_not_pettingzoos_generic_conversion():
+    """``parallel_env()`` exists (tests/envs/test_parallel_envs.py); ``is_parallelizable``
+    stays False because PettingZoo's ``aec_to_parallel`` expects every agent to act once per
+    cycle, which Avalon's single-actor turns break, so it must refuse this env."""
+    from pettingzoo import ParallelEnv
+    from pettingzoo.utils.conversions import aec_to_parallel
+
     assert avalon_v0.raw_env.metadata["is_parallelizable"] is False
-    assert not hasattr(avalon_v0, "parallel_env")
+    assert isinstance(avalon_v0.parallel_env(), ParallelEnv)
+    with pytest.raises(AssertionError, match="is_parallelizable"):
+        aec_to_parallel(avalon_v0.raw_env())
 
 
 def test_registered_in_the_pettingzoo_registry():
