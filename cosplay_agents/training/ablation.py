@@ -33,6 +33,7 @@ from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.decision.agent import SkillAgent
+from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, game_spec
 from cosplay_agents.harness.runner import run_suite
 from cosplay_agents.harness.stats import t_ci
 from cosplay_agents.harness.suite import parse_suite
@@ -176,38 +177,94 @@ def ablation_suite(
                 "options": options,
             }
         )
-    game = {"seeds": list(cfg["eval_seeds"]), "max_steps": int(cfg["derived"]["horizon"]["steps"])}
+    steps = cfg["derived"]["horizon"]["steps"]
+    game: dict[str, Any] = {"seeds": list(cfg["eval_seeds"])}
+    if steps is not None:
+        game["max_steps"] = int(steps)
+    if game_spec(cfg["game"]).multiplayer:  # every seat in turn, against the fixed bots
+        game["opponents"] = str(cfg.get("validation_opponents") or "scripted")
+        if cfg.get("env_kwargs"):
+            game["env_kwargs"] = dict(cfg["env_kwargs"])
     return parse_suite(
         {"name": "ablation", "agents": agents, "games": {cfg["game"]: game}, "concurrency": 1}
     )
 
 
-def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool = False) -> str:
-    """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records."""
-    rows = dict(ROWS) | (dict([MERGED_ROW]) if merged else {})
-    returns: dict[str, list[float]] = {row: [] for row in rows}
+def _cell(values: list[float], digits: int = 1) -> str:
+    """``mean ± 95% CI half-width`` (``n/a`` without values, the value alone for one)."""
+    if not values:
+        return "n/a"
+    if len(values) < 2:
+        return f"{values[0]:.{digits}f}"
+    s = t_ci(values)
+    return f"{s.mean:.{digits}f} ± {s.half_width:.{digits}f}"
+
+
+def _records(out_dir: str | Path) -> list[dict[str, Any]]:
+    """The ``ok`` harness records under ``out_dir`` (unreadable files are skipped)."""
+    out = []
     for path in sorted((Path(out_dir)).rglob("*.json")):
         try:
             rec = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError):
             continue
-        if isinstance(rec, dict) and rec.get("status") == "ok" and rec.get("agent") in returns:
-            returns[rec["agent"]].append(float(rec["return"]))
+        if isinstance(rec, dict) and rec.get("status") == "ok" and "agent" in rec:
+            out.append(rec)
+    return out
+
+
+def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool = False) -> str:
+    """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records.
+
+    Avalon and Diplomacy get the paper's per-seat breakdown instead: the win rate (%) of the
+    agent per role it was dealt, or its final supply centres per power it played, each row
+    against the same fixed opponents (named under the table).
+    """
+    rows = dict(ROWS) | (dict([MERGED_ROW]) if merged else {})
+    records = [r for r in _records(out_dir) if r["agent"] in rows]
+    key = game_spec(game).key
+    if key in ("avalon", "diplomacy"):
+        return _seat_table(records, key, rows, note)
     lines = [f"| Model | {game} |", "|---|---|"]
     for row, label in rows.items():
-        values = returns[row]
-        if not values:
-            cell = "n/a"
-        elif len(values) < 2:
-            cell = f"{values[0]:.1f}"
-        else:
-            s = t_ci(values)
-            cell = f"{s.mean:.1f} ± {s.half_width:.1f}"
-        lines.append(f"| {label} | {cell} |")
+        values = [float(r["return"]) for r in records if r["agent"] == row]
+        lines.append(f"| {label} | {_cell(values)} |")
     text = "\n".join(lines) + "\n"
-    if note:
-        text += f"\n{note}\n"
-    return text
+    return text + (f"\n{note}\n" if note else "")
+
+
+def _seat_table(records: list[dict[str, Any]], game: str, rows: dict[str, str], note: str) -> str:
+    """Per-role win rates (Avalon) or per-power supply centres (Diplomacy), rows x seats."""
+    if game == "avalon":
+        columns = list(AVALON_ROLES)
+
+        def column(rec: dict[str, Any]) -> str:
+            return str(rec.get("outcome", {}).get("role", ""))
+
+        def value(rec: dict[str, Any]) -> float:
+            return 100.0 * bool(rec.get("outcome", {}).get("won"))
+    else:
+        columns = list(DIPLOMACY_POWERS)
+
+        def column(rec: dict[str, Any]) -> str:
+            return str(rec.get("seat", ""))
+
+        def value(rec: dict[str, Any]) -> float:
+            return float(rec.get("outcome", {}).get("centres", rec.get("score") or 0))
+
+    what = "win rate % per role" if game == "avalon" else "final supply centres per power"
+    lines = [
+        f"| Model ({game}, {what}) | " + " | ".join(c.title() for c in columns) + " | n |",
+        "|---|" + "---|" * (len(columns) + 1),
+    ]
+    for row, label in rows.items():
+        mine = [r for r in records if r["agent"] == row]
+        cells = [_cell([value(r) for r in mine if column(r) == c]) for c in columns]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {len(mine)} |")
+    opponents = sorted({str(o) for r in records for o in (r.get("opponents") or {}).values()})
+    text = "\n".join(lines) + "\n"
+    text += f"\nOpponents in every other seat: {', '.join(opponents) or 'n/a'}.\n"
+    return text + (f"\n{note}\n" if note else "")
 
 
 def run_ablations(

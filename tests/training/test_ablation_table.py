@@ -1,0 +1,51 @@
+"""The ablation table: one return column for single-player games, per-seat columns otherwise."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from cosplay_agents.training.ablation import ablation_table
+
+
+def _write(folder: Path, name: str, **record: object) -> None:
+    (folder / f"{name}.json").write_text(json.dumps({"status": "ok", **record}))
+
+
+def test_avalon_rows_show_win_rate_per_role_and_name_the_opponents(tmp_path: Path) -> None:
+    bots = {"player_1": "scripted"}
+    for i, (role, won) in enumerate([("merlin", True), ("merlin", False), ("assassin", True)]):
+        _write(tmp_path, f"full-{i}", agent="full", seat=f"player_{i}", opponents=bots,
+               outcome={"role": role, "won": won})  # fmt: skip
+    _write(tmp_path, "base-0", agent="base", seat="player_0", opponents=bots,
+           outcome={"role": "minion", "won": False})  # fmt: skip
+    _write(tmp_path, "failed", agent="full", seat="player_3", status="failed")
+    lines = ablation_table(tmp_path, "avalon").splitlines()
+    assert lines[0] == (
+        "| Model (avalon, win rate % per role) | Merlin | Servant | Assassin | Minion | n |"
+    )
+    assert "| Base model | n/a | n/a | n/a | 0.0 | 1 |" in lines
+    # merlin: 100 and 0 -> mean 50, t(0.975, 1) * sd / sqrt(2) = 12.706 * 70.71 / 1.414
+    assert "| COS-PLAY (full co-evolution) | 50.0 ± 635.3 | n/a | 100.0 | n/a | 3 |" in lines
+    assert "Opponents in every other seat: scripted." in lines
+
+
+def test_diplomacy_rows_show_final_centres_per_power(tmp_path: Path) -> None:
+    for i, (power, centres) in enumerate([("france", 5), ("france", 7), ("turkey", 3)]):
+        _write(tmp_path, f"sft-{i}", agent="sft_no_skills", seat=power,
+               opponents={"austria": "random"}, outcome={"centres": centres})  # fmt: skip
+    table = ablation_table(tmp_path, "diplomacy")
+    row = next(line for line in table.splitlines() if line.startswith("| SFT w/o Skill"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    powers = ["austria", "england", "france", "germany", "italy", "russia", "turkey"]
+    got = dict(zip(powers, cells[1:8], strict=True))
+    assert got["france"] == "6.0 ± 12.7" and got["turkey"] == "3.0" and got["austria"] == "n/a"
+    assert cells[-1] == "3" and "Opponents in every other seat: random." in table
+
+
+def test_single_player_rows_keep_one_return_column(tmp_path: Path) -> None:
+    _write(tmp_path, "a", agent="full", **{"return": 10.0})
+    _write(tmp_path, "b", agent="full", **{"return": 14.0})
+    table = ablation_table(tmp_path, "2048")
+    assert table.splitlines()[0] == "| Model | 2048 |"
+    assert "| COS-PLAY (full co-evolution) | 12.0 ± 25.4 |" in table
