@@ -44,6 +44,7 @@ import numpy as np
 
 from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.adapters import BANK_FUNCTIONS
+from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, read_mcap, write_mcap
 from cosplay_agents.decision.agent import SkillAgent
@@ -452,8 +453,9 @@ class _Run:
             state=state,
             bank=self.bank.to_dict(),
         )
-        (self.run_dir / "metrics.json").write_text(
-            json.dumps(self.metrics, indent=1, default=float)
+        # atomic: a run killed mid-write must not leave a half metrics file beside a checkpoint
+        write_text_atomic(
+            self.run_dir / "metrics.json", json.dumps(self.metrics, indent=1, default=float)
         )
 
 
