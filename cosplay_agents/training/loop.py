@@ -139,6 +139,8 @@ class _Run:
                 f"reduced horizon: {self.horizon.steps} steps of the env's "
                 f"{self.horizon.env_cap or 'rules-defined end'} (not the paper's protocol)"
             )
+        if cfg.env_kwargs:
+            log(f"env settings {cfg.env_kwargs} (the paper's runs use the env defaults)")
         self.model = AdapterModel.from_pretrained(
             cfg.model,
             names=cfg.adapters.names(),
