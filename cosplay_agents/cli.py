@@ -207,6 +207,8 @@ def _run_report(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         print(f"cosplay report: {exc}", file=sys.stderr)
         return 2
+    for line in report.bad_records:
+        print(f"cosplay report: {line}", file=sys.stderr)
     if args.format == "md":
         print(report.markdown())
     else:

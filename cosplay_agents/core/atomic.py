@@ -3,6 +3,12 @@
 Episode records, trajectories, skill banks and checkpoints are all written this way, so a run
 killed at any instant loses at most the file being written and never leaves a corrupt one
 that a resumed run would trust.
+
+The file gets the mode any ordinary ``open(path, "w")`` would give it (``0o666`` less the
+umask: ``0644`` under the usual umask 022), not the ``0600`` of the temporary file it was
+written as, so every output of a run (records, trajectories, banks, checkpoints, reports)
+follows one policy. Nothing secret is written: the harness refuses or redacts keys first
+(:mod:`cosplay_agents.harness.secrets`).
 """
 
 from __future__ import annotations
@@ -13,7 +19,18 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_text_atomic"]
+__all__ = ["FILE_MODE", "atomic_path", "write_text_atomic"]
+
+
+def _creation_mode() -> int:
+    """``0o666`` less the process umask (read once, at import, while nothing else runs)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+#: The mode every atomically written file ends with.
+FILE_MODE = _creation_mode()
 
 
 @contextmanager
@@ -29,6 +46,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):

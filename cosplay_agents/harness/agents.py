@@ -19,6 +19,7 @@ here lazily: nothing of it (and no torch) is imported until a cosplay agent is c
 from __future__ import annotations
 
 import hashlib
+import inspect
 from collections.abc import Callable, Mapping
 from importlib import import_module
 from typing import Any
@@ -36,6 +37,7 @@ __all__ = [
     "OptionError",
     "agent_availability",
     "agent_names",
+    "check_agent_name",
     "check_agent_options",
     "derive_seed",
     "make_agent",
@@ -96,15 +98,82 @@ def register_agent(
             table[name] = hook
 
 
+def check_agent_name(name: str) -> None:
+    """Refuse a name that is neither registered nor an importable ``module:Class``.
+
+    Called at suite load, so a typo fails before any episode runs instead of failing each one.
+
+    Raises:
+        ValueError: the message names the agent and lists the accepted names.
+    """
+    if name not in _REGISTRY:
+        _builder(name)
+
+
 def check_agent_options(name: str, options: Mapping[str, Any]) -> None:
-    """Validate ``options`` for agent ``name`` (no-op for agents without a check).
+    """Validate ``options`` for agent ``name``: its own check, else its factory's signature.
+
+    An agent registered with a ``check`` is validated by it; any other (a registration
+    without one, a ``module:Class``) has its options bound to the signature it will be called
+    with (``factory(game, seed, **options)`` / ``Class(seed=seed, **options)``), so an option
+    it does not take, or a required one missing, fails at load.
 
     Raises:
         OptionError: an option is invalid; its ``key`` names the option.
+        ValueError: ``name`` is not an agent (see :func:`check_agent_name`).
     """
     check = _CHECKS.get(name)
     if check is not None:
         check(options)
+        return
+    if name in _REGISTRY:
+        _bind(name, _REGISTRY[name], ("2048", 0), {}, options)
+    else:
+        _bind(name, _builder(name), (), {"seed": 0}, options)
+
+
+def _bind(
+    name: str,
+    factory: Callable[..., Any],
+    args: tuple[Any, ...],
+    fixed: Mapping[str, Any],
+    options: Mapping[str, Any],
+) -> None:
+    """Bind ``options`` to ``factory``'s signature as it will be called; OptionError if not."""
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):  # a builtin without a signature: nothing to check
+        return
+    params = signature.parameters
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    accepted = [
+        n
+        for n, p in params.items()
+        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and n not in fixed
+    ][len(args) :]
+    for key in options:
+        if not takes_any and key not in accepted:
+            takes = ", ".join(accepted) or "no options"
+            raise OptionError(key, f"agent {name!r} does not take this option (it takes: {takes})")
+    try:
+        signature.bind(*args, **fixed, **options)
+    except TypeError as exc:
+        raise OptionError("options", f"agent {name!r}: {exc}") from None
+
+
+def _builder(name: str) -> Callable[..., Any]:
+    """The class (or callable) a ``module:Class`` agent name stands for."""
+    if ":" not in name:
+        accepted = ", ".join(agent_names())
+        raise ValueError(f"unknown agent {name!r}; accepted: {accepted}, or 'package.module:Class'")
+    module_name, _, attr = name.partition(":")
+    try:
+        builder = getattr(import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"agent {name!r}: cannot import {attr!r} from {module_name!r}") from exc
+    if not callable(builder):
+        raise ValueError(f"agent {name!r}: {attr!r} in {module_name!r} is not a class")
+    return builder
 
 
 def agent_availability(name: str, options: Mapping[str, Any]) -> str | None:
@@ -175,17 +244,7 @@ def make_agent(
     kwargs = dict(options or {})
     if name in _REGISTRY:
         return _REGISTRY[name](game, seed, **kwargs)
-    if ":" in name:
-        module_name, _, attr = name.partition(":")
-        try:
-            cls = getattr(import_module(module_name), attr)
-        except (ImportError, AttributeError) as exc:
-            raise ValueError(
-                f"agent {name!r}: cannot import {attr!r} from {module_name!r}"
-            ) from exc
-        return cls(seed=seed, **kwargs)
-    accepted = ", ".join(agent_names())
-    raise ValueError(f"unknown agent {name!r}; accepted: {accepted}, or 'package.module:Class'")
+    return _builder(name)(seed=seed, **kwargs)
 
 
 def derive_seed(*parts: object) -> int:

@@ -25,6 +25,7 @@ __all__ = [
     "GAMES",
     "GameSpec",
     "availability",
+    "env_constructor",
     "game_spec",
 ]
 
@@ -198,3 +199,24 @@ def availability(spec: GameSpec) -> str | None:
         except Exception as exc:
             return f"env module {module!r} does not import ({type(exc).__name__}: {exc})"
     return None
+
+
+def env_constructor(spec: GameSpec) -> Callable[..., Any] | None:
+    """What the game's ``env_kwargs`` are passed to, for checking them at suite load.
+
+    The Gymnasium entry point's class, or for an AEC game the ``raw_env`` class behind its
+    ``env(**kwargs)`` factory (the factory itself only forwards). ``None`` when the game's
+    package cannot be imported here (the game is then skipped, its keywords unused).
+    """
+    entry = gym.spec(spec.target).entry_point if spec.kind == "gym" else spec.target
+    if callable(entry):
+        return entry
+    module_name, _, attr = str(entry).partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError:
+        return None
+    if spec.kind == "aec" and callable(getattr(module, "raw_env", None)):
+        return module.raw_env
+    built = getattr(module, attr, None)
+    return built if callable(built) else None

@@ -7,34 +7,19 @@ URL X" is a suite entry (``[games.avalon.opponents]``) or two flags (``--opponen
 its old fingerprint so existing run folders resume (see :meth:`OpponentSpec.fingerprint_value`).
 
 What a record says about its opponents is built here too (:meth:`OpponentSpec.describe`),
-without secrets: options go into every record, so anything that looks like a key is dropped.
+without secrets: options go into every record, so anything that looks like a key is dropped
+(:func:`~cosplay_agents.harness.secrets.public_options`, re-exported here).
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from cosplay_agents.harness.secrets import public_options, redact_text
+
 __all__ = ["DEFAULT_OPPONENT", "OpponentSpec", "public_options"]
-
-#: Option names never written into a record (a ``module:Class`` agent may take a key).
-_SECRET = re.compile(r"(^|_)(api_key|key|secret|password|token|auth|authorization)$", re.I)
-
-
-def public_options(options: Mapping[str, Any]) -> dict[str, Any]:
-    """``options`` minus anything that looks like a secret, nested tables included.
-
-    ``api_key_env`` (the *name* of the variable holding a key) is kept: it says where the key
-    came from without being one.
-    """
-    out: dict[str, Any] = {}
-    for key, value in options.items():
-        if _SECRET.search(str(key)):
-            continue
-        out[key] = public_options(value) if isinstance(value, Mapping) else value
-    return out
 
 
 def _default_label(name: str, options: Mapping[str, Any]) -> str:
@@ -98,7 +83,7 @@ class OpponentSpec:
         """
         return {
             "name": self.name,
-            "label": self.label,
+            "label": redact_text(self.label),
             "options": public_options(self.options),
             "model": model if model is not None else self.model,
         }

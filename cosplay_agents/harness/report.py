@@ -9,7 +9,9 @@ bank's growth (:mod:`cosplay_agents.harness.skills_report`).
 Only ``ok`` records of the agent under test count; opponents' seats never do. The per-role and
 per-power tables say whom they were measured against (a note naming the opponents' labels,
 e.g. ``cosplay (openai:MODEL)``, and how often an LLM opponent fell back to its default move),
-since a win rate means nothing without its opponent.
+since a win rate means nothing without its opponent. A bad record (not UTF-8, truncated,
+missing a field) is listed under the tables, one line with its path, and left out; it never
+stops the report.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class Report:
     failed: int = 0
     files: list[Path] = field(default_factory=list)
     bank_errors: dict[str, str] = field(default_factory=dict)
+    bad_records: list[str] = field(default_factory=list)
 
     def markdown(self) -> str:
         """Every non-empty table as Markdown, with skipped games and failures called out."""
@@ -53,6 +56,8 @@ class Report:
             parts.append(f"> **SKIPPED {game}**: {reason}\n")
         for path, error in self.bank_errors.items():
             parts.append(f"> **skill bank {path} not loaded**: {error}\n")
+        for line in self.bad_records:
+            parts.append(f"> **{line}** (left out; `cosplay bench` on this folder reruns it)\n")
         if self.failed:
             parts.append(
                 f"> **{self.failed} failed episode(s)**: see records with status 'failed'\n"
@@ -248,6 +253,21 @@ def _summary_table(values: _Values, cell: Any) -> Table:
     return table
 
 
+def _read_skipped(path: Path, bad: list[str]) -> dict[str, str]:
+    """``skipped.json`` (game -> reason); a bad one is listed with the bad records, not fatal."""
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        bad.append(f"bad file {path}: {type(exc).__name__}: {exc}")
+        return {}
+    if not isinstance(data, dict):
+        bad.append(f"bad file {path}: not a JSON object")
+        return {}
+    return {str(k): str(v) for k, v in data.items()}
+
+
 def build_report(
     run_dir: str | Path,
     *,
@@ -264,15 +284,17 @@ def build_report(
     run_dir = Path(run_dir)
     if not (run_dir / "records").is_dir():
         raise FileNotFoundError(f"{run_dir} has no records/ folder; is it a cosplay run folder?")
-    tables, failed = build_tables(iter_records(run_dir), method)
-    skipped_path = run_dir / "skipped.json"
-    skipped = json.loads(skipped_path.read_text()) if skipped_path.is_file() else {}
+    bad: list[str] = []
+    tables, failed = build_tables(iter_records(run_dir, lambda b: bad.append(str(b))), method)
+    skipped = _read_skipped(run_dir / "skipped.json", bad)
     out = run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     bank_paths = find_banks(run_dir) if banks is None else [Path(b) for b in banks]
     bank_tables, bank_plots, bank_errors = skill_tables(bank_paths, out if plots else None)
     tables.update(bank_tables)
-    report = Report(tables=tables, skipped=skipped, failed=failed, bank_errors=bank_errors)
+    report = Report(
+        tables=tables, skipped=skipped, failed=failed, bank_errors=bank_errors, bad_records=bad
+    )
     report.files += bank_plots
     for name, table in tables.items():
         if not table.rows:

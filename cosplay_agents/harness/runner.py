@@ -40,11 +40,15 @@ from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.progress import NullProgress, Progress
 from cosplay_agents.harness.records import (
     RECORD_VERSION,
+    BadRecord,
+    check_trajectory,
+    move_aside,
     read_record,
     record_path,
     trajectory_path,
     write_json_atomic,
 )
+from cosplay_agents.harness.secrets import public_options, redact_text
 from cosplay_agents.harness.suite import EpisodeSpec, Suite
 
 __all__ = ["RunSummary", "arun_suite", "run_episode", "run_suite"]
@@ -71,7 +75,8 @@ def _spec_header(spec: EpisodeSpec) -> dict[str, Any]:
         "suite": spec.suite,
         "agent": spec.agent,
         "agent_name": spec.agent_name,
-        "agent_options": spec.agent_options,
+        # refused at suite load; an agent built from Python code may still carry a key
+        "agent_options": public_options(spec.agent_options),
         "game": spec.game,
         "seat": spec.seat,
         "seed": spec.seed,
@@ -108,8 +113,9 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
     except Exception as exc:  # a failing policy or env must not stop the run
         record.update(
             status="failed",
-            error=f"{type(exc).__name__}: {exc}",
-            traceback="".join(traceback.format_exception(exc))[-4000:],
+            # an exception message may quote a URL or header; keys never reach the record
+            error=redact_text(f"{type(exc).__name__}: {exc}"),
+            traceback=redact_text("".join(traceback.format_exception(exc))[-4000:]),
         )
     else:
         seat_return = result.returns[spec.seat]
@@ -156,6 +162,40 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
         record["trajectory"] = str(path.relative_to(run_dir))
     write_json_atomic(record_path(run_dir, spec.episode_id), record)
     return record
+
+
+def _existing_record(
+    run_dir: Path,
+    spec: EpisodeSpec,
+    trajectories: bool,
+    repair: bool,
+    notify: Callable[[str], None],
+) -> dict[str, Any] | None:
+    """The episode's record if it can be trusted, else None (so the episode is rerun).
+
+    A bad record (not UTF-8, truncated, missing a field) and the MCAP of an ``ok`` record that
+    is missing or does not match it are reported one line each and, when ``repair``, moved
+    into ``bad/`` so the rerun writes fresh files and the old ones stay for a look.
+    """
+    path = record_path(run_dir, spec.episode_id)
+    try:
+        record = read_record(path)
+    except BadRecord as bad:
+        if repair:
+            notify(f"{bad}; moved to {move_aside(path)}, rerunning the episode")
+        return None
+    if record is None or not trajectories or record.get("status") != "ok":
+        return record
+    if record.get("fingerprint") != spec.fingerprint():
+        return record  # stale: rerun anyway
+    why = check_trajectory(run_dir, record)
+    if why is None:
+        return record
+    if repair:
+        mcap = trajectory_path(run_dir, spec.episode_id)
+        where = f"; moved to {move_aside(mcap)}" if mcap.is_file() else ""
+        notify(f"bad trajectory {mcap}: {why}{where}, rerunning the episode")
+    return None
 
 
 def _drain_usage(policies: Mapping[str, Any]) -> dict[str, Any]:
@@ -246,9 +286,10 @@ async def arun_suite(
             if s.game not in summary.skipped_games and s.agent not in summary.skipped_agents
         )
 
-    def pending() -> Iterator[EpisodeSpec]:
+    def pending(repair: bool) -> Iterator[EpisodeSpec]:
+        """Episodes to run; ``repair`` (the first pass) moves bad files aside and says so."""
         for spec in runnable():
-            existing = read_record(record_path(run_dir, spec.episode_id))
+            existing = _existing_record(run_dir, spec, suite.trajectories, repair, notify)
             if existing is not None and existing.get("fingerprint") == spec.fingerprint():
                 if not (retry_failed and existing.get("status") == "failed"):
                     continue
@@ -257,10 +298,10 @@ async def arun_suite(
             yield spec
 
     summary.total = sum(1 for _ in runnable())
-    todo = sum(1 for _ in pending())
+    todo = sum(1 for _ in pending(repair=True))
     summary.stale = 0  # counted again by the real pass below
     summary.resumed = summary.total - todo
-    queue = pending()
+    queue = pending(repair=False)
     progress.start(summary.total, summary.resumed)
 
     async def worker() -> None:

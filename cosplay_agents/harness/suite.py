@@ -56,13 +56,18 @@ from cosplay_agents.harness.suite_entries import (
     parse_agent,
     parse_game,
     parse_opponent,
+    read_agent_name,
 )
 from cosplay_agents.harness.suite_fields import (
+    MAX_CONCURRENCY,
+    MAX_STEPS,
     SuiteError,
     check_keys,
     fail,
     read_game,
     read_int,
+    read_seed_range,
+    read_seeds,
     read_str,
     read_table,
 )
@@ -118,7 +123,7 @@ class EpisodeSpec:
     def episode_id(self) -> str:
         """Deterministic from (suite, agent, game, seat, seed): the resume key and file stem."""
         parts = (self.suite, self.agent, self.game, self.seat, f"s{self.seed}")
-        return "--".join(_SAFE.sub("_", p) for p in parts)
+        return "--".join(id_part(p) for p in parts)
 
     @property
     def policy_seed(self) -> int:
@@ -231,7 +236,8 @@ class Suite:
         if agents is not None:
             known = {a.name: a for a in suite.agents}
             entries = tuple(
-                known.get(a) or AgentEntry(name=read_str(a, "--agents"), label=a) for a in agents
+                known.get(a) or AgentEntry(name=read_agent_name(a, "--agents"), label=a)
+                for a in agents
             )
             suite = replace(suite, agents=_unique_labels(entries, "--agents"))
         for name, extra in (agent_options or {}).items():
@@ -255,42 +261,70 @@ class Suite:
             suite = replace(suite, games=tuple(chosen))
         if opponents is not None or opponent_options:
             if opponents is not None and not isinstance(opponents, OpponentSpec):
-                opponents = OpponentSpec(read_str(opponents, "--opponents"))
+                opponents = OpponentSpec(read_agent_name(opponents, "--opponents"))
             entries = override_opponents(suite.games, opponents, opponent_options or {})
             suite = replace(suite, games=entries, opponents=opponents or suite.opponents)
+        if seeds is not None and (episodes is not None or seed_start is not None):
+            # --seeds 3,5,8 --episodes 2 used to run 3,4: neither what --seeds nor what
+            # --episodes said. Each flag means exactly what it says, so they are exclusive.
+            flag = "--episodes" if episodes is not None else "--seed-start"
+            raise fail(f"--seeds, {flag}", "give either --seeds or --episodes/--seed-start")
+        chosen_seeds = read_seeds(list(seeds), "--seeds") if seeds is not None else None
+        if max_steps is not None:
+            max_steps = read_int(max_steps, "--max-steps", 1, MAX_STEPS)
         new_games = []
         for entry in suite.games:
-            if seeds is not None:
-                entry = replace(entry, seeds=tuple(read_int(s, "--seeds") for s in seeds))
+            if chosen_seeds is not None:
+                entry = replace(entry, seeds=chosen_seeds)
             if episodes is not None or seed_start is not None:
-                n = (
-                    read_int(episodes, "--episodes", 1)
-                    if episodes is not None
-                    else len(entry.seeds)
+                entry = replace(
+                    entry,
+                    seeds=read_seed_range(
+                        seed_start if seed_start is not None else entry.seeds[0],
+                        episodes if episodes is not None else len(entry.seeds),
+                        "--seed-start",
+                        "--episodes",
+                    ),
                 )
-                start = (
-                    read_int(seed_start, "--seed-start")
-                    if seed_start is not None
-                    else (entry.seeds[0] if entry.seeds else 0)
-                )
-                entry = replace(entry, seeds=tuple(range(start, start + n)))
             if max_steps is not None:
-                entry = replace(entry, max_steps=read_int(max_steps, "--max-steps", 1))
+                entry = replace(entry, max_steps=max_steps)
             new_games.append(entry)
         suite = replace(suite, games=tuple(new_games))
         if concurrency is not None:
-            suite = replace(suite, concurrency=read_int(concurrency, "--concurrency", 1))
+            suite = replace(
+                suite, concurrency=read_int(concurrency, "--concurrency", 1, MAX_CONCURRENCY)
+            )
         if trajectories is not None:
             suite = replace(suite, trajectories=trajectories)
         return suite
 
 
+def id_part(text: str) -> str:
+    """``text`` as it appears in an episode id and file name (``"my agent"`` -> ``my_agent``)."""
+    return _SAFE.sub("_", text)
+
+
 def _unique_labels(entries: tuple[AgentEntry, ...], key: str) -> tuple[AgentEntry, ...]:
-    seen: set[str] = set()
-    for entry in entries:
-        if entry.label in seen:
-            raise fail(key, f"agent label {entry.label!r} appears twice; give each a label")
-        seen.add(entry.label)
+    """``entries``, if no two of their labels give the same episode ids.
+
+    Episode ids are file names and resume keys: two labels that map to the same id part
+    (``"my agent"`` and ``"my_agent"``) would overwrite each other's records and make every
+    rerun repeat both, so the pair is refused here, by name.
+    """
+    seen: dict[str, tuple[int, str]] = {}
+    for i, entry in enumerate(entries):
+        part = id_part(entry.label)
+        if part in seen:
+            j, other = seen[part]
+            if other == entry.label:
+                raise fail(key, f"agent label {entry.label!r} appears twice; give each a label")
+            raise fail(
+                key,
+                f"agents {other!r} ({key}[{j}]) and {entry.label!r} ({key}[{i}]) map to the "
+                f"same episode ids ({part!r}: characters other than A-Z a-z 0-9 . _ - become "
+                "_); give one another label",
+            )
+        seen[part] = (i, entry.label)
     return entries
 
 
@@ -319,7 +353,7 @@ def parse_suite(data: Mapping[str, Any], default_name: str = "suite") -> Suite:
         agents=_unique_labels(agents, "agents"),
         games=games,
         description=str(data.get("description", "")),
-        concurrency=read_int(data.get("concurrency", 8), "concurrency", 1),
+        concurrency=read_int(data.get("concurrency", 8), "concurrency", 1, MAX_CONCURRENCY),
         trajectories=trajectories,
         opponents=opponents,
     )
@@ -335,8 +369,16 @@ def load_suite(name_or_path: str | Path) -> Suite:
         raise SuiteError(
             f"suite: no such file or preset {str(name_or_path)!r} (presets: {presets})"
         )
+    raw = path.read_bytes()
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SuiteError(
+            f"suite: {path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); TOML files are UTF-8"
+        ) from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SuiteError(f"suite: {path.name} is not valid TOML: {exc}") from exc
     return parse_suite(data, default_name=path.stem)

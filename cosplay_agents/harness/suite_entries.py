@@ -11,20 +11,26 @@ checks). :mod:`cosplay_agents.harness.suite` combines them into a
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
 import gymnasium as gym
 
-from cosplay_agents.harness.agents import OptionError, check_agent_options
-from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.agents import OptionError, check_agent_name, check_agent_options
+from cosplay_agents.harness.games import GameSpec, env_constructor, game_spec
 from cosplay_agents.harness.opponents import DEFAULT_OPPONENT, OpponentSpec
+from cosplay_agents.harness.secrets import find_secret, looks_secret
 from cosplay_agents.harness.suite_fields import (
+    MAX_EPISODES,
+    MAX_STEPS,
     check_keys,
     fail,
     read_game,
     read_int,
+    read_seed_range,
+    read_seeds,
     read_str,
     read_table,
 )
@@ -38,11 +44,19 @@ __all__ = [
     "parse_agent",
     "parse_game",
     "parse_opponent",
+    "read_agent_name",
     "read_agent_options",
+    "read_env_kwargs",
+    "read_label",
 ]
 
 AGENT_KEYS = {"name", "label", "episodes", "max_steps", "options", "games"}
 OPPONENT_KEYS = {"name", "label", "options"}
+#: Why a key is refused anywhere in a suite: suites are shared and options are recorded.
+NO_KEYS = (
+    "keys are never taken from a suite or the command line (options are written into every "
+    "record); set api_key_env to the name of the environment variable holding it"
+)
 GAME_KEYS = {"episodes", "seeds", "seed_start", "max_steps", "opponents", "seats", "env_kwargs"}
 
 
@@ -76,24 +90,27 @@ class AgentEntry:
 def parse_agent(raw: Any, key: str) -> AgentEntry:
     """Validate one ``agents`` item (a name or a table) found at ``key``."""
     if isinstance(raw, str):
-        return AgentEntry(name=read_str(raw, key), label=raw)
+        return AgentEntry(name=read_agent_name(raw, key), label=raw)
     table = read_table(raw, key)
     check_keys(table, AGENT_KEYS, key)
     if "name" not in table:
         raise fail(f"{key}.name", "is required")
-    name = read_str(table["name"], f"{key}.name")
+    name = read_agent_name(table["name"], f"{key}.name")
     games = table.get("games")
     if games is not None:
         if not isinstance(games, list):
             raise fail(f"{key}.games", "must be a list of game keys")
         games = tuple(read_game(g, f"{key}.games") for g in games)
     episodes = table.get("episodes")
-    episodes = read_int(episodes, f"{key}.episodes", 1) if episodes is not None else None
+    episodes = (
+        read_int(episodes, f"{key}.episodes", 1, MAX_EPISODES) if episodes is not None else None
+    )
     max_steps = table.get("max_steps")
-    max_steps = read_int(max_steps, f"{key}.max_steps", 1) if max_steps is not None else None
+    if max_steps is not None:
+        max_steps = read_int(max_steps, f"{key}.max_steps", 1, MAX_STEPS)
     options = read_agent_options(name, table.get("options", {}), f"{key}.options")
     if "label" in table:
-        label = read_str(table["label"], f"{key}.label")
+        label = read_label(table["label"], f"{key}.label")
     else:
         label = budget_label(name, episodes, max_steps)
     return AgentEntry(
@@ -117,7 +134,29 @@ def read_agent_options(name: str, raw: Any, key: str) -> dict[str, Any]:
         check_agent_options(name, options)
     except OptionError as exc:
         raise fail(f"{key}.{exc.key}", exc.message) from None
+    found = find_secret(options)  # after the agent's check, whose own message may be sharper
+    if found is not None:
+        raise fail(f"{key}.{found[0]}", f"{found[1]}; {NO_KEYS}")
     return options
+
+
+def read_agent_name(raw: Any, key: str) -> str:
+    """An agent name found at ``key``: registered, or an importable ``module:Class``."""
+    name = read_str(raw, key)
+    try:
+        check_agent_name(name)
+    except ValueError as exc:
+        raise fail(key, str(exc)) from None
+    return name
+
+
+def read_label(raw: Any, key: str) -> str:
+    """A row label found at ``key`` (labels are written into records: no key in one)."""
+    label = read_str(raw, key)
+    why = looks_secret(label)
+    if why is not None:
+        raise fail(key, f"{why}; labels are written into every record")
+    return label
 
 
 def parse_opponent(raw: Any, key: str) -> OpponentSpec:
@@ -128,14 +167,14 @@ def parse_opponent(raw: Any, key: str) -> OpponentSpec:
     seats around it, and is refused.
     """
     if isinstance(raw, str):
-        return OpponentSpec(read_str(raw, key))
+        return OpponentSpec(read_agent_name(raw, key))
     table = read_table(raw, key)
     check_keys(table, OPPONENT_KEYS, key)
     if "name" not in table:
         raise fail(f"{key}.name", "is required")
-    name = read_str(table["name"], f"{key}.name")
+    name = read_agent_name(table["name"], f"{key}.name")
     options = read_agent_options(name, table.get("options", {}), f"{key}.options")
-    label = read_str(table["label"], f"{key}.label") if "label" in table else ""
+    label = read_label(table["label"], f"{key}.label") if "label" in table else ""
     return OpponentSpec(name, options, label)
 
 
@@ -174,15 +213,14 @@ def parse_game(
     if "seeds" in table and ("seed_start" in table or "episodes" in table):
         raise fail(f"{where}.seeds", "give either seeds or episodes/seed_start, not both")
     if "seeds" in table:
-        if not isinstance(table["seeds"], list) or not table["seeds"]:
-            raise fail(f"{where}.seeds", "must be a non-empty list of integers")
-        seeds = tuple(read_int(s, f"{where}.seeds") for s in table["seeds"])
-        if len(set(seeds)) != len(seeds):
-            raise fail(f"{where}.seeds", "seeds must be distinct")
+        seeds = read_seeds(table["seeds"], f"{where}.seeds")
     else:
-        n = read_int(table.get("episodes", 1), f"{where}.episodes", 1)
-        start = read_int(table.get("seed_start", 0), f"{where}.seed_start")
-        seeds = tuple(range(start, start + n))
+        seeds = read_seed_range(
+            table.get("seed_start", 0),
+            table.get("episodes", 1),
+            f"{where}.seed_start",
+            f"{where}.episodes",
+        )
     seats = table.get("seats")
     if seats is not None:
         if not spec.multiplayer:
@@ -199,11 +237,47 @@ def parse_game(
     return GameEntry(
         game=key,
         seeds=seeds,
-        max_steps=read_int(max_steps, f"{where}.max_steps", 1) if max_steps is not None else None,
+        max_steps=read_int(max_steps, f"{where}.max_steps", 1, MAX_STEPS)
+        if max_steps is not None
+        else None,
         opponents=opponents,
         seats=seats,
-        env_kwargs=read_table(table.get("env_kwargs", {}), f"{where}.env_kwargs"),
+        env_kwargs=read_env_kwargs(spec, table.get("env_kwargs", {}), f"{where}.env_kwargs"),
     )
+
+
+def read_env_kwargs(spec: GameSpec, raw: Any, key: str) -> dict[str, Any]:
+    """The ``env_kwargs`` table found at ``key``, bound to the env's constructor.
+
+    A keyword the env does not take fails at load, naming it and listing what the env takes,
+    instead of failing every episode of the game at build time. A game whose package is
+    missing here is skipped at run time anyway, so its keywords are not checked.
+    """
+    kwargs = read_table(raw, key)
+    found = find_secret(kwargs)
+    if found is not None:
+        raise fail(f"{key}.{found[0]}", f"{found[1]}; env keywords are written into every record")
+    if spec.kind == "gym" and "max_episode_steps" in kwargs:
+        raise fail(f"{key}.max_episode_steps", "set the step cap with max_steps")
+    constructor = env_constructor(spec)
+    if constructor is None:
+        return kwargs
+    try:
+        signature = inspect.signature(constructor)
+    except (TypeError, ValueError):
+        return kwargs
+    params = {
+        n: p
+        for n, p in signature.parameters.items()
+        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and n != "self"
+    }
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in signature.parameters.values()):
+        return kwargs
+    for name in kwargs:
+        if name not in params:
+            accepted = ", ".join(params) or "none"
+            raise fail(f"{key}.{name}", f"{spec.key} takes no such keyword (accepted: {accepted})")
+    return kwargs
 
 
 def budget_label(name: str, episodes: int | None, max_steps: int | None) -> str:

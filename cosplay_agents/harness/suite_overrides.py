@@ -16,7 +16,8 @@ from typing import Any
 from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.opponents import OpponentSpec
-from cosplay_agents.harness.suite_entries import GameEntry
+from cosplay_agents.harness.secrets import find_secret
+from cosplay_agents.harness.suite_entries import NO_KEYS, GameEntry
 from cosplay_agents.harness.suite_fields import fail
 
 __all__ = ["BACKEND_SETTINGS", "merge_options", "option_flag", "override_opponents"]
@@ -41,6 +42,10 @@ def merge_options(
     Raises:
         SuiteError: an option is invalid, naming its flag (or ``where.options.KEY``).
     """
+    found = find_secret(dict(extra))
+    if found is not None:
+        key = found[0].split(".")[0].split("[")[0]
+        raise fail(option_flag(prefix, key), f"{found[1]}; {NO_KEYS}")
     merged = dict(options)
     if "llm" in extra and extra["llm"] != merged.get("llm"):
         # another backend: the entry's settings of the old one do not apply
