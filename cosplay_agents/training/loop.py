@@ -43,47 +43,43 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.baselines import make_baseline
-from cosplay_agents.core.adapters import BANK_FUNCTIONS
 from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
-from cosplay_agents.core.trajectory import Trajectory, read_mcap, write_mcap
+from cosplay_agents.core.trajectory import Trajectory, write_mcap
 from cosplay_agents.decision.agent import SkillAgent
-from cosplay_agents.harness.agents import make_agent
-from cosplay_agents.harness.episode import make_env
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.skills.bank import SkillBank
-from cosplay_agents.skills.pipeline import SkillBankAgent
 from cosplay_agents.training.adapters import AdapterModel
-from cosplay_agents.training.bank_rewards import score_group
 from cosplay_agents.training.bank_teacher import scripted_bank_examples
-from cosplay_agents.training.chat import BankSampler, TrainerChatBackend
+from cosplay_agents.training.chat import TrainerChatBackend
 from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from cosplay_agents.training.defaults import horizon, reply_budget
 from cosplay_agents.training.groups import (
-    GroupConfig,
-    GroupReport,
-    RecordedEpisode,
     SnapshotRecorder,
-    state_groups,
 )
-from cosplay_agents.training.grpo import GRPOTrainer, Sample
+from cosplay_agents.training.grpo import GRPOTrainer
 from cosplay_agents.training.grpo_config import game_schedule
 from cosplay_agents.training.plots import plot_run
 from cosplay_agents.training.rewards import ActionTakingWeights
 from cosplay_agents.training.rollout import (
     Episode,
-    SeatsFor,
     TeacherAgent,
     TeacherBackend,
     episode_reward,
     episode_trajectory,
     play_episodes,
     recorded_trajectories,
+    rotating_seats,
 )
 from cosplay_agents.training.run_config import CoevolveConfig
-from cosplay_agents.training.seat_groups import AECSnapshotRecorder, SeatGroupConfig, seat_groups
-from cosplay_agents.training.selection_groups import selection_groups
+from cosplay_agents.training.seat_groups import AECSnapshotRecorder
 from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
+from cosplay_agents.training.updates import (
+    bank_update,
+    decision_updates,
+    replay_window,
+    rollout_dir,
+)
 
 __all__ = [
     "CoevolveConfig",
@@ -93,34 +89,6 @@ __all__ = [
     "replay_window",
     "rollout_dir",
 ]
-
-
-def rollout_dir(root: Path, iteration: int) -> Path:
-    """Where an iteration's trajectories are written (iteration 0: the cold start's)."""
-    return root / f"iter-{iteration:04d}"
-
-
-def replay_window(root: Path, iteration: int, window: int) -> list[Trajectory]:
-    """The trajectories of the ``window - 1`` iterations before ``iteration``, oldest first.
-
-    A bank update decodes these with the current iteration's own, so evidence gathered under
-    an earlier bank is re-segmented with the improved one (eq. 5's accumulated data), while
-    the window keeps the cost of an update flat; evidence older than the window stays in the
-    bank as it was decoded. They are read from disk, so a resumed run sees the same window.
-    """
-    out: list[Trajectory] = []
-    for earlier in range(max(0, iteration - window + 1), iteration):
-        folder = rollout_dir(root, earlier)
-        if folder.is_dir():
-            out += [read_mcap(p) for p in sorted(folder.glob("*.mcap"))]
-    return out
-
-
-def _by_adapter(samples: Sequence[Sample]) -> dict[str, list[Sample]]:
-    out: dict[str, list[Sample]] = {}
-    for sample in samples:
-        out.setdefault(sample.adapter, []).append(sample)
-    return out
 
 
 class _Run:
@@ -207,23 +175,16 @@ class _Run:
         bank = self.current_bank() if bank == "current" else bank
         cfg = self.cfg
 
-        def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
-            seats = game_spec(cfg.game).seats
-            seat = seats[k % len(seats)]
-            policies = {
-                s: self.agent(bank, derive_seed("eval", seed, s))
-                if s == seat
-                else make_agent(cfg.validation_opponents, cfg.game, derive_seed(seed, s))
-                for s in seats
-            }
-            return policies, [seat]
+        def learner(seed: int, k: int) -> SkillAgent:
+            return self.agent(bank, derive_seed("eval", seed))
 
+        opponents = rotating_seats(cfg.game, learner, cfg.validation_opponents)
         return play_episodes(
             cfg.game,
-            lambda s, k: self.agent(bank, derive_seed("eval", s)),
+            learner,
             seeds,
             self.horizon.steps,
-            seats_for=seats_for if self.multiplayer else None,
+            seats_for=opponents if self.multiplayer else None,
             env_kwargs=cfg.env_kwargs,
         )
 
@@ -279,139 +240,25 @@ class _Run:
     def _trajectory(self, episode_id: str, ep: Episode, agent: str) -> Trajectory:
         return episode_trajectory(episode_id, self.cfg.game, ep, agent)
 
-    def _decision_updates(
-        self, eps: list[Episode], it: int
-    ) -> tuple[dict[str, Any], GroupReport | None, GroupReport | None]:
-        """One GRPO step per decision adapter, on same-prompt groups of this iteration's states.
-
-        Returns the per-adapter step stats and the action and skill-selection group reports
-        (``None`` where that adapter does not train).
-        """
-        cfg, bank = self.cfg, self.current_bank()
-        contracts = (
-            {}
-            if bank is None
-            else {s.skill_id: s.contract.literals() for s in bank.active_skills()}
-        )
-        samples: list[Sample] = []
-        actions = selections = None
-        if cfg.adapters.action is not None:
-            samples, actions = self._action_groups(eps, it, contracts)
-        if cfg.adapters.retrieval is not None and bank is not None:
-            recorded, finals = [], []
-            for e in eps:  # one sequence per trained seat: a skill lasts within its seat
-                for seat in e.trained:
-                    steps = [s for s in e.result.steps if s.agent == seat]
-                    recorded.append(RecordedEpisode(e.seed, steps, []))
-                    info = e.result.final_info.get(seat, {})
-                    finals.append(dict(info.get("predicates", {})))
-            found, selections = selection_groups(
-                self.trainer, cfg.adapters.retrieval, recorded, bank, cfg.group_states,
-                seed=derive_seed(cfg.seed, "selection-groups", it), final=finals,
-            )  # fmt: skip
-            samples += found
-        stats = {
-            adapter: self.trainer.step(batch).as_dict()
-            for adapter, batch in _by_adapter(samples).items()
-            if len(batch) >= 2
-        }
-        return stats, actions, selections
-
-    def _action_groups(
-        self, eps: list[Episode], it: int, contracts: dict[str, frozenset[str]]
-    ) -> tuple[list[Sample], GroupReport]:
-        """Same-prompt groups of the action adapter (single-player or one seat's decisions)."""
-        cfg = self.cfg
-        assert cfg.adapters.action is not None and cfg.lookahead is not None
-        seed = derive_seed(cfg.seed, "groups", it)
-        env = make_env(game_spec(cfg.game), self.horizon.steps, cfg.env_kwargs)
-        try:
-            env.reset(seed=eps[0].seed)
-            if self.multiplayer:
-                config = SeatGroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
-                return seat_groups(
-                    self.trainer, cfg.adapters.action, cfg.game, eps, env, contracts, config,
-                    seed=seed, weights=self.weights,
-                )  # fmt: skip
-            recorded = [RecordedEpisode(e.seed, e.result.steps, e.snapshots) for e in eps]
-            groups = GroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
-            return state_groups(
-                self.trainer, cfg.adapters.action, recorded, env, contracts, groups,
-                seed=seed, weights=self.weights,
-            )  # fmt: skip
-        finally:
-            env.close()
-
-    def _bank_update(self, it: int, trajs: list[Trajectory]) -> tuple[Any, dict[str, Any]]:
-        cfg = self.cfg
-        sampler = BankSampler(
-            self.trainer,
-            group_size=self.trainer.config.group_size,
-            max_prompt_tokens=cfg.max_prompt_tokens,
-            max_groups=cfg.bank_groups,
-        )
-        agent = SkillBankAgent(
-            self.bank,
-            reranker=sampler,
-            summariser=sampler,
-            protocol_writer=sampler,
-            curator=sampler,
-            adapters=cfg.adapters,
-        )
-        report = agent.update(replay_window(self.run_dir / "rollouts", it, cfg.bank_window) + trajs)
-        samples: list[Sample] = []
-        groups: dict[str, int] = {}
-        for function in BANK_FUNCTIONS:
-            if cfg.adapters.adapter_for(function) is None:
-                continue
-            stage = [g for g in sampler.groups if g.stage == function]
-            groups[function] = len(stage)
-            for g in stage:
-                g.rewards = score_group(g.stage, g.texts, g.context, self.bank)
-                for s, r in zip(g.samples, g.rewards, strict=True):
-                    s.reward = float(r)
-                    samples.append(s)
-        stats: dict[str, Any] = {
-            adapter: self.trainer.step(batch).as_dict()
-            for adapter, batch in _by_adapter(samples).items()
-        }
-        stats["bank_groups"] = groups
-        stats["bank_prompts_too_long"] = sampler.too_long
-        return report, stats
-
-    def _opponent_seats(self, bank: Any, it: int) -> SeatsFor:
-        """Training episodes against fixed opponents: the trained seat rotates over the seats."""
-        cfg = self.cfg
-        assert cfg.train_opponents is not None
-
-        def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
-            seats = game_spec(cfg.game).seats
-            seat = seats[k % len(seats)]
-            policies = {
-                s: self.agent(bank, derive_seed(cfg.seed, "train", it, seed, k))
-                if s == seat
-                else make_agent(
-                    cfg.train_opponents,
-                    cfg.game,
-                    derive_seed(seed, s),  # type: ignore[arg-type]
-                    cfg.train_opponent_options,
-                )
-                for s in seats
-            }
-            return policies, [seat]
-
-        return seats_for
-
     def iterate(self, it: int) -> dict[str, Any]:
         cfg = self.cfg
         bank = self.current_bank()
+
+        def learner(seed: int, k: int) -> SkillAgent:
+            return self.agent(bank, derive_seed(cfg.seed, "train", it, seed, k))
+
+        fixed = None  # self-play (or a single-player game): every seat is the learner
+        if cfg.train_opponents:
+            fixed = rotating_seats(
+                cfg.game, learner, cfg.train_opponents, cfg.train_opponent_options
+            )
         eps = play_episodes(
             cfg.game,
-            lambda s, k: self.agent(bank, derive_seed(cfg.seed, "train", it, s, k)),
+            learner,
             cfg.train_seeds(it),
             self.horizon.steps,
             wrap=AECSnapshotRecorder if self.multiplayer else SnapshotRecorder,
-            seats_for=self._opponent_seats(bank, it) if cfg.train_opponents else None,
+            seats_for=fixed,
             env_kwargs=cfg.env_kwargs,
         )
         trajs = []
@@ -419,10 +266,14 @@ class _Run:
             traj = self._trajectory(f"iter{it:04d}-seed{ep.seed}-{k}", ep, "cosplay-train")
             write_mcap(self._rollouts(it) / f"{traj.episode_id}.mcap", traj)
             trajs.append(traj)
-        grpo, groups, selections = self._decision_updates(eps, it)
+        grpo, groups, selections = decision_updates(
+            self.trainer, cfg, eps, it, bank, self.weights, self.horizon.steps
+        )
         bank_summary: dict[str, Any] = {}
         if cfg.skills:
-            report, bank_stats = self._bank_update(it, trajs)
+            report, bank_stats = bank_update(
+                self.trainer, cfg, self.bank, self.run_dir / "rollouts", it, trajs
+            )
             grpo.update({k: v for k, v in bank_stats.items() if k not in grpo})
             bank_summary = report.summary()
         validation = self.evaluate(cfg.validation_seeds)

@@ -36,6 +36,7 @@ from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Step, Trajectory, read_mcap
 from cosplay_agents.decision.state import rule_intention
+from cosplay_agents.harness.agents import make_agent
 from cosplay_agents.harness.episode import make_env, play_aec, play_gym
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.training.reward_parts import satisfied_effects
@@ -54,6 +55,7 @@ __all__ = [
     "play_episodes",
     "recorded_trajectories",
     "retrieval_reward_at",
+    "rotating_seats",
     "teacher_answer",
 ]
 
@@ -85,6 +87,32 @@ class Episode:
 
 #: ``seats_for(seed, k) -> (seat -> policy, trained seats)`` for one multi-player episode.
 SeatsFor = Callable[[int, int], tuple[Mapping[str, Any], Sequence[str]]]
+
+
+def rotating_seats(
+    game: str,
+    trained: Callable[[int, int], Any],
+    opponents: str,
+    options: Mapping[str, Any] | None = None,
+) -> SeatsFor:
+    """Seats of a multi-player episode of ``trained`` against a fixed agent.
+
+    Episode ``k`` gives the trained policy (``trained(seed, k)``) seat ``k mod n``, so a run
+    of ``n`` episodes plays every seat once; every other seat is the harness agent
+    ``opponents`` with ``options``, seeded per seat.
+    """
+    seats = game_spec(game).seats
+
+    def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
+        mine = seats[k % len(seats)]
+        policies = {
+            s: trained(seed, k) if s == mine else make_agent(opponents, game, derive_seed(seed, s),
+                                                             options)
+            for s in seats
+        }  # fmt: skip
+        return policies, [mine]
+
+    return seats_for
 
 
 def play_episodes(
