@@ -151,7 +151,8 @@ def read_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        what = "truncated" if exc.pos >= len(text.rstrip()) else "not valid JSON"
+        # a record always ends with its closing brace: without one, the write was cut short
+        what = "truncated" if not text.rstrip().endswith(("}", "]")) else "not valid JSON"
         raise BadRecord(path, f"{what} (line {exc.lineno} column {exc.colno}: {exc.msg})") from None
     return check_record(data, path)
 
