@@ -7,10 +7,13 @@
 - :class:`~cosplay_agents.llm.openai_backend.OpenAIBackend`: any OpenAI-compatible server.
 - :class:`~cosplay_agents.llm.local_backend.LocalBackend`: transformers + PEFT adapters
   (imported lazily; needs the ``local`` extra).
-- :class:`~cosplay_agents.llm.fake_server.FakeChatServer`: a scripted stdlib server for tests.
+- :class:`~cosplay_agents.llm.fake_server.FakeChatServer`: a scripted stdlib server for tests,
+  with profiles that behave like real servers (``vllm``, ``transformers``, ``ollama``).
 - :func:`make_backend`: ``"smollm2"``, ``"local:PATH"``, ``"openai:MODEL"``, ``"fake"``.
+- :func:`apreflight`: a server's reachability, model and structured output, before a run.
+- :func:`episode_ledger`: what the HTTP backends did for one episode (calls, retries, faults).
 
-Importing this package never imports torch or httpx; the backends do, when built.
+Importing this package never imports torch; the local backend does, when built.
 """
 
 from __future__ import annotations
@@ -29,16 +32,25 @@ from cosplay_agents.core.chat import (
     UsageMeter,
 )
 from cosplay_agents.core.replies import match_choice
-from cosplay_agents.llm.factory import SPEC_FORMS, make_backend
+from cosplay_agents.llm.factory import SPEC_FORMS, is_http_spec, make_backend
+from cosplay_agents.llm.fake_profiles import PROFILES, ServerProfile
 from cosplay_agents.llm.fake_server import FakeChatServer
 from cosplay_agents.llm.local_backend import LocalBackend
-from cosplay_agents.llm.openai_backend import OpenAIBackend
+from cosplay_agents.llm.openai_backend import (
+    GENERIC_HTTP_OPTIONS,
+    ModelMismatchWarning,
+    OpenAIBackend,
+)
+from cosplay_agents.llm.preflight import PreflightError, PreflightReport, apreflight
+from cosplay_agents.llm.stats import episode_ledger
 
 if TYPE_CHECKING:
     from cosplay_agents.llm.local_backend import LocalBackend
     from cosplay_agents.llm.openai_backend import OpenAIBackend
 
 __all__ = [
+    "GENERIC_HTTP_OPTIONS",
+    "PROFILES",
     "SPEC_FORMS",
     "AuthenticationError",
     "BackendError",
@@ -48,10 +60,17 @@ __all__ = [
     "FakeChatServer",
     "LocalBackend",
     "Message",
+    "ModelMismatchWarning",
     "ModelNotFoundError",
     "OpenAIBackend",
+    "PreflightError",
+    "PreflightReport",
+    "ServerProfile",
     "Usage",
     "UsageMeter",
+    "apreflight",
+    "episode_ledger",
+    "is_http_spec",
     "make_backend",
     "match_choice",
 ]

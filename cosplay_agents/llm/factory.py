@@ -4,11 +4,12 @@ Accepted forms:
 
 - ``"smollm2"``: the embedded SmolLM2-135M-Instruct, run locally (needs the ``local`` extra).
 - ``"local:PATH"``: any local Hugging Face model folder, run locally.
-- ``"openai:MODEL"``: an OpenAI-compatible server; ``base_url`` from the keywords or
-  ``COSPLAY_LLM_BASE_URL`` / ``OPENAI_BASE_URL``, the key from ``api_key`` or the environment.
+- ``"openai:MODEL"``: an OpenAI-compatible server; ``base_url`` and ``api_key`` from the
+  keywords (else the ``COSPLAY_LLM_BASE_URL`` / ``COSPLAY_LLM_API_KEY`` pair).
 - ``"fake"`` or ``"fake:MODEL"``: a :class:`~cosplay_agents.llm.fake_server.FakeChatServer`
   started on 127.0.0.1 for the caller, behind an OpenAI backend that stops it on ``close()``.
-  For the smoke preset and tests; ``script=`` and the server's other keywords pass through.
+  For the smoke preset and tests; ``script=``, ``profile=`` and the server's other keywords
+  pass through.
 
 Anything else is a ValueError listing these forms: a typo must never quietly pick a provider.
 """
@@ -23,9 +24,15 @@ from cosplay_agents.llm.fake_server import FakeChatServer
 from cosplay_agents.llm.local_backend import LocalBackend
 from cosplay_agents.llm.openai_backend import OpenAIBackend
 
-__all__ = ["SPEC_FORMS", "make_backend"]
+__all__ = ["SPEC_FORMS", "is_http_spec", "make_backend"]
 
 SPEC_FORMS = ("smollm2", "local:PATH", "openai:MODEL", "fake", "fake:MODEL")
+
+
+def is_http_spec(spec: str) -> bool:
+    """Whether ``spec`` names a backend that talks HTTP (``openai:MODEL``, ``fake``...)."""
+    kind, _, rest = spec.partition(":")
+    return spec == "fake" or (kind in ("openai", "fake") and bool(rest))
 
 
 def make_backend(spec: str, **kwargs: Any) -> ChatBackend:

@@ -7,10 +7,13 @@ knows exactly what the "model" says; faults (error statuses, delays long enough 
 client out) are injected for the next *k* requests; every request is logged, and the number of
 requests in flight is tracked so a client's concurrency limit can be measured from outside.
 
-Structured output is simulated the way vLLM and SGLang behave: a ``response_format`` JSON
-schema with an ``enum``, or a ``guided_choice`` list, forces the reply into the allowed set
-(the script's reply when it is allowed, else the first option). ``reject_structured=True``
-makes the server answer such requests with HTTP 400 instead, like a server without support.
+What differs between real servers (``n``, structured output, the end of a stream, error
+bodies, unknown fields, ``finish_reason: length``, token counts) follows a ``profile``
+(:mod:`cosplay_agents.llm.fake_profiles`: ``ideal``, ``vllm``, ``transformers``, ``ollama``).
+Where a profile honours structured output, a ``response_format`` JSON schema with an ``enum``
+or a ``guided_choice`` list forces the reply into the allowed set (the script's reply when it
+is allowed, else the first option); where it does not, the script's reply comes back as free
+text. ``reject_structured=True`` answers such requests with HTTP 400 instead.
 
 Example:
     >>> with FakeChatServer(["hello"]) as server:
@@ -28,15 +31,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
-__all__ = ["FakeChatServer", "Script"]
+from cosplay_agents.llm.fake_profiles import PROFILES, ServerProfile, profile_named
+
+__all__ = ["PROFILES", "FakeChatServer", "Script", "ServerProfile"]
 
 #: ``script(messages, body) -> reply``; called once per sample.
 Script = Callable[[list[dict[str, Any]], dict[str, Any]], str]
-
-
-def _count(text: str) -> int:
-    """Whitespace word count: a deterministic stand-in for a tokenizer."""
-    return len(text.split())
 
 
 def _default_script(messages: list[dict[str, Any]], body: dict[str, Any]) -> str:
@@ -63,6 +63,10 @@ class FakeChatServer:
         latency_s: seconds every request waits before answering (simulated model time).
         reject_structured: answer requests with ``response_format`` or ``guided_choice`` with
             HTTP 400, like a server without structured output.
+        profile: how the server treats what real servers differ on (a name of
+            :data:`PROFILES` or a :class:`ServerProfile`); ``ideal`` honours everything.
+        answer_as: the ``model`` its replies name (default: the one requested), to play a
+            server that serves another model under the requested name.
     """
 
     def __init__(
@@ -73,7 +77,11 @@ class FakeChatServer:
         api_key: str | None = None,
         latency_s: float = 0.0,
         reject_structured: bool = False,
+        profile: str | ServerProfile = "ideal",
+        answer_as: str | None = None,
     ) -> None:
+        self.profile = profile_named(profile)
+        self.answer_as = answer_as
         self.models = list(models)
         self.api_key = api_key
         self.latency_s = latency_s
@@ -157,17 +165,22 @@ class FakeChatServer:
         with self._lock:
             return self._faults.pop(0) if self._faults else None
 
-    def _replies(self, body: dict[str, Any]) -> list[str]:
+    def _replies(self, body: dict[str, Any]) -> list[tuple[str, str]]:
+        """``(text, finish_reason)`` per sample, as the profile would answer."""
         messages = list(body.get("messages") or [])
         options = _structured_options(body)
+        if options is not None and options[0] not in self.profile.honours:
+            options = None  # ignored: the model's own words come back
+        samples = int(body.get("n") or 1) if self.profile.n else 1
+        limit = body.get("max_completion_tokens") or body.get("max_tokens")
         replies = []
-        for _ in range(int(body.get("n") or 1)):
+        for _ in range(samples):
             reply = str(self._script(messages, body))
             if options is not None:
                 kind, allowed = options
                 pick = reply if reply in allowed else allowed[0]
                 reply = json.dumps({"choice": pick}) if kind == "json_schema" else pick
-            replies.append(reply)
+            replies.append(self.profile.cut(reply, int(limit) if limit else None))
         return replies
 
     def _handler_class(self) -> type[BaseHTTPRequestHandler]:
@@ -220,46 +233,50 @@ class FakeChatServer:
         wait = self.latency_s + (fault.delay_s if fault else 0.0)
         if wait and self._stop.wait(wait):
             return
+        profile = self.profile
         if fault is not None and fault.status is not None:
             headers = {}
             if fault.retry_after is not None:
                 headers["Retry-After"] = str(fault.retry_after)
-            payload = fault.body or _error(f"injected fault {fault.status}", fault.status)
+            payload = fault.body or profile.error(f"injected fault {fault.status}", fault.status)
             return _send_json(handler, fault.status, payload, headers)
         if self.api_key is not None:
             if handler.headers.get("Authorization") != f"Bearer {self.api_key}":
-                return _send_json(handler, 401, _error("Incorrect API key provided", 401))
+                return _send_json(handler, 401, profile.error("Incorrect API key provided", 401))
         path = handler.path.split("?")[0].rstrip("/")
+        served = self.models[:1] if profile.pinned else self.models
         if body is None:
             if path == "/v1/models":
-                data = [{"id": m, "object": "model", "owned_by": "cosplay"} for m in self.models]
+                data = [{"id": m, "object": "model", "owned_by": "cosplay"} for m in served]
                 return _send_json(handler, 200, {"object": "list", "data": data})
-            return _send_json(handler, 404, _error(f"no route GET {path}", 404))
+            return _send_json(handler, 404, profile.error(f"no route GET {path}", 404))
         if path != "/v1/chat/completions":
-            return _send_json(handler, 404, _error(f"no route POST {path}", 404))
+            return _send_json(handler, 404, profile.error(f"no route POST {path}", 404))
         if body.get("_invalid") or not isinstance(body.get("messages"), list):
-            return _send_json(handler, 400, _error("body must be JSON with 'messages'", 400))
+            return _send_json(handler, 400, profile.error("body must be JSON with 'messages'", 400))
+        unexpected = profile.unexpected(body)
+        if unexpected:
+            message = f"Unexpected fields in the request: {set(unexpected)}"
+            return _send_json(handler, 422, profile.error(message, 422))
         model = str(body.get("model"))
-        if model not in self.models:
-            return _send_json(handler, 404, _error(f"The model `{model}` does not exist.", 404))
+        if model not in served:
+            status, text = profile.missing_model
+            message = text.format(model=model, served=served[0] if served else "")
+            return _send_json(handler, status, profile.error(message, status))
         if self.reject_structured and _structured_options(body) is not None:
-            return _send_json(handler, 400, _error("structured output is not supported", 400))
+            message = "structured output is not supported"
+            return _send_json(handler, 400, profile.error(message, 400))
         replies = self._replies(body)
-        prompt = sum(_count(str(m.get("content", ""))) for m in body["messages"])
-        usage = {
-            "prompt_tokens": prompt,
-            "completion_tokens": sum(_count(r) for r in replies),
-            "total_tokens": prompt + sum(_count(r) for r in replies),
-        }
+        prompt = profile.prompt_tokens(body["messages"])
+        written = sum(profile.count(text) for text, _ in replies)
+        usage = {"prompt_tokens": prompt, "completion_tokens": written,
+                 "total_tokens": prompt + written}  # fmt: skip
+        model = self.answer_as or model
         if body.get("stream"):
-            return _send_stream(handler, model, replies, usage, body)
+            return _send_stream(handler, model, replies, usage, body, profile.done)
         choices = [
-            {
-                "index": i,
-                "message": {"role": "assistant", "content": r},
-                "finish_reason": "stop",
-            }
-            for i, r in enumerate(replies)
+            {"index": i, "message": {"role": "assistant", "content": text}, "finish_reason": why}
+            for i, (text, why) in enumerate(replies)
         ]
         completion = {
             "id": f"chatcmpl-fake-{len(self.requests)}",
@@ -286,10 +303,6 @@ def _structured_options(body: Mapping[str, Any]) -> tuple[str, list[str]] | None
     return None
 
 
-def _error(message: str, code: int) -> dict[str, Any]:
-    return {"error": {"message": message, "type": "fake_server_error", "code": code}}
-
-
 def _send_json(
     handler: BaseHTTPRequestHandler,
     status: int,
@@ -309,11 +322,15 @@ def _send_json(
 def _send_stream(
     handler: BaseHTTPRequestHandler,
     model: str,
-    replies: list[str],
+    replies: list[tuple[str, str]],
     usage: dict[str, int],
     body: Mapping[str, Any],
+    done: bool,
 ) -> None:
-    """Server-sent events: word-sized deltas per sample, finish chunks, usage, ``[DONE]``."""
+    """Server-sent events: word-sized deltas per sample, finish chunks, usage, ``[DONE]``.
+
+    Without ``done`` the stream just ends after the usage chunk, as ``transformers serve``'s.
+    """
     handler.send_response(200)
     handler.send_header("Content-Type", "text/event-stream")
     handler.send_header("Cache-Control", "no-cache")
@@ -328,14 +345,15 @@ def _send_stream(
         handler.wfile.write(f"data: {json.dumps(chunk)}\n\n".encode())
         handler.wfile.flush()
 
-    for i, reply in enumerate(replies):
+    for i, (reply, why) in enumerate(replies):
         event([{"index": i, "delta": {"role": "assistant", "content": ""}}])
         pieces = reply.split(" ")
         for j, piece in enumerate(pieces):
             text = piece if j == len(pieces) - 1 else piece + " "
             event([{"index": i, "delta": {"content": text}, "finish_reason": None}])
-        event([{"index": i, "delta": {}, "finish_reason": "stop"}])
+        event([{"index": i, "delta": {}, "finish_reason": why}])
     if (body.get("stream_options") or {}).get("include_usage"):
         event([], {"usage": usage})
-    handler.wfile.write(b"data: [DONE]\n\n")
-    handler.wfile.flush()
+    if done:
+        handler.wfile.write(b"data: [DONE]\n\n")
+        handler.wfile.flush()

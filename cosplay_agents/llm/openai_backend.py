@@ -1,88 +1,65 @@
-"""OpenAI-compatible chat backend over raw httpx: vLLM, SGLang, Ollama, llama.cpp, hosted APIs.
+"""OpenAI-compatible chat backend over the official ``openai`` SDK: vLLM, SGLang, Ollama, more.
 
-Raw httpx rather than the ``openai`` package gives full control of the parts that matter for
-many concurrent game episodes: which failures are retried and how long to wait, one
-concurrency limit shared by sync and async callers, ``n`` samples, and structured output fields
-that only some servers understand.
+The SDK is the transport (its timeouts, streaming and error types are what those servers are
+tested with); what stays ours is what the SDK does not know about game agents:
 
-What is sent (``POST {base_url}/chat/completions``)::
+- **Constrained choice, verified.** With ``choices``, the request carries ``response_format``
+  (``structured="json_schema"``) or vLLM's ``guided_choice`` fields, and every reply is
+  checked (:func:`~cosplay_agents.llm.wire.conformity`): servers such as ``transformers
+  serve`` accept ``response_format`` and answer 200 with free text. A reply that does not
+  conform is matched as free text and labelled ``"parsed"``, never as the constraint. The
+  backend learns per request kind (``json_schema``, ``guided_choice``, ``n``) whether the
+  server honours it, from such replies and from 400/422 errors *about that field* (an error
+  about anything else, such as an over-long prompt, teaches nothing and is never resent);
+  once a kind is known not to work, requests go plain, with the choices listed in an
+  instruction.
+- **``n`` honoured or emulated**: a server that returns fewer samples than asked is sent the
+  rest one request at a time (``seed + i`` for sample ``i``), and the call is counted as
+  emulated.
+- **Adapters are model names** (vLLM's ``--lora-modules name=path``).
+- **Counting**: retries run in our :class:`~cosplay_agents.llm.transport.RetryLoop` (the SDK
+  has ``max_retries=0``), and every call's :class:`~cosplay_agents.llm.stats.CallTally`
+  goes to ``backend.stats`` and to the episode's ledger. A reply from another model than the
+  one asked for is counted and warned about once per name.
 
-    {"model": <adapter or model>, "messages": [...], "n": n, "temperature": t, "top_p": p,
-     "max_tokens": m, "seed": s?, "stop": [...]?}
-
-LoRA adapters are addressed the way vLLM serves them (``--lora-modules name=path``): the
-adapter name *is* the ``model`` field. With ``choices`` and ``structured="json_schema"`` (the
-default; vLLM, SGLang, llama.cpp and OpenAI accept it) the body also carries::
-
-    "response_format": {"type": "json_schema", "json_schema": {"name": "choice",
-        "strict": true, "schema": {"type": "object", "required": ["choice"],
-        "additionalProperties": false,
-        "properties": {"choice": {"type": "string", "enum": [...choices]}}}}}
-
-``structured="guided_choice"`` sends vLLM's own fields instead, ``"guided_choice": [...]`` and
-``"structured_outputs": {"choice": [...]}`` (old and new vLLM spellings). If the server answers
-a structured request with HTTP 400/422, the same call is resent without those fields, with an
-instruction listing the choices appended to the last user message, and the free reply is
-matched with :func:`~cosplay_agents.core.replies.match_choice`; the backend remembers and sends
-plain requests from then on. That is parsing, not a fallback: the same server and model answer.
-
-Errors: 401/403 raise :class:`AuthenticationError` and 404 :class:`ModelNotFoundError` at once;
-timeouts, transport errors, 408, 429 and 5xx are retried with exponential back-off and jitter
-(``Retry-After`` honoured) up to ``max_retries`` times, then raise :class:`BackendTimeout` or
-:class:`BackendError`. There is never a fallback to another provider.
+The SDK client is built with an explicit ``base_url`` and key, and the organisation and
+project headers removed: nothing is picked up from ``OPENAI_BASE_URL`` / ``OPENAI_API_KEY``,
+so a key never travels to a host it was not configured for. Our own pair
+``COSPLAY_LLM_BASE_URL`` / ``COSPLAY_LLM_API_KEY`` is read only together.
 """
 
 from __future__ import annotations
 
 import asyncio
 import os
-import random
 import threading
 import time
 import weakref
 from collections.abc import AsyncIterator, Callable, Iterable, Iterator, Mapping, Sequence
+from functools import partial
 from typing import Any
 
-import httpx
+import openai
 
 from cosplay_agents.core.chat import (
-    AuthenticationError,
     BackendError,
-    BackendTimeout,
     ChatResult,
     Message,
-    ModelNotFoundError,
     Usage,
     UsageMeter,
     check_options,
     resolve_options,
 )
 from cosplay_agents.core.loops import on_loop_close
-from cosplay_agents.core.replies import match_choice
-from cosplay_agents.llm.wire import (
-    SSEParser,
-    build_body,
-    error_detail,
-    is_structured,
-    parse_json,
-    retry_after,
-)
+from cosplay_agents.llm.planning import CallPlanner, ModelMismatchWarning
+from cosplay_agents.llm.stats import BackendStats, CallTally, current_ledger
+from cosplay_agents.llm.transport import Rejected, Request, RetryLoop, classify
+from cosplay_agents.llm.wire import STRUCTURED_MODES, request_params
 
-__all__ = ["OpenAIBackend"]
+__all__ = ["GENERIC_HTTP_OPTIONS", "ModelMismatchWarning", "OpenAIBackend"]
 
-STRUCTURED_MODES = ("json_schema", "guided_choice", "none")
-
-
-class _Retry(Exception):
-    """Internal: a failure worth retrying, with the server's Retry-After if it gave one."""
-
-    def __init__(self, reason: str, retry_after: float | None = None, timeout: bool = False):
-        super().__init__(reason)
-        self.retry_after, self.timeout = retry_after, timeout
-
-
-class _StructuredRejected(Exception):
-    """Internal: the server refused the structured-output fields."""
+#: Backend options that mean the same for every HTTP backend, so they survive ``--llm``.
+GENERIC_HTTP_OPTIONS = ("timeout", "connect_timeout", "max_retries", "headers", "max_concurrency")
 
 
 class OpenAIBackend:
@@ -91,22 +68,19 @@ class OpenAIBackend:
     Args:
         model: the served model name (``--served-model-name`` in vLLM); else
             ``COSPLAY_LLM_MODEL``.
-        base_url: e.g. ``http://127.0.0.1:8000/v1``; else ``COSPLAY_LLM_BASE_URL``, else
-            ``OPENAI_BASE_URL``. Required: no provider is ever assumed.
-        api_key: sent as a bearer token; else ``COSPLAY_LLM_API_KEY``, else ``OPENAI_API_KEY``,
-            else none (local servers usually need none).
+        base_url: e.g. ``http://127.0.0.1:8000/v1``; else ``COSPLAY_LLM_BASE_URL``. Required:
+            no provider is ever assumed.
+        api_key: sent as a bearer token. Else ``COSPLAY_LLM_API_KEY``, only when the URL came
+            from ``COSPLAY_LLM_BASE_URL`` too; else none (no ``Authorization`` header).
         timeout: seconds for one request (read and write); ``connect_timeout`` for connecting.
-        max_retries: retries after the first attempt, for retryable failures only.
-        backoff_base, backoff_max: retry ``k`` (from 0) waits ``min(backoff_max, base * 2**k)``
-            times a jitter factor drawn uniformly from [0.5, 1) by the client's own generator
-            (seeded by ``seed``, so a run's waits are reproducible), or the server's
-            ``Retry-After`` when that is longer (still capped at ``backoff_max``).
+        max_retries: retries after the first attempt, for transient faults only.
+        backoff_base, backoff_max: the retry waits (see :class:`RetryLoop`).
         max_concurrency: most requests in flight at once: one limit for all sync threads,
             and one per event loop for async calls.
         structured: ``"json_schema"``, ``"guided_choice"`` or ``"none"`` (always parse).
-        headers, extra_body: sent with every request (e.g. vLLM's ``top_k``).
+        seed: seed of the retry jitter.
+        headers, extra_body: sent with every request (e.g. vLLM's ``top_k`` in extra_body).
         close_hooks: callables run by :meth:`close` (the factory stops a fake server this way).
-        transport: an httpx transport for tests of transport behaviour.
     """
 
     def __init__(
@@ -126,142 +100,178 @@ class OpenAIBackend:
         headers: Mapping[str, str] | None = None,
         extra_body: Mapping[str, Any] | None = None,
         close_hooks: Iterable[Callable[[], None]] = (),
-        transport: httpx.BaseTransport | None = None,
     ) -> None:
         model = model or os.environ.get("COSPLAY_LLM_MODEL")
-        base_url = (
-            base_url or os.environ.get("COSPLAY_LLM_BASE_URL") or os.environ.get("OPENAI_BASE_URL")
-        )
         if not model:
             raise BackendError("no model given: pass model= or set COSPLAY_LLM_MODEL")
+        if base_url is None and os.environ.get("COSPLAY_LLM_BASE_URL"):
+            base_url = os.environ["COSPLAY_LLM_BASE_URL"]
+            api_key = api_key or os.environ.get("COSPLAY_LLM_API_KEY")
         if not base_url:
             raise BackendError(
                 "no base URL given: pass base_url= (e.g. http://127.0.0.1:8000/v1) or set "
-                "COSPLAY_LLM_BASE_URL / OPENAI_BASE_URL; no provider is assumed"
+                "COSPLAY_LLM_BASE_URL; no provider is assumed"
             )
         if structured not in STRUCTURED_MODES:
             raise ValueError(f"structured must be one of {STRUCTURED_MODES}, got {structured!r}")
-        if max_retries < 0 or max_concurrency < 1:
-            raise ValueError("max_retries must be >= 0 and max_concurrency >= 1")
+        if max_concurrency < 1 or timeout <= 0:
+            raise ValueError("max_concurrency must be >= 1 and timeout > 0")
         self.model = model
         self.base_url = base_url.rstrip("/")
         self.name = f"openai:{model}"
         self.meter = UsageMeter()
-        self.max_retries = max_retries
-        self.backoff_base, self.backoff_max = backoff_base, backoff_max
-        self.max_concurrency = max_concurrency
+        #: the run's totals of calls, requests, retries, faults, constraint verdicts.
+        self.stats = BackendStats()
         self.structured = structured
         self.extra_body = dict(extra_body or {})
-        #: every back-off wait taken, in seconds (for tests and diagnostics).
-        self.retry_delays: list[float] = []
-        self._structured_ok = structured != "none"
-        self._rng = random.Random(seed)
-        self._rng_lock = threading.Lock()
+        self.max_concurrency = max_concurrency
+        self._planner = CallPlanner(model, self.base_url, structured, extra_body or {}, self.meter)
+        self._retry = RetryLoop(self.base_url, max_retries, backoff_base, backoff_max, seed)
+        self._models: tuple[str, ...] | None = None
         self._closers = list(close_hooks)
-        key = api_key or os.environ.get("COSPLAY_LLM_API_KEY") or os.environ.get("OPENAI_API_KEY")
-        self._headers = {"Content-Type": "application/json", **(headers or {})}
-        if key:
-            self._headers["Authorization"] = f"Bearer {key}"
-        self._timeout = httpx.Timeout(timeout, connect=connect_timeout)
-        self._client = httpx.Client(
-            base_url=self.base_url, headers=self._headers, timeout=self._timeout,
-            transport=transport,
-        )  # fmt: skip
+        self._headers = _request_headers(api_key, headers or {})
+        self._sdk_args: dict[str, Any] = {
+            "base_url": self.base_url,
+            "api_key": api_key or "no-key",  # the header itself is removed when there is none
+            "max_retries": 0,
+            "timeout": openai.Timeout(timeout, connect=connect_timeout),
+            "default_headers": dict(headers or {}),
+        }
+        self._client = openai.OpenAI(**self._sdk_args)
         self._sem = threading.BoundedSemaphore(max_concurrency)
         self._async: weakref.WeakKeyDictionary[
-            asyncio.AbstractEventLoop, tuple[httpx.AsyncClient, asyncio.Semaphore]
+            asyncio.AbstractEventLoop, tuple[openai.AsyncOpenAI, asyncio.Semaphore]
         ] = weakref.WeakKeyDictionary()
 
     # -- public API ---------------------------------------------------------------------
 
+    @property
+    def max_retries(self) -> int:
+        """Retries after the first attempt."""
+        return self._retry.max_retries
+
+    @property
+    def retry_delays(self) -> list[float]:
+        """Every back-off wait taken, in seconds."""
+        return self._retry.delays
+
+    @property
+    def capabilities(self) -> dict[str, bool]:
+        """What the server was seen to honour, per request kind (absent: not yet known)."""
+        return self._planner.capabilities
+
+    @property
+    def adapters(self) -> tuple[str, ...] | None:
+        """The served model and adapter names, once listed (preflight or :meth:`list_models`)."""
+        return self._models
+
     def chat(self, messages: Sequence[Message], **options: Any) -> ChatResult:
         """Answer ``messages`` (options as in :class:`ChatBackend`), retrying transient faults."""
-        start = time.perf_counter()
-        body, choices, mode = self._body(messages, options)
+        tally = CallTally()
+        plan = self._planner.plan(messages, options, tally)
         try:
-            data = self._post(body)
-        except _StructuredRejected:
-            self._structured_ok = False
-            body, choices, mode = self._body(messages, options)
-            data = self._post(body)
-        return self._result(data, body, choices, mode, options, start)
+            params, request = next(plan)
+            while True:
+                try:
+                    reply = self._retry.run(partial(self._create, params), tally, request)
+                except Rejected as exc:
+                    params, request = plan.throw(exc)
+                    continue
+                params, request = plan.send(reply)
+        except StopIteration as stop:
+            return stop.value
+        finally:
+            self._account(tally)
 
     async def achat(self, messages: Sequence[Message], **options: Any) -> ChatResult:
         """Awaitable :meth:`chat`; many episodes can wait at once under the concurrency limit."""
-        start = time.perf_counter()
-        body, choices, mode = self._body(messages, options)
+        tally = CallTally()
+        plan = self._planner.plan(messages, options, tally)
         try:
-            data = await self._apost(body)
-        except _StructuredRejected:
-            self._structured_ok = False
-            body, choices, mode = self._body(messages, options)
-            data = await self._apost(body)
-        return self._result(data, body, choices, mode, options, start)
+            params, request = next(plan)
+            while True:
+                try:
+                    reply = await self._retry.arun(partial(self._acreate, params), tally, request)
+                except Rejected as exc:
+                    params, request = plan.throw(exc)
+                    continue
+                params, request = plan.send(reply)
+        except StopIteration as stop:
+            return stop.value
+        finally:
+            self._account(tally)
 
     def stream(self, messages: Sequence[Message], **options: Any) -> Iterator[str]:
         """Yield the reply's text as it arrives (``n=1``, no ``choices``); usage is metered.
 
-        Failures before the first byte are retried like :meth:`chat`; a stream cut off midway
-        raises :class:`BackendError` rather than pretending the text is complete.
+        Failures before the first byte are retried like :meth:`chat`; a stream that breaks
+        off midway raises :class:`BackendError` rather than pretending the text is complete.
+        A stream that simply ends (no ``[DONE]``, as ``transformers serve`` sends) is complete.
         """
-        start = time.perf_counter()
-        body = self._stream_body(messages, options)
-        for attempt in range(self.max_retries + 1):
-            try:
-                with self._sem, self._client.stream("POST", "/chat/completions", json=body) as r:
-                    if r.status_code != 200:
-                        r.read()
-                        self._check(r, body)
-                    events = SSEParser()
-                    for line in r.iter_lines():
-                        yield from events.feed(line)
-                    self._meter_stream(events.finish(), options, start)
-                    return
-            except httpx.TimeoutException as exc:
-                failure = _Retry(f"timed out: {exc!r}", timeout=True)
-            except httpx.TransportError as exc:
-                failure = _Retry(f"transport error: {exc!r}")
-            except _Retry as exc:
-                failure = exc
-            if attempt < self.max_retries:
-                time.sleep(self._delay(attempt, failure))
-        raise self._give_up(failure)
+        params, request, tally, start = self._stream_start(messages, options)
+        try:
+            with self._sem:
+                chunks = self._retry.run(lambda: self._raw_create(self._client, params), tally,
+                                         request)  # fmt: skip
+                with chunks:
+                    usage = None
+                    try:
+                        for chunk in chunks:
+                            usage = chunk.usage or usage
+                            yield from _deltas(chunk)
+                    except openai.OpenAIError as exc:
+                        raise self._broken(exc, tally) from exc
+            self._meter(usage, options.get("adapter"), start, tally)
+        finally:
+            self._account(tally)
 
     async def astream(self, messages: Sequence[Message], **options: Any) -> AsyncIterator[str]:
         """Async :meth:`stream`."""
-        start = time.perf_counter()
-        body = self._stream_body(messages, options)
+        params, request, tally, start = self._stream_start(messages, options)
         client, sem = self._loop_state()
-        for attempt in range(self.max_retries + 1):
-            try:
-                async with sem, client.stream("POST", "/chat/completions", json=body) as r:
-                    if r.status_code != 200:
-                        await r.aread()
-                        self._check(r, body)
-                    events = SSEParser()
-                    async for line in r.aiter_lines():
-                        for text in events.feed(line):
-                            yield text
-                    self._meter_stream(events.finish(), options, start)
-                    return
-            except httpx.TimeoutException as exc:
-                failure = _Retry(f"timed out: {exc!r}", timeout=True)
-            except httpx.TransportError as exc:
-                failure = _Retry(f"transport error: {exc!r}")
-            except _Retry as exc:
-                failure = exc
-            if attempt < self.max_retries:
-                await asyncio.sleep(self._delay(attempt, failure))
-        raise self._give_up(failure)
+        try:
+            async with sem:
+                chunks = await self._retry.arun(lambda: self._araw_create(client, params),
+                                                tally, request)  # fmt: skip
+                async with chunks:
+                    usage = None
+                    try:
+                        async for chunk in chunks:
+                            usage = chunk.usage or usage
+                            for text in _deltas(chunk):
+                                yield text
+                    except openai.OpenAIError as exc:
+                        raise self._broken(exc, tally) from exc
+            self._meter(usage, options.get("adapter"), start, tally)
+        finally:
+            self._account(tally)
 
     def list_models(self) -> list[str]:
-        """Model and adapter ids the server serves (``GET /models``)."""
+        """Model and adapter ids the server serves (``GET /models``), retried like a chat."""
+        tally = CallTally()
         try:
-            response = self._client.get("/models")
-        except httpx.TransportError as exc:
-            raise BackendError(f"cannot reach {self.base_url}: {exc}") from exc
-        self._check(response, {})
-        return [str(m.get("id")) for m in response.json().get("data", [])]
+            page = self._retry.run(
+                lambda: self._client.models.list(extra_headers=self._headers), tally,
+                Request(route="models"),
+            )  # fmt: skip
+        finally:
+            self._account(tally)
+        return self._keep_models(page)
+
+    async def alist_models(self) -> list[str]:
+        """Awaitable :meth:`list_models`, on the running loop's client."""
+        client, sem = self._loop_state()
+
+        async def send() -> Any:
+            async with sem:
+                return await client.models.list(extra_headers=self._headers)
+
+        tally = CallTally()
+        try:
+            page = await self._retry.arun(send, tally, Request(route="models"))
+        finally:
+            self._account(tally)
+        return self._keep_models(page)
 
     def close(self) -> None:
         """Close the HTTP clients and run the close hooks (once)."""
@@ -273,9 +283,7 @@ class OpenAIBackend:
 
     async def aclose(self) -> None:
         """Close the current event loop's async client, then everything :meth:`close` does."""
-        state = self._async.pop(asyncio.get_running_loop(), None)
-        if state is not None:
-            await state[0].aclose()
+        await self._close_loop_client()
         self.close()
 
     def __enter__(self) -> OpenAIBackend:
@@ -284,51 +292,29 @@ class OpenAIBackend:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # -- requests and retries -----------------------------------------------------------
+    # -- transport ------------------------------------------------------------------------
 
-    def _post(self, body: dict[str, Any]) -> dict[str, Any]:
-        for attempt in range(self.max_retries + 1):
-            try:
-                with self._sem:
-                    response = self._client.post("/chat/completions", json=body)
-                self._check(response, body)
-                return parse_json(response)
-            except httpx.TimeoutException as exc:
-                failure = _Retry(f"timed out after {self._timeout.read}s: {exc!r}", timeout=True)
-            except httpx.TransportError as exc:
-                failure = _Retry(f"transport error: {exc!r}")
-            except _Retry as exc:
-                failure = exc
-            if attempt < self.max_retries:
-                time.sleep(self._delay(attempt, failure))
-        raise self._give_up(failure)
+    def _create(self, params: dict[str, Any]) -> Any:
+        with self._sem:
+            return self._raw_create(self._client, params)
 
-    async def _apost(self, body: dict[str, Any]) -> dict[str, Any]:
+    async def _acreate(self, params: dict[str, Any]) -> Any:
         client, sem = self._loop_state()
-        for attempt in range(self.max_retries + 1):
-            try:
-                async with sem:
-                    response = await client.post("/chat/completions", json=body)
-                self._check(response, body)
-                return parse_json(response)
-            except httpx.TimeoutException as exc:
-                failure = _Retry(f"timed out after {self._timeout.read}s: {exc!r}", timeout=True)
-            except httpx.TransportError as exc:
-                failure = _Retry(f"transport error: {exc!r}")
-            except _Retry as exc:
-                failure = exc
-            if attempt < self.max_retries:
-                await asyncio.sleep(self._delay(attempt, failure))
-        raise self._give_up(failure)
+        async with sem:
+            return await self._araw_create(client, params)
 
-    def _loop_state(self) -> tuple[httpx.AsyncClient, asyncio.Semaphore]:
+    def _raw_create(self, client: openai.OpenAI, params: dict[str, Any]) -> Any:
+        return client.chat.completions.create(**params, extra_headers=self._headers)
+
+    async def _araw_create(self, client: openai.AsyncOpenAI, params: dict[str, Any]) -> Any:
+        return await client.chat.completions.create(**params, extra_headers=self._headers)
+
+    def _loop_state(self) -> tuple[openai.AsyncOpenAI, asyncio.Semaphore]:
         """Return the running loop's client and semaphore (both are bound to their loop)."""
         loop = asyncio.get_running_loop()
         state = self._async.get(loop)
         if state is None:
-            client = httpx.AsyncClient(
-                base_url=self.base_url, headers=self._headers, timeout=self._timeout
-            )
+            client = openai.AsyncOpenAI(**self._sdk_args)
             state = self._async[loop] = (client, asyncio.Semaphore(self.max_concurrency))
             on_loop_close(self._close_loop_client)
         return state
@@ -337,103 +323,66 @@ class OpenAIBackend:
         """Close the running loop's async client (registered with :func:`on_loop_close`)."""
         state = self._async.pop(asyncio.get_running_loop(), None)
         if state is not None:
-            await state[0].aclose()
+            await state[0].close()
 
-    def _check(self, response: httpx.Response, body: Mapping[str, Any]) -> None:
-        """Raise the right error for a non-200 response (``_Retry`` for transient ones)."""
-        status = response.status_code
-        if status == 200:
-            return
-        detail = error_detail(response)
-        if status in (401, 403):
-            raise AuthenticationError(
-                f"{self.base_url} refused the credentials (HTTP {status}): {detail}; "
-                "check api_key / COSPLAY_LLM_API_KEY / OPENAI_API_KEY"
-            )
-        if status == 404:
-            raise ModelNotFoundError(
-                f"{self.base_url} has no model {body.get('model', self.model)!r} (HTTP 404): "
-                f"{detail}; GET {self.base_url}/models lists what it serves"
-            )
-        if status in (408, 429) or status >= 500:
-            raise _Retry(f"HTTP {status}: {detail}", retry_after(response))
-        if status in (400, 422) and is_structured(body):
-            raise _StructuredRejected(detail)
-        raise BackendError(f"{self.base_url} rejected the request (HTTP {status}): {detail}")
-
-    def _delay(self, attempt: int, failure: _Retry) -> float:
-        base = min(self.backoff_max, self.backoff_base * 2**attempt)
-        with self._rng_lock:
-            delay = base * (0.5 + 0.5 * self._rng.random())
-        if failure.retry_after is not None:
-            delay = max(delay, min(failure.retry_after, self.backoff_max))
-        self.retry_delays.append(delay)
-        return delay
-
-    def _give_up(self, failure: _Retry) -> BackendError:
-        kind = BackendTimeout if failure.timeout else BackendError
-        return kind(
-            f"{self.base_url}: gave up after {self.max_retries + 1} attempts; last: {failure}"
-        )
-
-    # -- bodies and results ---------------------------------------------------------------
-
-    def _body(
+    def _stream_start(
         self, messages: Sequence[Message], options: Mapping[str, Any]
-    ) -> tuple[dict[str, Any], list[str] | None, str | None]:
-        opts = resolve_options(options)
-        check_options(
-            messages, opts["n"], opts["temperature"], opts["top_p"], opts["max_tokens"],
-            opts["choices"],
-        )  # fmt: skip
-        choices = list(opts["choices"]) if opts["choices"] is not None else None
-        mode = None
-        if choices is not None:
-            mode = self.structured if self._structured_ok else "parsed"
-        body = build_body(self.model, [dict(m) for m in messages], opts, mode, self.extra_body)
-        return body, choices, mode
-
-    def _stream_body(self, messages: Sequence[Message], options: Mapping[str, Any]) -> dict:
+    ) -> tuple[dict[str, Any], Request, CallTally, float]:
         if options.get("n", 1) != 1 or options.get("choices") is not None:
             raise ValueError("stream() takes n=1 and no choices; use chat() for those")
-        body, _, _ = self._body(messages, options)
-        body["stream"] = True
-        body["stream_options"] = {"include_usage": True}
-        return body
+        opts = resolve_options(options)
+        check_options(
+            messages, 1, opts["temperature"], opts["top_p"], opts["max_tokens"], None
+        )  # fmt: skip
+        model = opts["adapter"] or self.model
+        params = request_params(model, [dict(m) for m in messages], opts, None, 1, opts["seed"],
+                                self.extra_body)  # fmt: skip
+        params.update(stream=True, stream_options={"include_usage": True})
+        return params, Request(model), CallTally(), time.perf_counter()
 
-    def _result(
-        self,
-        data: Mapping[str, Any],
-        body: Mapping[str, Any],
-        choices: list[str] | None,
-        mode: str | None,
-        options: Mapping[str, Any],
-        start: float,
-    ) -> ChatResult:
-        try:
-            items = sorted(data["choices"], key=lambda c: int(c.get("index", 0)))
-            texts = [str((c.get("message") or {}).get("content") or "") for c in items]
-            reasons = [str(c.get("finish_reason") or "") for c in items]
-        except (KeyError, TypeError, AttributeError) as exc:
-            raise BackendError(f"{self.base_url} sent a malformed completion: {exc!r}") from exc
-        raw = data.get("usage") or {}
-        usage = Usage(
-            int(raw.get("prompt_tokens") or 0),
-            int(raw.get("completion_tokens") or 0),
-            time.perf_counter() - start,
-        )
-        adapter = options.get("adapter")
-        self.meter.record(usage, adapter)
-        chosen = [match_choice(t, choices) for t in texts] if choices is not None else []
-        model = str(data.get("model") or body["model"])
-        return ChatResult(texts, usage, model, adapter, chosen, reasons, mode)
+    def _broken(self, exc: Exception, tally: CallTally) -> BackendError:
+        fault = classify(exc)
+        tally.fault(fault.kind)
+        return BackendError(f"{self.base_url}: the stream broke off: {fault.message}")
 
-    def _meter_stream(self, usage: Mapping[str, Any], options: Mapping, start: float) -> None:
+    def _meter(self, usage: Any, adapter: str | None, start: float, tally: CallTally) -> None:
         self.meter.record(
             Usage(
-                int(usage.get("prompt_tokens") or 0),
-                int(usage.get("completion_tokens") or 0),
+                int(getattr(usage, "prompt_tokens", 0) or 0),
+                int(getattr(usage, "completion_tokens", 0) or 0),
                 time.perf_counter() - start,
             ),
-            options.get("adapter"),
+            adapter,
         )
+        tally.calls = 1
+
+    def _keep_models(self, page: Any) -> list[str]:
+        ids = [str(getattr(m, "id", "")) for m in (getattr(page, "data", None) or [])]
+        self._models = tuple(ids)
+        return ids
+
+    def _account(self, tally: CallTally) -> None:
+        """Add a call's tally to the run's totals and to the episode's ledger."""
+        if not (tally.requests or tally.calls):
+            return
+        self.stats.add(tally)
+        ledger = current_ledger()
+        if ledger is not None:
+            ledger.add(self.name, tally)
+
+
+def _request_headers(api_key: str | None, headers: Mapping[str, str]) -> dict[str, Any]:
+    """Per-request headers: our key or none, and no organisation or project from the env."""
+    out: dict[str, Any] = {"OpenAI-Organization": openai.Omit(), "OpenAI-Project": openai.Omit()}
+    if not any(k.lower() == "authorization" for k in headers):
+        out["Authorization"] = f"Bearer {api_key}" if api_key else openai.Omit()
+    return out
+
+
+def _deltas(chunk: Any) -> list[str]:
+    """The text a stream chunk adds to sample 0."""
+    return [
+        str(c.delta.content)
+        for c in chunk.choices or []
+        if int(getattr(c, "index", 0) or 0) == 0 and c.delta is not None and c.delta.content
+    ]
