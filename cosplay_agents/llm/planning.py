@@ -78,7 +78,7 @@ class CallPlanner:
         model = opts["adapter"] or self.model
         choices = list(opts["choices"]) if opts["choices"] is not None else None
         n, texts, reasons, chosen = opts["n"], [], [], []
-        tokens, served, labels, emulated = [0, 0], "", set(), False
+        tokens, served, labels, emulated, plain = [0, 0], "", set(), False, False
         while len(texts) < n:
             mode = self.mode() if choices is not None else None
             want = 1 if emulated or self.capabilities.get("n") is False else n - len(texts)
@@ -100,8 +100,7 @@ class CallPlanner:
             usage = getattr(reply, "usage", None)
             tokens[0] += int(getattr(usage, "prompt_tokens", 0) or 0)
             tokens[1] += int(getattr(usage, "completion_tokens", 0) or 0)
-            if mode == "parsed":
-                tally.parsed += 1
+            plain = plain or mode == "parsed"
             for text, reason in items:
                 texts.append(text)
                 reasons.append(reason)
@@ -112,6 +111,7 @@ class CallPlanner:
                 chosen.append(pick)
         if n > 1:
             tally.n["emulated" if emulated else "native"] = 1
+        tally.parsed += int(plain)
         self.check_model(served, model, tally)
         usage = Usage(tokens[0], tokens[1], time.perf_counter() - start)
         self.meter.record(usage, opts["adapter"])

@@ -96,7 +96,10 @@ def test_openai_backend_requires_base_url(monkeypatch):
     with pytest.raises(BackendError, match="no base URL given"):
         OpenAIBackend("m")
     monkeypatch.setenv("OPENAI_BASE_URL", "http://127.0.0.1:9/v1")
-    monkeypatch.setenv("OPENAI_API_KEY", "k-env")
+    with pytest.raises(BackendError, match="no base URL given"):
+        OpenAIBackend("m")  # the SDK's own variables are never read
+    monkeypatch.setenv("COSPLAY_LLM_BASE_URL", "http://127.0.0.1:9/v1")
+    monkeypatch.setenv("COSPLAY_LLM_API_KEY", "k-env")
     backend = OpenAIBackend("m")
     assert backend.base_url == "http://127.0.0.1:9/v1"
     assert backend._headers["Authorization"] == "Bearer k-env"
