@@ -11,8 +11,12 @@ import numpy as np
 
 from cosplay_envs.core import ScenarioError, require_field
 from cosplay_envs.games import avalon as rules
+from cosplay_envs.scenario import check_fields, scenario_int, shown
 
-__all__ = ["load_scenario"]
+__all__ = ["FIELDS", "load_scenario"]
+
+#: The scenario's fields (see the env card's Scenario format); any other key is refused.
+FIELDS = ("roles", "leader", "fails", "rejections")
 
 
 def load_scenario(state: Any, rounds: int) -> rules.AvalonGame:
@@ -21,6 +25,7 @@ def load_scenario(state: Any, rounds: int) -> rules.AvalonGame:
     The format is the env card's (``raw_env``, Scenario format); every field is checked here
     so that a hand-written scenario fails with the field's name, not deep in the rules.
     """
+    check_fields(state, FIELDS)
     roles = require_field(state, "roles", f"a list of 5 role names: {list(rules.DEFAULT_ROLES)}")
     if (
         not isinstance(roles, list | tuple)
@@ -28,11 +33,12 @@ def load_scenario(state: Any, rounds: int) -> rules.AvalonGame:
         or sorted(roles) != sorted(rules.DEFAULT_ROLES)
     ):
         raise ScenarioError(
-            f"field 'roles' must be a permutation of {list(rules.DEFAULT_ROLES)}, got {roles!r}"
+            f"field 'roles' must be a permutation of {list(rules.DEFAULT_ROLES)}, "
+            f"got {shown(roles)}"
         )
     leader = require_field(state, "leader", "a seat 0-4")
     if isinstance(leader, bool) or not isinstance(leader, int | np.integer) or not 0 <= leader < 5:
-        raise ScenarioError(f"field 'leader' must be a seat 0-4, got {leader!r}")
+        raise ScenarioError(f"field 'leader' must be a seat 0-4, got {shown(leader)}")
     fails = state.get("fails", [])
     if not isinstance(fails, list | tuple) or not all(
         # At most one Fail card per evil player on the team: 0..min(team size, 2).
@@ -43,14 +49,12 @@ def load_scenario(state: Any, rounds: int) -> rules.AvalonGame:
     ):
         raise ScenarioError(
             "field 'fails' must list Fail counts (0..2, at most the team size) of played "
-            f"quests, got {fails!r}"
+            f"quests, got {shown(fails)}"
         )
     decided = sum(c == 0 for c in fails) >= 3 or sum(c > 0 for c in fails) >= 3
     if len(fails) > 4 or decided:
         raise ScenarioError(f"field 'fails' {list(fails)!r} describes a game already decided")
-    rejections = state.get("rejections", 0)
-    if isinstance(rejections, bool) or not isinstance(rejections, int) or not 0 <= rejections < 5:
-        raise ScenarioError(f"field 'rejections' must be 0-4, got {rejections!r}")
+    rejections = scenario_int(state.get("rejections", 0), "rejections", 0, 4)
     return rules.AvalonGame(
         roles, int(leader), rounds=rounds, fails=list(fails), rejections=rejections
     )

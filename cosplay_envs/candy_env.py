@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import candy
+from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["CandyCrushEnv", "CandySnapshot"]
 
@@ -278,6 +279,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
 
     def _load(self, state: Mapping[str, Any]) -> None:
         """Validate and load a scenario state; errors name the offending field."""
+        check_fields(state, ("board", "moves_left", "score"))
         accepted = "an 8x8 list of colour indices 0-3"
         board = core.require_grid(
             core.require_field(state, "board", accepted),
@@ -286,11 +288,6 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
             allowed=range(candy.N_COLOURS),
             accepted="colour indices 0-3",
         )
-        unknown = sorted(str(k) for k in set(state) - {"board", "moves_left", "score"})
-        if unknown:  # a misspelt optional field would otherwise be dropped without a word
-            raise core.ScenarioError(
-                f"unknown scenario field(s) {unknown}; accepted: 'board', 'moves_left', 'score'"
-            )
         lines = np.argwhere(candy.matched_mask(board))
         if lines.size:
             r, c = (int(v) for v in lines[0])
@@ -299,15 +296,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
                 "a scenario board must be stable"
             )
         moves_left = core.require_field(state, "moves_left", "an integer >= 1")
-        if isinstance(moves_left, bool) or not isinstance(moves_left, int | np.integer):
-            raise core.ScenarioError(f"field 'moves_left' must be an integer, got {moves_left!r}")
-        if moves_left < 1:
-            raise core.ScenarioError(f"field 'moves_left' must be >= 1, got {moves_left}")
-        score = state.get("score", 0)
-        if isinstance(score, bool) or not isinstance(score, int | np.integer) or score < 0:
-            raise core.ScenarioError(f"field 'score' must be an integer >= 0, got {score!r}")
-        self._moves_left = int(moves_left)
-        self._score = int(score)
+        self._moves_left = scenario_int(moves_left, "moves_left", 1)
+        self._score = scenario_int(state.get("score", 0), "score")
         if not candy.has_matching_swap(board):
             board = candy.reshuffle(board, self.np_random)
             self._reshuffles += 1

@@ -20,8 +20,16 @@ from gymnasium.error import DependencyNotInstalled
 
 from cosplay_envs import core
 from cosplay_envs.games import mario_features, mario_ram
+from cosplay_envs.scenario import check_fields, scenario_int, shown
 
 __all__ = ["ACTIONS", "BUTTONS", "MarioSnapshot", "SuperMarioEnv"]
+
+#: Most no-op frames a start may take (scenario ``start_noops``, ``max_start_noops``): about
+#: 17 s of game time, far past the paper's 0-30 and well before the level timer (400 game
+#: seconds) would end the episode inside the emulator.
+MAX_START_NOOPS = 1000
+#: Most actions a scenario replay may hold: more than the level timer lets Mario take.
+MAX_REPLAY_ACTIONS = 5000
 
 #: The paper's seven actions, in action-id order.
 ACTIONS: tuple[str, ...] = ("noop", "right", "right+A", "A", "left", "left+A", "down")
@@ -216,8 +224,15 @@ class SuperMarioEnv(gym.Env):
             raise ValueError(f"stage must be an integer in 1..4, got {stage!r}")
         if not (isinstance(frame_skip, int) and frame_skip >= 1):
             raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
-        if not (isinstance(max_start_noops, int) and max_start_noops >= 0):
-            raise ValueError(f"max_start_noops must be >= 0, got {max_start_noops!r}")
+        if (
+            isinstance(max_start_noops, bool)
+            or not isinstance(max_start_noops, int)
+            or not 0 <= max_start_noops <= MAX_START_NOOPS
+        ):
+            raise ValueError(
+                f"max_start_noops must be an integer from 0 to {MAX_START_NOOPS}, "
+                f"got {shown(max_start_noops)}"
+            )
         backend = _load_backend()
         self.render_mode = render_mode
         self.world, self.stage = world, stage
@@ -323,13 +338,14 @@ class SuperMarioEnv(gym.Env):
                 "field 'state' must be a MarioSnapshot from env.snapshot() or a dict "
                 f"{{'start_noops': int, 'actions': [int]}}, got {type(state).__name__}"
             )
+        check_fields(state, ("start_noops", "actions"))
         noops = core.require_field(state, "start_noops", "a non-negative integer")
-        if isinstance(noops, bool) or not isinstance(noops, int) or noops < 0:
-            raise core.ScenarioError(f"field 'start_noops' must be an integer >= 0, got {noops!r}")
+        noops = scenario_int(noops, "start_noops", 0, MAX_START_NOOPS)
         actions = state.get("actions", [])
-        if not isinstance(actions, list | tuple):
+        if not isinstance(actions, list | tuple) or len(actions) > MAX_REPLAY_ACTIONS:
             raise core.ScenarioError(
-                f"field 'actions' must be a list of action ids, got {actions!r}"
+                f"field 'actions' must be a list of at most {MAX_REPLAY_ACTIONS} action ids, "
+                f"got {shown(actions)}"
             )
         try:
             ids = [core.action_index(a, len(ACTIONS)) for a in actions]

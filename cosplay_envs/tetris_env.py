@@ -13,6 +13,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import tetris as rules
+from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["TetrisEnv", "TetrisSnapshot"]
 
@@ -276,6 +277,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         return self._game
 
     def _load(self, state: Any) -> tuple[rules.TetrisGame, int]:
+        check_fields(state, _SCENARIO_FIELDS)
         board = core.require_grid(
             core.require_field(state, "board", "a 20x10 list of 0/1, row 0 at the top"),
             "board",
@@ -283,11 +285,6 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             allowed=(0, 1),
             accepted="0 (empty) or 1 (filled)",
         )
-        unknown = sorted(str(k) for k in set(state) - set(_SCENARIO_FIELDS))
-        if unknown:  # a misspelt optional field would otherwise be dropped without a word
-            raise core.ScenarioError(
-                f"unknown scenario field(s) {unknown}; accepted: {', '.join(_SCENARIO_FIELDS)}"
-            )
         full = np.flatnonzero(board.all(axis=1))
         if full.size:
             raise core.ScenarioError(
@@ -320,10 +317,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
 
     @staticmethod
     def _count(state: Mapping[str, Any], field: str) -> int:
-        value = state.get(field, 0)
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-            raise core.ScenarioError(f"field {field!r} must be a non-negative int, got {value!r}")
-        return int(value)
+        return scenario_int(state.get(field, 0), field)
 
     def _observe(self) -> tuple[dict[str, Any], dict[str, Any]]:
         game = self._require_game()

@@ -10,7 +10,6 @@ import numpy as np
 from gymnasium import spaces
 
 from cosplay_envs.core import (
-    ScenarioError,
     action_index,
     check_snapshot,
     discrete_observation_space,
@@ -20,6 +19,7 @@ from cosplay_envs.core import (
     set_np_random,
 )
 from cosplay_envs.games import twenty48 as rules
+from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["TwentyFortyEightEnv", "TwentyFortyEightSnapshot"]
 
@@ -351,10 +351,8 @@ class TwentyFortyEightEnv(gym.Env):
 
 def _load_scenario(state: Any) -> tuple[rules.Board, int]:
     """Validate a scenario dict and return (board of exponents, starting score)."""
+    check_fields(state, ("board", "score"))
     grid = require_field(state, "board", "a 4x4 list of tile values, 0 = empty")
-    unknown = sorted(str(k) for k in set(state) - {"board", "score"})
-    if unknown:  # a misspelt optional field would otherwise be dropped without a word
-        raise ScenarioError(f"unknown scenario field(s) {unknown}; accepted: 'board', 'score'")
     values = require_grid(
         grid,
         "board",
@@ -362,7 +360,5 @@ def _load_scenario(state: Any) -> tuple[rules.Board, int]:
         allowed=_TILE_VALUES,
         accepted=f"0 or a power of two from 2 to {_TILE_VALUES[-1]}",
     )
-    score = state.get("score", 0)
-    if isinstance(score, bool) or not isinstance(score, int | np.integer) or score < 0:
-        raise ScenarioError(f"field 'score' must be a non-negative integer, got {score!r}")
-    return rules.from_values(values.tolist()), int(score)
+    score = scenario_int(state.get("score", 0), "score")
+    return rules.from_values(values.tolist()), score

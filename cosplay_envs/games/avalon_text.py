@@ -88,10 +88,21 @@ def parse_quest_card(text: str) -> bool | None:
     return _polar_choice(text, _SUCCESS, _FAIL)
 
 
+#: Seat numbers are read only this long: any longer token is no seat (and ``int`` of a
+#: 5,000-digit token would raise Python's integer-size ``ValueError`` instead).
+_MAX_DIGITS = 6
+_OFF_TABLE = 10**_MAX_DIGITS
+
+
+def _number(token: str) -> int:
+    """A seat token as an int; an over-long one as a number off every table."""
+    return int(token) if len(token) <= _MAX_DIGITS else _OFF_TABLE
+
+
 def _integers(text: str) -> list[int]:
     bracket = re.search(r"[\[(]([^\])]*)[\])]", text)
     source = bracket.group(1) if bracket else text
-    return [int(token) for token in re.findall(r"\d+", source)]
+    return [_number(token) for token in re.findall(r"\d+", source)]
 
 
 def parse_team(text: str, size: int, n_players: int) -> tuple[int, ...] | None:
@@ -113,7 +124,7 @@ def parse_team(text: str, size: int, n_players: int) -> tuple[int, ...] | None:
 def parse_target(text: str, n_players: int) -> int | None:
     """The first seat number named in the text, or ``None`` if there is none on the table."""
     for token in re.findall(r"\d+", text):
-        seat = int(token)
+        seat = _number(token)
         return seat if 0 <= seat < n_players else None
     return None
 

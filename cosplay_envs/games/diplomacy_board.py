@@ -17,8 +17,10 @@ import numpy as np
 
 from cosplay_envs.core import ScenarioError, require_field
 from cosplay_envs.games.diplomacy_text import POWERS, VICTORY_CENTRES, unit_location
+from cosplay_envs.scenario import check_fields, scenario_int, shown, unique_folded
 
 __all__ = [
+    "SCENARIO_FIELDS",
     "CHANNELS",
     "ProvinceBits",
     "common_board",
@@ -322,6 +324,10 @@ def player_board(
     return np.ndarray((len(flat) // width, width), _INT8, flat)
 
 
+#: The scenario's fields (the env card's Scenario format); any other key is refused.
+SCENARIO_FIELDS = ("phase", "units", "centers", "phases_processed")
+
+
 def validate_scenario(
     state: Any,
     is_valid_unit: Callable[[str], Any],
@@ -333,11 +339,12 @@ def validate_scenario(
     Powers may be named in any case; those not listed get no units or centres. Raises
     :class:`~cosplay_envs.core.ScenarioError` naming the field that is wrong.
     """
+    check_fields(state, SCENARIO_FIELDS)
     phase = require_field(state, "phase", "a phase such as 'S1901M', 'F1905M' or 'W1901A'")
     if not isinstance(phase, str) or not _SCENARIO_PHASE.match(phase.upper()):
         raise ScenarioError(
             f"field 'phase' must be a movement or adjustment phase like 'S1901M', 'F1901M' "
-            f"or 'W1901A', got {phase!r}"
+            f"or 'W1901A', got {shown(phase)}"
         )
     tables: dict[str, dict[str, list[str]]] = {}
     fields = (("units", "power -> ['A PAR', 'F STP/SC', ...]"), ("centers", "power -> ['PAR']"))
@@ -346,26 +353,26 @@ def validate_scenario(
         if not isinstance(raw, Mapping):
             raise ScenarioError(f"field {field!r} must be a dict {accepted}")
         table: dict[str, list[str]] = {p: [] for p in POWERS}
-        for power, items in raw.items():
-            if str(power).upper() not in table or not isinstance(items, list | tuple):
-                raise ScenarioError(f"field {field!r} has a bad entry {power!r}: {accepted}")
+        for power, items in unique_folded(raw, field).items():
+            if power not in table or not isinstance(items, list | tuple):
+                raise ScenarioError(f"field {field!r} has a bad entry {shown(power)}: {accepted}")
+            if not all(isinstance(x, str) for x in items):
+                raise ScenarioError(f"field {field!r}.{power} must list strings: {accepted}")
             # One space between words: the engine's own spelling ("a  par" -> "A PAR").
-            table[str(power).upper()] = sorted(" ".join(str(x).upper().split()) for x in items)
+            table[power] = sorted(" ".join(x.upper().split()) for x in items)
         tables[field] = table
     seen: set[str] = set()
     for unit in (u for us in tables["units"].values() for u in us):
         if not _is_unit(is_valid_unit, unit) or unit_location(unit) in seen:
-            raise ScenarioError(f"field 'units' has an invalid or doubled unit {unit!r}")
+            raise ScenarioError(f"field 'units' has an invalid or doubled unit {shown(unit)}")
         seen.add(unit_location(unit))
     owned = [c for cs in tables["centers"].values() for c in cs]
     bad = sorted({c for c in owned if c not in supply_centres or owned.count(c) > 1})
     if bad:
         raise ScenarioError(f"field 'centers' has unknown or doubled supply centres {bad}")
-    processed = state.get("phases_processed", 0)
-    if isinstance(processed, bool) or not isinstance(processed, int):
-        raise ScenarioError("field 'phases_processed' must be an int")
-    if not 0 <= processed < max_phases:
-        raise ScenarioError(f"field 'phases_processed' must be in [0, {max_phases})")
+    processed = scenario_int(
+        state.get("phases_processed", 0), "phases_processed", 0, max_phases - 1
+    )
     return phase.upper(), tables, processed
 
 
