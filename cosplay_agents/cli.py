@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosplay_agents.core.seeding import seeds_argument
+from cosplay_agents.explorer import cli as explorer_cli
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import play, replay
 from cosplay_agents.harness.opponents import OpponentSpec
@@ -284,7 +285,12 @@ register_subcommand("replay", "print an episode from its MCAP file", _configure_
 register_subcommand(
     "play", "play a game in the terminal, seeing the agent's text", _configure_play, _run_play
 )
-for _command in (*skills_cli.SUBCOMMANDS, *training_cli.SUBCOMMANDS, *retention_cli.SUBCOMMANDS):
+for _command in (
+    *skills_cli.SUBCOMMANDS,
+    *training_cli.SUBCOMMANDS,
+    *retention_cli.SUBCOMMANDS,
+    *explorer_cli.SUBCOMMANDS,
+):
     register_subcommand(*_command)
 
 

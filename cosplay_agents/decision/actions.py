@@ -111,7 +111,7 @@ def choose_action(
         request = ChatRequest("action", messages, adapter)
         result = yield request
         calls.append(call_record(request, result))
-        chosen, method = parse_diplomacy_orders(result.text, legal_orders, flat)
+        chosen, method = parse_diplomacy_orders(result.text, legal_orders, flat, prompt=messages)
         text, defaulted = complete_orders(chosen, legal_orders)
         counts["units_defaulted"] += defaulted
         return ActionChoice(text, text, method, int(not chosen), result, flat, flat, cut)
@@ -128,7 +128,7 @@ def choose_action(
         calls.append(call_record(request, result))
         parsed = _parse_constrained(result, names) if choices else None
         if parsed is None:
-            parsed = parse_choice(result.text, names)
+            parsed = parse_choice(result.text, names, prompt=messages)
         if parsed.ok:
             k = int(parsed.index)  # type: ignore[arg-type]
             return ActionChoice(ids[k], names[k], parsed.method, 0, result, names, ids, cut)
@@ -152,7 +152,7 @@ def choose_action(
     if parsed is not None and parsed.ok:
         pick = concrete[int(parsed.index)]  # type: ignore[arg-type]
         return ActionChoice(pick, pick, parsed.method, 0, result, concrete, concrete, cut)
-    action, method = parse_message_action(result.text, concrete, templates)
+    action, method = parse_message_action(result.text, concrete, templates, prompt=messages)
     if action is not None:
         return ActionChoice(action, action, method, 0, result, concrete, concrete, cut)
     default = concrete[0] if concrete else ""
@@ -213,7 +213,13 @@ def served_adapters(backend: Any) -> set[str]:
 
 
 def _parse_constrained(result: ChatResult, names: list[str]) -> Parsed | None:
-    """The backend's matched choice, as a parse result (None when it matched nothing)."""
+    """The backend's enforced choice, as a parse result (None: the reply is read as free text).
+
+    A ``"parsed"`` reply (the server did not enforce the constraint) goes through the agent's
+    own reader instead, which knows the prompt and so ignores what the reply echoes of it.
+    """
+    if result.constraint == "parsed":
+        return None
     if result.choice is not None and result.choice in names:
         return Parsed(names.index(result.choice), f"constrained:{result.constraint}")
     return None

@@ -16,6 +16,14 @@ in format" from "we guessed":
 ``None`` means the reply named nothing; the agent then takes its deterministic fallback and
 counts it. Avalon and Diplomacy get their own readers: free ``say`` / press messages, and all
 of a power's orders (one per unit, by number or in the canonical text form).
+
+Small models also echo the prompt. Given the ``prompt``, every reader first drops what the
+reply copied from it (:func:`drop_echo`): lines equal to a prompt line (board rows, stats such
+as ``Max tile: 4``, the format line), the legal list when two or more of its lines come back
+(one copied option line is an answer, and stays), and, inside the remaining lines, numbers
+whose neighbouring words are the prompt's (``... max_tile=4 ...``). So no rule reads an action
+out of the prompt's own numbers. Numbers are read only up to six digits: a longer run of
+digits is no list number, and never reaches ``int`` (whose size limit would raise).
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from cosplay_agents.decision.state import INTENTION_TAGS, format_intention
 
 __all__ = [
     "Parsed",
+    "drop_echo",
     "parse_choice",
     "parse_diplomacy_orders",
     "parse_intention",
@@ -38,8 +47,15 @@ __all__ = [
 ]
 
 _THINK = re.compile(r"<think>.*?(</think>|$)", re.IGNORECASE | re.DOTALL)
-_NUMBER_LINE = re.compile(r"^\s*[\(\[#]?(\d+)[\)\].:]?(?:\s|$)", re.MULTILINE)
-_NUMBERS = re.compile(r"(?<![\w.])(\d+)(?![\w])")
+_NUMBER_LINE = re.compile(r"^\s*[\(\[#]?(\d{1,6})[\)\].:]?(?:\s|$)", re.MULTILINE)
+_NUMBERS = re.compile(r"(?<![\w.])(\d{1,6})(?![\w])")
+_LIST_LINE = re.compile(r"^[\(\[#]?\d{1,6}[\)\].]\s")
+_PIECE = re.compile(r"\w+|[^\w\s]")
+#: What an echoed number is replaced with: no rule reads it as a number.
+_MASK = "~"
+
+#: A prompt as the readers take it: its text, or its chat messages.
+Prompt = str | Sequence[Mapping[str, str]] | None
 
 
 @dataclass(frozen=True)
@@ -72,7 +88,7 @@ def _label_value(text: str, label: str) -> str | None:
 
 
 def _as_number(value: str, n: int) -> int | None:
-    match = re.match(r"^[\(\[#]?(\d+)[\)\].]?(?:\s|$)", value.strip())
+    match = re.match(r"^[\(\[#]?(\d{1,6})[\)\].]?(?:\s|$)", value.strip())
     if match and 1 <= int(match.group(1)) <= n:
         return int(match.group(1)) - 1
     return None
@@ -103,11 +119,75 @@ def _words_index(text: str, options: Sequence[str]) -> int | None:
     return None
 
 
-def parse_choice(reply: str, options: Sequence[str], *, label: str = "ACTION") -> Parsed:
-    """Which of the numbered ``options`` (1-based in the prompt) the reply picks."""
+def _ws(text: str) -> str:
+    return re.sub(r"\s+", " ", text).strip()
+
+
+def _prompt_text(prompt: Prompt) -> str:
+    if prompt is None or isinstance(prompt, str):
+        return prompt or ""
+    return "\n".join(str(m.get("content", "")) for m in prompt)
+
+
+def drop_echo(text: str, prompt: Prompt, options: Sequence[str] = ()) -> str:
+    """``text`` without what it copied from ``prompt`` (see the module docstring).
+
+    A line equal to an option, or one copied line of the numbered list, is kept: that is how
+    a model answers. Without a prompt the text is returned as it is.
+    """
+    source = _prompt_text(prompt)
+    if not source or not text:
+        return text
+    lines = {_ws(line) for line in source.splitlines() if _ws(line)}
+    listed = [line for line in lines if _LIST_LINE.match(line)]
+    names = {_norm(o) for o in options}
+    kept: list[tuple[str, bool]] = []  # (line, holds a line of the prompt's numbered list)
+    for line in text.splitlines():
+        flat = _ws(line)
+        if flat in lines and _norm(flat) not in names and not _LIST_LINE.match(flat):
+            continue  # a board row, a stat, a header: never an answer
+        kept.append((line, any(item in flat for item in listed)))
+    copied_list = sum(1 for _, from_list in kept if from_list) >= 2
+    flat_prompt = _ws(source)
+    return "\n".join(
+        _mask_numbers(line, flat_prompt)
+        for line, from_list in kept
+        if not (from_list and copied_list)
+    )
+
+
+def _mask_numbers(line: str, flat_prompt: str) -> str:
+    """``line`` with each number whose neighbouring words are the prompt's replaced."""
+
+    def echoed(match: re.Match[str]) -> str:
+        left = list(_PIECE.finditer(line, 0, match.start()))
+        if len(left) >= 2 and _in(line[left[-2].start() : match.end()], flat_prompt):
+            return _MASK * len(match.group())
+        right = list(_PIECE.finditer(line, match.end()))
+        list_number = re.match(r"[\)\].]", line[match.end() :])
+        if not list_number and len(right) >= 2:
+            if _in(line[match.start() : right[1].end()], flat_prompt):
+                return _MASK * len(match.group())
+        return match.group()
+
+    return re.sub(r"(?<!\d)\d{1,6}(?!\d)", echoed, line)
+
+
+def _in(snippet: str, flat_prompt: str) -> bool:
+    """Whether ``snippet`` occurs in the prompt, not as part of a longer number."""
+    return re.search(rf"(?<!\d){re.escape(_ws(snippet))}(?!\d)", flat_prompt) is not None
+
+
+def parse_choice(
+    reply: str, options: Sequence[str], *, label: str = "ACTION", prompt: Prompt = None
+) -> Parsed:
+    """Which of the numbered ``options`` (1-based in the prompt) the reply picks.
+
+    With the ``prompt`` the reply answered, what the reply echoes of it is ignored.
+    """
     if not options:
         return Parsed(None, "no_options")
-    text = strip_think(reply)
+    text = drop_echo(strip_think(reply), prompt, options).strip()
     if not text:
         return Parsed(None, "empty")
     n = len(options)
@@ -155,7 +235,12 @@ def parse_intention(reply: str) -> str | None:
 
 
 def parse_message_action(
-    reply: str, options: Sequence[str], templates: Sequence[str], *, limit: int = 240
+    reply: str,
+    options: Sequence[str],
+    templates: Sequence[str],
+    *,
+    limit: int = 240,
+    prompt: Prompt = None,
 ) -> tuple[str | None, str]:
     """A talk turn (Avalon discussion, Diplomacy press): an option, or a templated message.
 
@@ -163,9 +248,10 @@ def parse_message_action(
     line starting with a template's fixed prefix keeps the model's own words (cut to
     ``limit`` characters); several press lines are kept, one per recipient. Otherwise the
     reply is read as a choice among the concrete ``options`` (which exclude the templates).
-    Returns ``(action, method)``; ``action`` None means unusable.
+    Returns ``(action, method)``; ``action`` None means unusable. With the ``prompt``, what
+    the reply echoes of it is ignored.
     """
-    text = strip_think(reply)
+    text = drop_echo(strip_think(reply), prompt, options)
     value = _label_value(text, "ACTION")
     lines = ([value] if value else []) + [ln.strip() for ln in text.splitlines() if ln.strip()]
     prefixes = [t.split("<", 1)[0] for t in templates if "<" in t]
@@ -187,16 +273,21 @@ def parse_message_action(
 
 
 def parse_diplomacy_orders(
-    reply: str, legal_orders: Mapping[str, Sequence[str]], numbered: Sequence[str]
+    reply: str,
+    legal_orders: Mapping[str, Sequence[str]],
+    numbered: Sequence[str],
+    *,
+    prompt: Prompt = None,
 ) -> tuple[dict[str, str], str]:
     """All of a power's orders from one reply: at most one per unit.
 
     Orders are read from each line in the canonical text form (``A PAR - BUR``; case and
     spacing do not matter) or as numbers of the prompt's list ``numbered`` (1-based; several per
     line, ``"ACTION: 2, 7, 12"``). The first order given for a unit wins. Returns ``(orders,
-    method)``: unit -> order for every unit the reply covered.
+    method)``: unit -> order for every unit the reply covered. With the ``prompt``, a copied
+    order list (two or more of its lines) and other echoed lines are ignored.
     """
-    text = strip_think(reply)
+    text = drop_echo(strip_think(reply), prompt, numbered)
     by_norm = {_norm(o): o for orders in legal_orders.values() for o in orders}
     unit_of = {o: unit for unit, orders in legal_orders.items() for o in orders}
     chosen: dict[str, str] = {}
@@ -216,7 +307,7 @@ def parse_diplomacy_orders(
             take(order, "text")
             continue
         if re.fullmatch(r"[\d\s,;.()\[\]]+", body):
-            for number in re.findall(r"\d+", body):
+            for number in re.findall(r"(?<!\d)\d{1,6}(?!\d)", body):
                 k = int(number)
                 if 1 <= k <= len(numbered):
                     take(numbered[k - 1], "number")
