@@ -1,9 +1,10 @@
 """The import graph: every module imports on its own, layers point down, no cycles.
 
 DESIGN.md fixes the layers of ``cosplay_agents`` (core at the bottom, then baselines, llm,
-skills, decision, harness, training, and the CLI on top) and says ``cosplay_envs`` never
-imports ``cosplay_agents``. These tests read the real source, so a new import that breaks
-the layering, closes a cycle or hides inside a function without a reason fails here.
+skills, decision, harness, training and the explorer, and the CLI on top) and says
+``cosplay_envs`` never imports ``cosplay_agents``. These tests read the real source, so a new
+import that breaks the layering, closes a cycle or hides inside a function without a reason
+fails here.
 """
 
 from __future__ import annotations
@@ -43,8 +44,23 @@ ALLOWED: dict[str, frozenset[str]] = {
     "training": frozenset(
         {"envs", "core", "baselines", "llm", "skills", "decision", "harness", "training"}
     ),
+    # The explorer reads run folders through the harness; only the CLI imports it.
+    "explorer": frozenset(
+        {"envs", "core", "baselines", "llm", "skills", "decision", "harness", "explorer"}
+    ),
     "cli": frozenset(
-        {"envs", "core", "baselines", "llm", "skills", "decision", "harness", "training", "cli"}
+        {
+            "envs",
+            "core",
+            "baselines",
+            "llm",
+            "skills",
+            "decision",
+            "harness",
+            "training",
+            "explorer",
+            "cli",
+        }
     ),
 }
 
