@@ -154,6 +154,8 @@ def read_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:
         # a record always ends with its closing brace: without one, the write was cut short
         what = "truncated" if not text.rstrip().endswith(("}", "]")) else "not valid JSON"
         raise BadRecord(path, f"{what} (line {exc.lineno} column {exc.colno}: {exc.msg})") from None
+    except ValueError as exc:  # a number too long for int(): Python's integer-size limit
+        raise BadRecord(path, f"unreadable number ({exc})") from None
     return check_record(data, path)
 
 

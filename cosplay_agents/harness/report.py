@@ -259,7 +259,7 @@ def _read_skipped(path: Path, bad: list[str]) -> dict[str, str]:
         return {}
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # decode, JSON and integer-size errors alike
         bad.append(f"bad file {path}: {type(exc).__name__}: {exc}")
         return {}
     if not isinstance(data, dict):

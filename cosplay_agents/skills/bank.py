@@ -121,6 +121,8 @@ class SkillBank:
             data = json.loads(text)
         except json.JSONDecodeError as err:
             raise BankFormatError(f"{path}: corrupt JSON at line {err.lineno}: {err.msg}") from err
+        except ValueError as err:  # a number too long for int(): Python's integer-size limit
+            raise BankFormatError(f"{path}: unreadable number ({err})") from err
         try:
             return cls.from_dict(data)
         except BankFormatError as err:

@@ -154,7 +154,7 @@ def _json_file(path: Path, required: bool = True) -> Any:
         return None
     try:
         return json.loads(path.read_bytes().decode("utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # decode, JSON and integer-size errors alike
         raise CheckpointError(path, f"unreadable ({type(exc).__name__}: {exc})") from None
 
 

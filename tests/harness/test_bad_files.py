@@ -132,3 +132,13 @@ def test_records_and_trajectories_have_the_mode_of_any_output(clean_run):
     record = record_path(clean_run, IDS[0]).stat().st_mode & 0o777
     mcap = trajectory_path(clean_run, IDS[0]).stat().st_mode & 0o777
     assert record == mcap == FILE_MODE
+
+
+def test_record_with_a_number_too_long_to_read_is_bad(clean_run, tmp_path):
+    path = tmp_path / "records" / f"{IDS[0]}.json"
+    path.parent.mkdir()
+    text = record_path(clean_run, IDS[0]).read_text()
+    path.write_text(text.replace('"seed": 0', '"seed": ' + "9" * 5000))
+    with pytest.raises(BadRecord) as info:
+        read_record(path)
+    assert info.value.reason.startswith("unreadable number (Exceeds the limit (4300 digits)")
