@@ -13,17 +13,19 @@ not here: it belongs to the benchmark harness.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
+import pettingzoo
 from gymnasium.envs.registration import register, registry
-from pettingzoo import register as register_aec
 
 __all__ = [
     "DIPLOMACY_POWERS",
     "GAMES",
     "GameEntry",
     "game_names",
+    "register_aec",
     "register_games",
     "resolve_game",
 ]
@@ -192,4 +194,26 @@ def register_games() -> None:
         if entry.kind == "gym" and entry.env_id not in registry:
             register(id=entry.env_id, entry_point=entry.entry_point, **entry.register_kwargs)
         elif entry.kind == "aec":
-            register_aec("aec", entry.env_id, entry_point=entry.entry_point)
+            register_aec(entry.env_id, entry.entry_point)
+
+
+def register_aec(env_id: str, entry_point: str) -> bool:
+    """Add an AEC game to PettingZoo's registry (``pettingzoo.make("aec", env_id)``).
+
+    The one use of ``pettingzoo.register``, a young API: should a release move it, the
+    Gymnasium games must still register and the AEC games still build through their own
+    modules (``avalon_v0.env()``), so a missing ``register`` is a warning naming the version,
+    not an ``ImportError`` of the whole package. Returns whether the game was registered.
+    """
+    register_fn = getattr(pettingzoo, "register", None)
+    if not callable(register_fn):
+        version = getattr(pettingzoo, "__version__", "unknown")
+        warnings.warn(
+            f"pettingzoo {version} has no register(); {env_id} is not in pettingzoo.make's "
+            f"registry (build it with {entry_point.replace(':', '.')}() instead)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return False
+    register_fn("aec", env_id, entry_point=entry_point)
+    return True

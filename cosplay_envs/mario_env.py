@@ -20,6 +20,7 @@ from gymnasium.error import DependencyNotInstalled
 
 from cosplay_envs import core
 from cosplay_envs.games import mario_features, mario_ram
+from cosplay_envs.mario_package import read_trackers, write_trackers
 from cosplay_envs.scenario import check_fields, scenario_int, shown
 
 __all__ = ["ACTIONS", "BUTTONS", "MarioSnapshot", "SuperMarioEnv"]
@@ -39,14 +40,6 @@ BUTTONS: tuple[int, ...] = (0x00, 0x80, 0x81, 0x01, 0x40, 0x41, 0x20)
 _INSTALL_HINT = (
     'Super Mario Bros needs the "mario" extra: pip install "cosplay[mario]" '
     "(gym-super-mario-bros>=9.1 and nes-py>=9, which require Python >= 3.13)"
-)
-_PACKAGE_TRACKERS = (
-    "_time_last",
-    "_x_position_max",
-    "_score_last",
-    "_coins_last",
-    "_status_last",
-    "_completion_rewarded",
 )
 _PACKAGE_PARTS = ("progress", "time", "score", "coins", "powerup", "completion", "death")
 
@@ -358,7 +351,7 @@ class SuperMarioEnv(gym.Env):
         """Capture the current emulator state and counters, for ``reset(options={"state": s})``."""
         if self._done and not self._counters:
             raise RuntimeError("call reset() before snapshot()")
-        package = {name: getattr(self._nes, name) for name in _PACKAGE_TRACKERS}
+        package = read_trackers(self._nes)
         rng = self._np_random
         return MarioSnapshot(
             self._nes.dump_state(),
@@ -395,8 +388,7 @@ class SuperMarioEnv(gym.Env):
                 f"but this env plays {self.world}-{self.stage}"
             )
         self._nes.load_state(snap.emulator)
-        for name, value in snap.package.items():
-            setattr(self._nes, name, value)
+        write_trackers(self._nes, snap.package)
         self._counters = dict(snap.counters)
 
     # --------------------------------------------------------------------------- observing
