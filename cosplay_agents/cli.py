@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from cosplay_agents.core.seeding import seeds_argument
@@ -24,9 +24,11 @@ from cosplay_agents.harness.progress import make_progress
 from cosplay_agents.harness.records import trajectory_path
 from cosplay_agents.harness.report import build_report
 from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import SuiteError, load_suite
+from cosplay_agents.harness.suite import Suite, SuiteError, load_suite
+from cosplay_agents.harness.suite_entries import budget_label
 from cosplay_agents.harness.suite_overrides import merge_options
 from cosplay_agents.harness.tables import to_csv, to_latex
+from cosplay_agents.llm.preflight import PreflightError
 from cosplay_agents.skills import cli as skills_cli
 from cosplay_agents.training import cli as training_cli
 from cosplay_agents.training import retention as retention_cli
@@ -81,13 +83,30 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
     llm.add_argument(
         "--api-key-env",
         metavar="NAME",
-        help="environment variable holding the server's key (default: COSPLAY_LLM_API_KEY, "
-        "then OPENAI_API_KEY); keys are never taken on the command line",
+        help="environment variable holding the server's key (default: none is sent); keys are "
+        "never taken on the command line",
     )
+    _llm_transport_flags(llm, "")
     _configure_opponents(p, default=None)
     p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     _configure_report_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _llm_transport_flags(group: argparse._ArgumentGroup, prefix: str) -> None:
+    """``--[opponent-]llm-timeout`` and ``--[opponent-]llm-retries`` (HTTP backends)."""
+    group.add_argument(
+        f"--{prefix}llm-timeout",
+        type=float,
+        metavar="SECONDS",
+        help="seconds one request to the server may take (default 60)",
+    )
+    group.add_argument(
+        f"--{prefix}llm-retries",
+        type=int,
+        metavar="N",
+        help="retries of a timeout, refused connection, 429 or 5xx (default 4)",
+    )
 
 
 def _configure_opponents(p: argparse.ArgumentParser, default: str | None) -> None:
@@ -113,6 +132,7 @@ def _configure_opponents(p: argparse.ArgumentParser, default: str | None) -> Non
         metavar="NAME",
         help="environment variable holding the opponent server's key",
     )
+    _llm_transport_flags(group, "opponent-")
 
 
 def _opponent_options(args: argparse.Namespace) -> dict[str, str]:
@@ -121,6 +141,8 @@ def _opponent_options(args: argparse.Namespace) -> dict[str, str]:
         ("llm", args.opponent_llm),
         ("base_url", args.opponent_base_url),
         ("api_key_env", args.opponent_api_key_env),
+        ("llm_timeout", args.opponent_llm_timeout),
+        ("llm_retries", args.opponent_llm_retries),
     )
     return {key: value for key, value in flags if value is not None}
 
@@ -143,11 +165,14 @@ def _run_bench(args: argparse.Namespace) -> int:
             ("llm", args.llm),
             ("base_url", args.base_url),
             ("api_key_env", args.api_key_env),
+            ("llm_timeout", args.llm_timeout),
+            ("llm_retries", args.llm_retries),
         )
         if value is not None
     }
     try:
-        suite = load_suite(args.suite).override(
+        loaded = load_suite(args.suite)
+        suite = loaded.override(
             agents=args.agents,
             games=args.games,
             episodes=args.episodes,
@@ -163,10 +188,15 @@ def _run_bench(args: argparse.Namespace) -> int:
     except SuiteError as exc:
         print(f"cosplay bench: {exc}", file=sys.stderr)
         return 2
+    if args.llm is not None:
+        suite = _relabel(suite, loaded, args.llm)
     run_dir = args.run_dir or f"runs/{suite.name}"
     progress = make_progress(quiet=True if args.quiet else None)
     try:
         summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress)
+    except PreflightError as exc:  # the server is down or misconfigured: no episode started
+        print(f"cosplay bench: {exc}", file=sys.stderr)
+        return 2
     finally:
         _close_llm_backends()
     report = build_report(
@@ -182,6 +212,29 @@ def _run_bench(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 1 if summary.failed else 0
+
+
+def _relabel(suite: Suite, loaded: Suite, llm: str) -> Suite:
+    """``suite`` with each cosplay row that ``--llm`` moved to another backend named for it.
+
+    A preset's label names its own backend ("cosplay (fake LLM)"); a row run on another must
+    say which, or a table would credit the preset's backend with another model's results.
+    """
+    before = {a.label: a.options.get("llm", "smollm2") for a in loaded.agents}
+    entries = []
+    for entry in suite.agents:
+        if entry.name == "cosplay" and before.get(entry.label, "smollm2") != llm:
+            budget = budget_label(entry.name, entry.episodes, entry.max_steps)
+            detail = budget[len(entry.name) + 2 : -1] if budget != entry.name else ""
+            entry = replace(entry, label=f"{entry.name} ({llm}{'; ' + detail if detail else ''})")
+        entries.append(entry)
+    labels = [e.label for e in entries]
+    if len(set(labels)) < len(labels):  # two rows would share a name: keep theirs, add ours
+        entries = [
+            e if e.label == old.label else replace(e, label=f"{old.label} [{llm}]")
+            for e, old in zip(entries, suite.agents, strict=True)
+        ]
+    return replace(suite, agents=tuple(entries))
 
 
 def _close_llm_backends() -> None:

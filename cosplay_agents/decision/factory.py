@@ -9,8 +9,11 @@ options are :class:`~cosplay_agents.decision.agent.SkillAgent` keywords.
 option) and :func:`cosplay_availability` says when a local model cannot run here.
 
 Keys never travel in options: options are written into every episode record, so a suite or
-command line names the environment variable that holds the key (``api_key_env``), and the
-OpenAI backend reads ``COSPLAY_LLM_API_KEY`` / ``OPENAI_API_KEY`` by itself.
+command line names the environment variable that holds the key (``api_key_env``); without
+one, no key is sent (the ``COSPLAY_LLM_BASE_URL`` / ``COSPLAY_LLM_API_KEY`` pair aside).
+``llm_timeout`` and ``llm_retries`` (``--llm-timeout``, ``--llm-retries``) set an HTTP
+backend's per-request timeout and retries; :func:`preflight_cosplay` checks an
+``openai:MODEL`` server before a run (see :mod:`cosplay_agents.llm.preflight`).
 
 Backends are shared: loading a local model takes seconds and hundreds of MB, and an HTTP
 client holds a connection pool, so every agent built with the same ``(llm, base_url,
@@ -29,13 +32,15 @@ import threading
 from collections.abc import Mapping
 from typing import Any
 
+from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.decision.agent import _INTENTION_MODES, SKILL_MODES, SkillAgent
 from cosplay_agents.decision.switching import SwitchConfig
-from cosplay_agents.llm.factory import SPEC_FORMS, make_backend
+from cosplay_agents.llm.factory import SPEC_FORMS, is_http_spec, make_backend
 from cosplay_agents.llm.fake_server import FakeChatServer
 from cosplay_agents.llm.local_backend import LocalBackend
 from cosplay_agents.llm.openai_backend import OpenAIBackend
+from cosplay_agents.llm.preflight import PreflightReport, apreflight
 
 __all__ = [
     "CosplayOptionError",
@@ -43,11 +48,16 @@ __all__ = [
     "close_shared_backends",
     "cosplay_availability",
     "make_cosplay_agent",
+    "preflight_cosplay",
     "shared_backend",
 ]
 
 #: Options of :func:`make_cosplay_agent` itself (the rest go to :class:`SkillAgent`).
-_FACTORY_OPTIONS = ("llm", "base_url", "api_key_env", "backend_options", "switch")
+_FACTORY_OPTIONS = (
+    "llm", "base_url", "api_key_env", "backend_options", "switch", "llm_timeout", "llm_retries",
+)  # fmt: skip
+#: The agent functions whose adapters the decision agent asks for.
+_FUNCTIONS = ("retrieval", "action")
 #: Modules a spec needs here (checked without importing them).
 _LOCAL_MODULES = ("torch", "transformers")
 
@@ -166,6 +176,17 @@ def check_cosplay_options(options: Mapping[str, Any]) -> None:
             )
         if not os.environ.get(env):
             raise CosplayOptionError("api_key_env", f"environment variable {env} is not set")
+    for key, minimum in (("llm_timeout", None), ("llm_retries", 0)):
+        if key not in options:
+            continue
+        value = options[key]
+        if not is_http_spec(spec):
+            raise CosplayOptionError(key, f"applies to HTTP backends (openai:MODEL), not {spec!r}")
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if minimum is None and not (number and value > 0):
+            raise CosplayOptionError(key, f"must be a number of seconds > 0, got {value!r}")
+        if minimum == 0 and not (isinstance(value, int) and number and value >= 0):
+            raise CosplayOptionError(key, f"must be an integer >= 0, got {value!r}")
     for key in ("backend_options", "switch"):
         if key in options and not isinstance(options[key], Mapping):
             raise CosplayOptionError(key, f"must be a table, got {options[key]!r}")
@@ -213,6 +234,33 @@ def cosplay_availability(options: Mapping[str, Any]) -> str | None:
     return f"llm {spec!r} needs {', '.join(missing)}; {hint}"
 
 
+def _api_key(api_key: str | None, api_key_env: str | None) -> str | None:
+    if api_key is None and api_key_env is not None:
+        api_key = os.environ.get(api_key_env)
+        if not api_key:
+            raise CosplayOptionError(
+                "api_key_env", f"environment variable {api_key_env} is not set"
+            )
+    return api_key
+
+
+def _backend(
+    llm: str,
+    base_url: str | None,
+    api_key: str | None,
+    backend_options: Mapping[str, Any] | None,
+    llm_timeout: float | None,
+    llm_retries: int | None,
+) -> ChatBackend:
+    """The shared backend an agent with these options uses (the preflight checks the same)."""
+    kwargs = dict(backend_options or {})
+    if llm_timeout is not None:
+        kwargs["timeout"] = float(llm_timeout)
+    if llm_retries is not None:
+        kwargs["max_retries"] = int(llm_retries)
+    return shared_backend(llm, base_url=base_url, api_key=api_key, backend_options=kwargs)
+
+
 def make_cosplay_agent(
     game: str,
     seed: int | None = None,
@@ -222,6 +270,8 @@ def make_cosplay_agent(
     api_key: str | None = None,
     api_key_env: str | None = None,
     backend_options: Mapping[str, Any] | None = None,
+    llm_timeout: float | None = None,
+    llm_retries: int | None = None,
     switch: Mapping[str, Any] | SwitchConfig | None = None,
     **options: Any,
 ) -> SkillAgent:
@@ -231,22 +281,18 @@ def make_cosplay_agent(
         game: the harness game key.
         seed: the seat's policy seed (sampling seeds derive from it).
         llm: backend spec (see the module docstring).
-        base_url: server URL for ``openai:MODEL`` (else the environment variables).
-        api_key: key for the server (else ``api_key_env``, else the environment variables).
+        base_url: server URL for ``openai:MODEL``.
+        api_key: key for the server (else ``api_key_env``; else none is sent).
         api_key_env: name of the environment variable holding the key (what suites give).
         backend_options: more keywords for the backend (timeouts, concurrency...).
+        llm_timeout: seconds one HTTP request may take (the backend's ``timeout``).
+        llm_retries: retries of a transient HTTP fault (the backend's ``max_retries``).
         switch: switching thresholds, as a table of :class:`SwitchConfig` fields.
         **options: :class:`SkillAgent` keywords (``bank``, ``skills``, ``use_adapters``,
             ``intention``, ``constrained``, ``top_k``, ``temperature``, ``max_tokens``...).
     """
-    if api_key is None and api_key_env is not None:
-        api_key = os.environ.get(api_key_env)
-        if not api_key:
-            raise CosplayOptionError(
-                "api_key_env", f"environment variable {api_key_env} is not set"
-            )
-    backend = shared_backend(
-        llm, base_url=base_url, api_key=api_key, backend_options=backend_options
+    backend = _backend(
+        llm, base_url, _api_key(api_key, api_key_env), backend_options, llm_timeout, llm_retries
     )
     config = (
         switch
@@ -254,3 +300,35 @@ def make_cosplay_agent(
         else SwitchConfig(**dict(switch))
     )
     return SkillAgent(backend, game, seed=seed, switch=config, **options)
+
+
+async def preflight_cosplay(options: Mapping[str, Any]) -> PreflightReport | None:
+    """Check the server of a cosplay agent with ``options`` before a run (None: nothing to check).
+
+    Only ``openai:MODEL`` backends are checked: a local model is checked by its availability,
+    and the fake server is started by the backend itself. The shared backend checked is the
+    one the episodes will use, so what the probe learned (structured output) carries over.
+
+    Raises:
+        PreflightError: the server is unreachable, or does not serve the model (or an adapter
+            the agent requires, with ``use_adapters = true``).
+    """
+    spec = str(options.get("llm", "smollm2"))
+    if not spec.startswith("openai:"):
+        return None
+    backend = _backend(
+        spec,
+        options.get("base_url"),
+        _api_key(None, options.get("api_key_env")),
+        options.get("backend_options"),
+        options.get("llm_timeout"),
+        options.get("llm_retries"),
+    )
+    use = options.get("use_adapters", "auto")
+    adapters = options.get("adapters", DEFAULT_ADAPTERS)
+    names: list[str] = []
+    if use and isinstance(adapters, AdapterMap):
+        names = [a for a in (adapters.adapter_for(f) for f in _FUNCTIONS) if a is not None]
+    if not isinstance(backend, OpenAIBackend):  # an openai: spec always builds one
+        return None
+    return await apreflight(backend, adapters=names, require_adapters=use is True)

@@ -10,7 +10,9 @@ A registration may also bring a ``check(options)`` that validates an options tab
 suite is loaded (raising :class:`OptionError` naming the option), and an
 ``available(options)`` that says why the agent cannot run here (a missing extra), so a suite
 fails on a typo before any episode runs and an agent without its extra is skipped loudly
-instead of failing every episode.
+instead of failing every episode. An awaitable ``preflight(options)`` checks what the agent
+depends on outside this process (a model server) before the run's first episode, raising
+with one clear message, or returns a line saying what it found.
 
 ``"cosplay"`` is the LLM decision agent (:mod:`cosplay_agents.decision`); it is registered
 here lazily: nothing of it (and no torch) is imported until a cosplay agent is checked or built.
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-from collections.abc import Callable, Mapping
+from collections.abc import Awaitable, Callable, Mapping
 from importlib import import_module
 from typing import Any
 
@@ -30,6 +32,7 @@ from cosplay_agents.decision.factory import (
     check_cosplay_options,
     cosplay_availability,
     make_cosplay_agent,
+    preflight_cosplay,
 )
 
 __all__ = [
@@ -37,6 +40,7 @@ __all__ = [
     "OptionError",
     "agent_availability",
     "agent_names",
+    "agent_preflight",
     "check_agent_name",
     "check_agent_options",
     "derive_seed",
@@ -51,10 +55,13 @@ AgentFactory = Callable[..., Policy]
 OptionCheck = Callable[[Mapping[str, Any]], None]
 #: ``available(options)``: ``None`` when the agent can run here, else the reason.
 Availability = Callable[[Mapping[str, Any]], "str | None"]
+#: ``preflight(options)``: raises when a run cannot work; else what it found, or ``None``.
+Preflight = Callable[[Mapping[str, Any]], Awaitable["str | None"]]
 
 _REGISTRY: dict[str, AgentFactory] = {}
 _CHECKS: dict[str, OptionCheck] = {}
 _AVAILABLE: dict[str, Availability] = {}
+_PREFLIGHTS: dict[str, Preflight] = {}
 
 
 class OptionError(ValueError):
@@ -73,6 +80,7 @@ def register_agent(
     replace: bool = False,
     check: OptionCheck | None = None,
     available: Availability | None = None,
+    preflight: Preflight | None = None,
 ) -> None:
     """Make ``name`` usable in suites and on the command line.
 
@@ -82,6 +90,7 @@ def register_agent(
         replace: allow overriding an existing registration.
         check: validates an options table at suite load time (see the module docstring).
         available: why the agent cannot run here, or None (see the module docstring).
+        preflight: checks the agent's server before a run (see the module docstring).
 
     Raises:
         ValueError: ``name`` is taken and ``replace`` is false (two packages silently
@@ -92,7 +101,10 @@ def register_agent(
     if name in _REGISTRY and not replace:
         raise ValueError(f"agent {name!r} is already registered; pass replace=True to override")
     _REGISTRY[name] = factory
-    for table, hook in ((_CHECKS, check), (_AVAILABLE, available)):
+    hooks: tuple[tuple[dict[str, Any], Any], ...] = (
+        (_CHECKS, check), (_AVAILABLE, available), (_PREFLIGHTS, preflight),
+    )  # fmt: skip
+    for table, hook in hooks:
         table.pop(name, None)
         if hook is not None:
             table[name] = hook
@@ -182,6 +194,16 @@ def agent_availability(name: str, options: Mapping[str, Any]) -> str | None:
     return available(options) if available is not None else None
 
 
+async def agent_preflight(name: str, options: Mapping[str, Any]) -> str | None:
+    """Run agent ``name``'s preflight with ``options`` (None: it has none, or found nothing).
+
+    Raises:
+        Exception: whatever the preflight raises (cosplay: ``PreflightError``).
+    """
+    preflight = _PREFLIGHTS.get(name)
+    return await preflight(options) if preflight is not None else None
+
+
 def agent_names() -> list[str]:
     """Registered agent names, sorted."""
     return sorted(_REGISTRY)
@@ -230,7 +252,20 @@ def _cosplay_available(options: Mapping[str, Any]) -> str | None:
 
 register_agent("random", _baseline("random"), check=_no_options("random"))
 register_agent("scripted", _baseline("scripted"), check=_no_options("scripted"))
-register_agent("cosplay", _cosplay, check=_cosplay_check, available=_cosplay_available)
+
+
+async def _cosplay_preflight(options: Mapping[str, Any]) -> str | None:
+    report = await preflight_cosplay(options)
+    return report.summary() if report is not None else None
+
+
+register_agent(
+    "cosplay",
+    _cosplay,
+    check=_cosplay_check,
+    available=_cosplay_available,
+    preflight=_cosplay_preflight,
+)
 
 
 def make_agent(

@@ -16,6 +16,12 @@ cannot run here (a local model without its extra) is skipped like a game without
 loudly, in ``skipped.json`` as ``agent <label>``; a game whose opponent cannot run here is
 skipped with that reason.
 
+Before the first episode, each agent and opponent whose registration has a preflight (the
+decision agent on an ``openai:MODEL`` server) is checked once: a server that is down or
+serves another model is one error, not a run of failed episodes. Each record's ``llm`` says
+what every HTTP backend did for the episode (calls, requests, retries, faults by kind,
+constraint verdicts, fallbacks, model mismatches).
+
 Memory stays flat in the number of episodes: specs are generated lazily, results go straight
 to disk, and only per-(agent, game) running sums are kept.
 """
@@ -23,6 +29,7 @@ to disk, and only per-(agent, game) running sums are kept.
 from __future__ import annotations
 
 import asyncio
+import json
 import sys
 import time
 import traceback
@@ -34,7 +41,7 @@ from typing import Any
 from cosplay_agents.core.loops import close_loop_resources
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, write_mcap
-from cosplay_agents.harness.agents import agent_availability, make_agent
+from cosplay_agents.harness.agents import agent_availability, agent_preflight, make_agent
 from cosplay_agents.harness.episode import make_env, play_aec, play_gym
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.progress import NullProgress, Progress
@@ -50,6 +57,7 @@ from cosplay_agents.harness.records import (
 )
 from cosplay_agents.harness.secrets import public_options, redact_text
 from cosplay_agents.harness.suite import EpisodeSpec, Suite
+from cosplay_agents.llm.stats import close_ledger, open_ledger
 
 __all__ = ["RunSummary", "arun_suite", "run_episode", "run_suite"]
 
@@ -94,6 +102,7 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
     started = time.perf_counter()
     result = None
     policies: dict[str, Any] = {}
+    ledger, token = open_ledger()  # what the HTTP backends did for this episode
     try:
         seat_policy = make_agent(spec.agent_name, spec.game, spec.policy_seed, spec.agent_options)
         policies[spec.seat] = seat_policy
@@ -138,6 +147,8 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
             record["seat_outcomes"] = {
                 s: game.outcome(result.final_info.get(s, {}), r) for s, r in result.returns.items()
             }
+    finally:
+        close_ledger(token)
     for seat, opponent in spec.opponents.items():
         record["opponent_agents"][seat] = opponent.describe(_model(policies.get(seat)))
     usage = _drain_usage(policies)
@@ -146,6 +157,9 @@ async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool
     fallbacks = _opponent_fallbacks(usage, spec.opponents)
     if fallbacks is not None:
         record["opponent_fallbacks"] = fallbacks
+    llm = ledger.as_dict(_backend_fallbacks(policies, usage))
+    if llm:  # per backend: calls, requests, retries, faults, constraint verdicts, fallbacks
+        record["llm"] = llm
     record["wall_seconds"] = round(time.perf_counter() - started, 6)
     if trajectories and result is not None:
         agents = {spec.seat: spec.agent, **{s: o.label for s, o in spec.opponents.items()}}
@@ -206,6 +220,39 @@ def _drain_usage(policies: Mapping[str, Any]) -> dict[str, Any]:
         if callable(drain):
             usage[seat] = drain()
     return usage
+
+
+def _backend_fallbacks(policies: Mapping[str, Any], usage: Mapping[str, Any]) -> dict[str, int]:
+    """Fallbacks of the episode summed per backend name (seats sharing a backend add up)."""
+    out: dict[str, int] = {}
+    for seat, policy in policies.items():
+        name = _model(policy)
+        counts = usage.get(seat, {}).get("counts") if isinstance(usage.get(seat), Mapping) else None
+        if name is not None and isinstance(counts, Mapping):
+            out[name] = out.get(name, 0) + int(counts.get("fallbacks", 0))
+    return out
+
+
+async def _preflight(suite: Suite, summary: RunSummary, notify: Callable[[str], None]) -> None:
+    """Check each distinct agent and opponent of the run once, before its first episode.
+
+    A server that is down or misconfigured raises here (one clear error), not in every
+    episode. What a check found is one line through ``notify``.
+    """
+    entries = [(a.name, a.options) for a in suite.agents if a.label not in summary.skipped_agents]
+    entries += [
+        (g.opponents.name, g.opponents.options)
+        for g in suite.games
+        if g.game not in summary.skipped_games and game_spec(g.game).multiplayer
+    ]
+    seen: set[str] = set()
+    for name, options in entries:
+        key = json.dumps([name, options], sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            line = await agent_preflight(name, options)
+            if line:
+                notify(f"preflight: {line}")
 
 
 def _model(policy: Any) -> str | None:
@@ -301,6 +348,12 @@ async def arun_suite(
     todo = sum(1 for _ in pending(repair=True))
     summary.stale = 0  # counted again by the real pass below
     summary.resumed = summary.total - todo
+    if todo:
+        try:
+            await _preflight(suite, summary, notify)
+        except BaseException:
+            await close_loop_resources()  # the preflight's HTTP clients die with the loop too
+            raise
     queue = pending(repair=False)
     progress.start(summary.total, summary.resumed)
 

@@ -3,8 +3,11 @@
 ``--llm`` / ``--base-url`` set the options of the agents under test, ``--opponent-llm`` /
 ``--opponent-base-url`` those of the agent in the other seats. Both go through
 :func:`merge_options`, so the same rules hold on both sides: another backend drops the old
-backend's settings, the merged table is checked by the agent's own check, and an error names
-the flag (``--opponent-llm: ...``) rather than a key the user never wrote.
+backend's settings (its URL, key variable and specific options such as the fake server's
+script) but keeps those that mean the same on any HTTP backend (timeout, retries, headers,
+concurrency) when the new one talks HTTP too; the merged table is checked by the agent's own
+check, and an error names the flag (``--opponent-llm: ...``) rather than a key the user never
+wrote.
 """
 
 from __future__ import annotations
@@ -19,11 +22,28 @@ from cosplay_agents.harness.opponents import OpponentSpec
 from cosplay_agents.harness.secrets import find_secret
 from cosplay_agents.harness.suite_entries import NO_KEYS, GameEntry
 from cosplay_agents.harness.suite_fields import fail
+from cosplay_agents.llm import GENERIC_HTTP_OPTIONS, is_http_spec
 
 __all__ = ["BACKEND_SETTINGS", "merge_options", "option_flag", "override_opponents"]
 
 #: Agent options that configure a backend; an ``llm`` naming another backend drops them.
 BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options")
+#: Agent options for any HTTP backend; kept when the new ``llm`` talks HTTP too.
+HTTP_SETTINGS = ("llm_timeout", "llm_retries")
+
+
+def _kept_settings(options: Mapping[str, Any], new_llm: Any) -> dict[str, Any]:
+    """The backend settings of ``options`` that still apply after ``llm`` becomes ``new_llm``."""
+    old_llm = options.get("llm", "smollm2")
+    http = all(isinstance(s, str) and is_http_spec(s) for s in (old_llm, new_llm))
+    if not http:
+        return {}
+    kept = {k: options[k] for k in HTTP_SETTINGS if k in options}
+    backend = options.get("backend_options")
+    generic = {k: v for k, v in (backend or {}).items() if k in GENERIC_HTTP_OPTIONS}
+    if isinstance(backend, Mapping) and generic:
+        kept["backend_options"] = generic
+    return kept
 
 
 def option_flag(prefix: str, key: str) -> str:
@@ -48,9 +68,11 @@ def merge_options(
         raise fail(option_flag(prefix, key), f"{found[1]}; {NO_KEYS}")
     merged = dict(options)
     if "llm" in extra and extra["llm"] != merged.get("llm"):
-        # another backend: the entry's settings of the old one do not apply
-        for key in BACKEND_SETTINGS:
+        # another backend: the entry's settings of the old one do not apply, bar generic ones
+        kept = _kept_settings(merged, extra["llm"])
+        for key in (*BACKEND_SETTINGS, *HTTP_SETTINGS):
             merged.pop(key, None)
+        merged.update(kept)
     merged.update(extra)
     try:
         check_agent_options(name, merged)

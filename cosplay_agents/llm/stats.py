@@ -21,11 +21,19 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from contextvars import ContextVar
+from contextvars import ContextVar, Token
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["BackendStats", "CallTally", "EpisodeLedger", "current_ledger", "episode_ledger"]
+__all__ = [
+    "BackendStats",
+    "CallTally",
+    "EpisodeLedger",
+    "close_ledger",
+    "current_ledger",
+    "episode_ledger",
+    "open_ledger",
+]
 
 
 @dataclass
@@ -128,12 +136,14 @@ class EpisodeLedger:
         """Per backend name, its counts, JSON-ready.
 
         ``fallbacks`` (decisions a rule replaced, per backend, counted by the agents) joins
-        each entry, so one place says how the backend fared.
+        each entry, so one place says how the backend fared; a backend that made no call for
+        the episode has no entry.
         """
         with self._lock:
             out = {name: tally.as_dict() for name, tally in sorted(self._by_backend.items())}
         for name, count in (fallbacks or {}).items():
-            out.setdefault(name, CallTally().as_dict())["fallbacks"] = int(count)
+            if name in out:
+                out[name]["fallbacks"] = int(count)
         return out
 
 
@@ -145,12 +155,26 @@ def current_ledger() -> EpisodeLedger | None:
     return _LEDGER.get()
 
 
+def open_ledger() -> tuple[EpisodeLedger, Token[EpisodeLedger | None]]:
+    """Open a ledger for this context; pass the token to :func:`close_ledger` at the end.
+
+    For a caller whose episode is one ``try`` statement (the harness's runner): it opens the
+    ledger before and closes it in the ``finally`` clause. Elsewhere, :func:`episode_ledger`.
+    """
+    ledger = EpisodeLedger()
+    return ledger, _LEDGER.set(ledger)
+
+
+def close_ledger(token: Token[EpisodeLedger | None]) -> None:
+    """Stop counting into the ledger :func:`open_ledger` opened."""
+    _LEDGER.reset(token)
+
+
 @contextmanager
 def episode_ledger() -> Iterator[EpisodeLedger]:
     """Open a ledger for the calls made in this context until the block ends."""
-    ledger = EpisodeLedger()
-    token = _LEDGER.set(ledger)
+    ledger, token = open_ledger()
     try:
         yield ledger
     finally:
-        _LEDGER.reset(token)
+        close_ledger(token)

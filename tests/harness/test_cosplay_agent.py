@@ -152,12 +152,17 @@ def test_cli_llm_flags_select_a_real_http_server(tmp_path, capsys, monkeypatch):
                    "--llm", "openai:served-model", "--base-url", srv.base_url,
                    "--api-key-env", "TEST_COSPLAY_KEY", "--run-dir", str(tmp_path), "--quiet",
                    "--no-plots", "--no-trajectories"])  # fmt: skip
-        served = [r for r in srv.requests if r["method"] == "POST"]
+        posts = [r for r in srv.requests if r["method"] == "POST"]
+    probe, *served = posts  # the preflight's probe comes before any episode
+    assert probe["body"]["messages"][0]["content"].startswith("cosplay preflight")
     assert rc == 0
-    assert "| cosplay (fake LLM) | " in capsys.readouterr().out  # the preset's row label
+    out, err = capsys.readouterr()
+    assert "| cosplay (openai:served-model) | " in out  # the row names the real backend
+    assert "preflight: openai:served-model at " in err
     records = [r for r in iter_records(tmp_path) if r["agent_name"] == "cosplay"]
     assert len(records) == 2
     assert sum(r["usage"]["player"]["calls"] for r in records) == len(served) == 40
+    assert sum(r["llm"]["openai:served-model"]["requests"] for r in records) == 40
     for record in records:
         assert record["agent_options"]["llm"] == "openai:served-model"
         assert record["agent_options"]["api_key_env"] == "TEST_COSPLAY_KEY"

@@ -33,7 +33,13 @@ def _fresh_backends():
 
 
 def _posts(server):
-    return [r for r in server.requests if r["method"] == "POST"]
+    """The episodes' requests: the preflight's probe, sent once before the run, is not one."""
+    posts = [r for r in server.requests if r["method"] == "POST"]
+    return [p for p in posts if not _is_probe(p)]
+
+
+def _is_probe(post):
+    return post["body"]["messages"][0]["content"].startswith("cosplay preflight")
 
 
 def _bench(tmp_path, *flags):
@@ -47,7 +53,8 @@ def test_cli_opponent_flags_reach_the_opponents_backend_and_the_record(tmp_path,
         rc = _bench(tmp_path, "--agents", "scripted", "--opponents", "cosplay", "--opponent-llm",
                     "openai:opp-model", "--opponent-base-url", server.base_url)  # fmt: skip
         posts = _posts(server)
-    assert rc == 0
+        probes = [r for r in server.requests if r["method"] == "POST" and _is_probe(r)]
+    assert rc == 0 and len(probes) == 1  # one preflight for the opponents of both episodes
     records = list(iter_records(tmp_path))
     assert [r["seat"] for r in records] == ["player_0", "player_1"]  # the smoke preset's seats
     assert {p["body"]["model"] for p in posts} == {"opp-model"}
