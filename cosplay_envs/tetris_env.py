@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import tetris as rules
-from cosplay_envs.scenario import check_fields, scenario_int
+from cosplay_envs.scenario import check_fields, scenario_int, shown
 
 __all__ = ["TetrisEnv", "TetrisSnapshot"]
 
@@ -295,7 +295,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         if not isinstance(queue, list | tuple) or len(queue) != self.preview:
             raise core.ScenarioError(
                 f"field 'queue' must be a list of exactly {self.preview} piece letters, "
-                f"got {queue!r}"
+                f"got {shown(queue)}"
             )
         pieces = [self._letter(p, "queue") for p in queue]
         lines = self._count(state, "lines")

@@ -117,6 +117,7 @@ def test_avalon_long_number_is_no_seat():
         ),
         ("2048", {**BASES["2048"], "score": 10**5000}, "an integer too long to print"),
         ("tetris", {**BASES["tetris"], "lines": -1}, "field 'lines' must be an integer from 0"),
+        ("tetris", {**BASES["tetris"], "queue": [10**5000]}, "field 'queue' must be a list"),
         ("candy", {**BASES["candy"], "Score": 1}, "unknown scenario field(s) 'Score'"),
         pytest.param(
             "mario",
