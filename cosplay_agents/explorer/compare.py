@@ -42,38 +42,9 @@ __all__ = [
 #: What a comparison measures per episode: the table's metric, or a record field.
 METRICS = ("table", "return", "score", "length")
 
-#: Record fields that describe one episode rather than the settings it ran under.
-_EPISODE_FIELDS = frozenset(
-    {
-        "agent",
-        "episode_id",
-        "error",
-        "fingerprint",
-        "game",
-        "illegal_actions",
-        "length",
-        "opponent_agents",
-        "opponent_fallbacks",
-        "opponents",
-        "outcome",
-        "policy_seed",
-        "return",
-        "returns",
-        "rewards",
-        "score",
-        "seat",
-        "seed",
-        "status",
-        "terminated",
-        "total_steps",
-        "traceback",
-        "trajectory",
-        "truncated",
-        "usage",
-        "version",
-        "wall_seconds",
-    }
-)
+#: Record fields that are settings (the rest describe the episode: its outcome, its seat's
+#: seed, its usage; new per-episode fields must not show up as "settings that differ").
+_SETTING_FIELDS = ("agent_name", "agent_options", "env_kwargs", "max_steps", "suite")
 #: Co-evolution ``config.json`` fields that name places or outcomes, not settings.
 _RUN_FIELDS_SKIPPED = frozenset({"run_dir", "teacher_trajectories"})
 
@@ -149,7 +120,9 @@ def _flatten(prefix: str, value: Any, out: dict[str, str]) -> None:
         for key in sorted(value):
             _flatten(f"{prefix}.{key}", value[key], out)
     else:
-        out[prefix] = json.dumps(value, sort_keys=True) if not isinstance(value, str) else value
+        out[prefix] = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+        if value is None:
+            out[prefix] = "none"
 
 
 def record_settings(record: Mapping[str, Any]) -> dict[str, str]:
@@ -159,9 +132,9 @@ def record_settings(record: Mapping[str, Any]) -> dict[str, str]:
     under test rotates), and the adapters the seat's usage names become ``adapters``.
     """
     out: dict[str, str] = {}
-    for key, value in record.items():
-        if key not in _EPISODE_FIELDS:
-            _flatten(key, value, out)
+    for key in _SETTING_FIELDS:
+        if key in record:
+            _flatten(key, record[key], out)
     described = record.get("opponent_agents")
     if isinstance(described, Mapping) and described:
         labels = {

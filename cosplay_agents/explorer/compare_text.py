@@ -83,8 +83,9 @@ def render_comparison(comp: Comparison) -> str:
         for g in comp.groups
         if g.only_a or g.only_b
     ]
-    unpaired += [f"{game} / {agent}: only in A" for game, agent in comp.unmatched_a]
-    unpaired += [f"{game} / {agent}: only in B" for game, agent in comp.unmatched_b]
+    for side, unmatched in (("A", comp.unmatched_a), ("B", comp.unmatched_b)):
+        if unmatched:
+            unpaired.append(f"only in {side}: " + ", ".join(f"{g} / {a}" for g, a in unmatched))
     if unpaired:
         lines += ["", "Unpaired episodes:", *[f"- {line}" for line in unpaired]]
     lines += ["", *_settings_lines(comp)]

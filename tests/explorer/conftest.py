@@ -19,11 +19,11 @@ from types import SimpleNamespace
 from typing import Any
 
 import pytest
+from explorer_site import CHROMIUM, MARIO
 
 from cosplay_agents.core.trajectory import iter_trajectories
 from cosplay_agents.decision import factory
 from cosplay_agents.explorer import build_site
-from cosplay_agents.harness.games import GAMES, availability
 from cosplay_agents.harness.runner import run_suite
 from cosplay_agents.harness.suite import parse_suite
 from cosplay_agents.skills import SkillBankAgent
@@ -32,8 +32,6 @@ from cosplay_agents.skills.bank import SkillBank
 #: Replies of the fake server, cycled: a good one, then one no rule can read (a fallback).
 SCRIPT_A = ["INTENTION: [MERGE] keep the big tile in a corner\nACTION: 1", "I am not sure."]
 SCRIPT_B = ["INTENTION: [SURVIVE] stay alive\nACTION: 2"]
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-MARIO = availability(GAMES["mario"]) is None
 
 
 def _suite(script: list[str], max_steps: int, seeds: int) -> Any:
@@ -117,18 +115,6 @@ def site(runs: SimpleNamespace, tmp_path_factory: pytest.TempPathFactory) -> Any
 def coevolve_site(runs: SimpleNamespace, tmp_path_factory: pytest.TempPathFactory) -> Any:
     """The site of the co-evolution layout."""
     return build_site(runs.coevolve, tmp_path_factory.mktemp("cv-site") / "out")
-
-
-def read_index(out: Path) -> dict[str, Any]:
-    """The index a site's page loads (``cosplayData("index", "index", {...});``)."""
-    text = (out / "data" / "index.js").read_text()
-    return json.loads(text[text.index("{") : text.rindex(")")])
-
-
-def read_data(out: Path, kind: str, key: str) -> dict[str, Any]:
-    """One lazily loaded data file of a site."""
-    text = (out / "data" / kind / f"{key}.js").read_text()
-    return json.loads(text[text.index("{") : text.rindex(")")])
 
 
 @pytest.fixture(scope="session")

@@ -7,6 +7,7 @@ import threading
 import urllib.request
 
 import pytest
+from explorer_site import MARIO, read_data, read_index
 
 from cosplay_agents.cli import main
 from cosplay_agents.core.records import DecisionRecord
@@ -17,7 +18,6 @@ from cosplay_agents.harness.records import iter_records, trajectory_path
 from cosplay_agents.harness.stats import t_ci
 from cosplay_agents.harness.tables import format_cell
 from cosplay_agents.skills.bank import SkillBank
-from tests.explorer.conftest import MARIO, read_data, read_index
 
 pytestmark = pytest.mark.slow
 

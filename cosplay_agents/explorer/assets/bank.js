@@ -91,7 +91,7 @@
   }
 
   function evidence(ev) {
-    const rows = Object.entries(ev).map(([k, v]) => [k, typeof v === "number" ? X.fmt(v, 3) : Array.isArray(v) && v.every((x) => typeof x === "string") ? v.join(", ") : JSON.stringify(v)]);
+    const rows = Object.entries(ev).map(([k, v]) => [k, typeof v === "number" ? (Number.isInteger(v) ? String(v) : X.fmt(v, 3)) : Array.isArray(v) && v.every((x) => typeof x === "string") ? v.join(", ") : JSON.stringify(v)]);
     return X.table(["evidence", "value"], rows, { class: "evidence" });
   }
 

@@ -26,8 +26,8 @@
     for (const [k, a, b] of comp.run_settings) settings.push(h("li", {}, h("code", {}, k), ": A " + a + " | B " + b));
     for (const g of comp.groups) for (const [k, a, b] of g.settings) settings.push(h("li", {}, h("code", {}, k), ": A " + a + " | B " + b + " (" + g.game + " / " + g.agent + ")"));
     const unpaired = comp.groups.filter((g) => g.only_a || g.only_b).map((g) => g.game + " / " + g.agent + ": " + g.only_a + " only in A, " + g.only_b + " only in B");
-    for (const [game, agent] of comp.unmatched_a) unpaired.push(game + " / " + agent + ": only in A");
-    for (const [game, agent] of comp.unmatched_b) unpaired.push(game + " / " + agent + ": only in B");
+    if (comp.unmatched_a.length) unpaired.push("only in A: " + comp.unmatched_a.map(([g, a]) => g + " / " + a).join(", "));
+    if (comp.unmatched_b.length) unpaired.push("only in B: " + comp.unmatched_b.map(([g, a]) => g + " / " + a).join(", "));
     X.append(app, [
       h("p", { class: "crumbs" }, h("a", { href: "#/" }, "Overview"), " / comparison"),
       h("h1", {}, comp.b + " (B) against " + comp.a + " (A)"),

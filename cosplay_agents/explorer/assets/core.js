@@ -103,10 +103,9 @@ X.setHash = function (parts, query) {
 
 X.episode = (key) => X.byKey[key];
 
-/** Label of an episode for lists: its id, and the run it comes from when there are several. */
+/** Label of an episode for lists: its id, after its run's name when not the explored run. */
 X.episodeLabel = function (row) {
-  const run = X.index.runs.length > 1 ? "[" + X.index.runs[row.run].label + "] " : "";
-  return run + row.id;
+  return (row.run ? "[" + X.index.runs[row.run].label + "] " : "") + row.id;
 };
 
 X.badge = (text, kind) => X.h("span", { class: "badge " + (kind || "") }, text);
