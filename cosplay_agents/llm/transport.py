@@ -229,4 +229,5 @@ class RetryLoop:
     def give_up(self, fault: Fault, attempts: int) -> BackendError:
         """The error after the last attempt of a retryable fault."""
         kind = BackendTimeout if fault.kind == "timeout" else BackendError
-        return kind(f"{self.where}: gave up after {attempts} attempts; last: {fault.message}")
+        tries = f"{attempts} attempt{'s' if attempts != 1 else ''}"
+        return kind(f"{self.where}: gave up after {tries}; last: {fault.message}")

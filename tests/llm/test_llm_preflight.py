@@ -152,3 +152,15 @@ def test_generic_http_settings_survive_llm_and_specific_ones_do_not():
 def test_smoke_label_unchanged_without_llm():
     (entry,) = load_suite("smoke").override(agents=["cosplay"]).agents
     assert entry.label == "cosplay (fake LLM)"
+
+
+def test_an_unreachable_opponent_server_is_one_error_too(tmp_path, capsys):
+    url = f"http://127.0.0.1:{_closed_port()}/v1"
+    rc = main(["bench", "--suite", "smoke", "--agents", "scripted", "--games", "avalon",
+               "--opponents", "cosplay", "--opponent-llm", "openai:opp", "--opponent-base-url",
+               url, "--opponent-llm-retries", "0", "--opponent-llm-timeout", "2",
+               "--run-dir", str(tmp_path), "--quiet", "--no-plots"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith(f"cosplay bench: openai:opp at {url}: cannot list")
+    assert "gave up after 1 attempt; last: cannot connect" in err
+    assert not (tmp_path / "records").exists()
