@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.harness.records import iter_records, trajectory_path
 from cosplay_agents.harness.runner import run_suite
@@ -51,6 +53,7 @@ def _strip(record: dict) -> dict:
     return {k: v for k, v in record.items() if k != "wall_seconds"}
 
 
+@pytest.mark.slow  # 9-20 s: four `cosplay bench` processes on a loaded machine
 def test_kill_9_then_rerun_loses_and_duplicates_nothing(tmp_path):
     suite = tmp_path / "kill.toml"
     suite.write_text(SUITE)

@@ -80,7 +80,9 @@ CORRUPTIONS: dict[str, tuple[Callable[[Path], None], Callable[[Path], Path]]] = 
     "adapter file truncated": (lambda f: _truncate(_weights(f)), _weights),
     "adapter tensor reshaped": (_reshape_a_tensor, _weights),
     "optimizer.pt garbage": (
-        lambda f: (f / "optimizer.pt").write_bytes(pickle.dumps("not a state") + b"\x00" * 9),
+        lambda f: (f / "optimizer.pt").write_bytes(
+            pickle.dumps("not a state", protocol=2) + b"\x00" * 9
+        ),
         lambda f: f / "optimizer.pt",
     ),
     "optimizer groups do not fit": (_bad_optimizer, lambda f: f / "optimizer.pt"),
