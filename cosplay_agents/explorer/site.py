@@ -30,7 +30,7 @@ from typing import Any
 
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.explorer.banks import bank_payload, bank_summary, skill_versions
-from cosplay_agents.explorer.compare import compare_runs, episode_value
+from cosplay_agents.explorer.compare import compare_runs
 from cosplay_agents.explorer.compare_text import comparison_payload
 from cosplay_agents.explorer.episodes import episode_payload, episode_summary
 from cosplay_agents.explorer.frames import replay_frames
@@ -152,7 +152,7 @@ class _Builder:
             "return": record.get("return"),
             "score": record.get("score"),
             "length": record.get("length"),
-            "value": episode_value(record, "table") if record.get("status") == "ok" else None,
+            "error": str(record.get("error") or "")[:300] or None,
             "has_trajectory": ref.trajectory is not None,
         }
         if ref.trajectory is None:

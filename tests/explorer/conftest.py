@@ -2,10 +2,11 @@
 site built from them, and one headless Chromium (session-scoped: built once, ~10 s).
 
 Run A: the scripted baseline and the decision agent on the fake LLM server (2048, Avalon,
-and Super Mario where its extra is installed), with a skill bank built from its 2048
-trajectories. Run B: the same suite with another reply script and a smaller step cap, so the
-comparison has pairs, unpaired episodes and settings that differ. The co-evolution layout
-holds the bank at two checkpointed iterations and rollouts without records.
+and Super Mario where its extra is installed), with a skill bank built from its scripted 2048
+trajectories (seeded, so the bank is the same every time). Run B: the same suite with
+another reply script and a smaller step cap, so the comparison has pairs, unpaired episodes
+and settings that differ. The co-evolution layout holds the bank at two checkpointed
+iterations and rollouts without records.
 """
 
 from __future__ import annotations
@@ -72,9 +73,19 @@ def _bank(trajectories: list[Any], updates: int) -> SkillBank:
     return bank
 
 
+def _scripted_2048(run: Path) -> list[Any]:
+    """The scripted baseline's 2048 trajectories: seeded, so the bank built on them is fixed
+    (the fake server's replies interleave across concurrent episodes; its agent's are not)."""
+    return [
+        t
+        for t in iter_trajectories(run / "trajectories")
+        if t.game == "2048" and t.agents.get("player") == "scripted"
+    ]
+
+
 def _coevolve(folder: Path, source: Path) -> Path:
     """A co-evolution run's layout (config, metrics, banks per iteration, rollouts)."""
-    trajectories = [t for t in iter_trajectories(source / "trajectories") if t.game == "2048"]
+    trajectories = _scripted_2048(source)
     (folder / "checkpoints").mkdir(parents=True)
     for iteration in (0, 1):
         rollouts = folder / "rollouts" / f"iter-{iteration:04d}"
@@ -83,7 +94,7 @@ def _coevolve(folder: Path, source: Path) -> Path:
             shutil.copy(path, rollouts / path.name)
         checkpoint = folder / "checkpoints" / f"iter-{iteration:04d}"
         checkpoint.mkdir()
-        _bank(trajectories[: 3 * (iteration + 1)], iteration + 1).save(checkpoint / "bank.json")
+        _bank(trajectories[: 2 + iteration], iteration + 1).save(checkpoint / "bank.json")
     (folder / "config.json").write_text(json.dumps({"game": "2048", "model": "tiny"}))
     metrics = [
         {"iteration": 0, "validation_return": 10.0, "bank_skills": 0},
@@ -99,9 +110,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     root = tmp_path_factory.mktemp("explorer-runs")
     a = _run(root / "run-a", SCRIPT_A, max_steps=12, seeds=3)
     b = _run(root / "run-b", SCRIPT_B, max_steps=10, seeds=2)
-    trajectories = [t for t in iter_trajectories(a / "trajectories") if t.game == "2048"]
     (a / "skills").mkdir()
-    _bank(trajectories, 2).save(a / "skills" / "2048.json")
+    _bank(_scripted_2048(a), 2).save(a / "skills" / "2048.json")
     return SimpleNamespace(a=a, b=b, coevolve=_coevolve(root / "cv", a))
 
 

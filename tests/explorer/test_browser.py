@@ -116,9 +116,9 @@ def test_episode_view_shows_each_step_and_call_and_answers_the_keys(runs, site, 
     seat_steps = [s.t for s in steps if s.agent == "player_0"]
     shown = page.locator(".timeline .tick:not(.hidden)")
     assert [int(t) for t in shown.evaluate_all("els => els.map(e => e.dataset.t)")] == seat_steps
-    before = _step(page)
+    page.keyboard.press("Home")
     page.keyboard.press("ArrowRight")
-    assert _step(page) == next(t for t in seat_steps if t > before)
+    assert [_step(page)] == seat_steps[1:2]  # the seat's second step, skipping the others'
     assert page.evaluate("location.hash").startswith(f"#/episode/{row['key']}?t=")
 
 
@@ -198,6 +198,7 @@ def test_compare_view_is_the_cli_comparison_with_both_episodes_linked(runs, site
             group["fallbacks_a"],
             group["fallbacks_b"],
         ]
+    assert page.text_content("pre.compare-text") == expected["text"]
     settings = page.locator("ul.settings li").all_inner_texts()
     assert any(s.startswith("max_steps: A 12 | B 10") for s in settings)
     _shot(page, shots, "compare")

@@ -36,6 +36,7 @@
       comp.groups.map(pairs),
       unpaired.length ? X.section("Unpaired episodes", h("ul", {}, unpaired.map((u) => h("li", {}, u)))) : null,
       X.section("Settings that differ", settings.length ? h("ul", { class: "settings" }, settings) : h("p", {}, "The same in both runs.")),
+      h("details", {}, h("summary", {}, "As cosplay compare prints it"), X.pre(comp.text, "compare-text")),
     ]);
   };
 })();

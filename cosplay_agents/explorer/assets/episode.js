@@ -37,8 +37,9 @@
     ]);
     const parts = [h("h3", {}, "Decision"), facts];
     if (d.candidates && d.candidates.length) {
-      const rows = d.candidates.map((c) => [String(c.skill_id || c.id || ""), String(c.name || ""), X.fmt(c.score === undefined ? c.confidence : c.score, 3)]);
-      parts.push(h("details", {}, h("summary", {}, d.candidates.length + " candidate skill(s)"), X.table(["id", "name", "score"], rows, { class: "list" })));
+      const keys = Object.keys(d.candidates[0]);
+      const rows = d.candidates.map((c) => keys.map((k) => (typeof c[k] === "number" ? X.fmt(c[k], 3) : String(c[k]))));
+      parts.push(h("details", { class: "candidates" }, h("summary", {}, d.candidates.length + " candidate skill(s), the chosen first"), X.table(keys, rows, { class: "list" })));
     }
     if (d.truncation && Object.keys(d.truncation).length) {
       parts.push(h("details", {}, h("summary", {}, "prompt budget" + (d.truncation.truncated ? " (truncated)" : "")), X.pre(JSON.stringify(d.truncation, null, 1))));

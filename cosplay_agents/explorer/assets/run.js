@@ -119,7 +119,7 @@
       e.game || "",
       e.seat || "",
       e.seed === null || e.seed === undefined ? "" : String(e.seed),
-      e.status === "ok" ? "ok" : X.badge(e.status, e.status === "failed" ? "bad" : ""),
+      e.status === "ok" ? "ok" : h("span", { title: e.error || "" }, X.badge(e.status, e.status === "failed" ? "bad" : "")),
       X.fmt(e.return === null || e.return === undefined ? null : e.return),
       X.fmt(e.score),
       String(e.steps === undefined ? "-" : e.steps),
