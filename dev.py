@@ -31,7 +31,18 @@ STAMP = VENV / ".cosplay-installed"
 #: Extras each job installs. Tests exercise every optional game and wrapper, so CI runs them.
 JOB_EXTRAS = {
     "bench": ["mario", "diplomacy", "llm", "local"],
-    "test": ["dev", "mario", "diplomacy", "llm", "local", "sb3", "bench", "retention", "serve", "explore"],
+    "test": [
+        "dev",
+        "mario",
+        "diplomacy",
+        "llm",
+        "local",
+        "sb3",
+        "bench",
+        "retention",
+        "serve",
+        "explore",
+    ],
 }
 #: Installed with ``--no-deps`` in a pip call of their own, because their declared
 #: dependencies are not needed and one of them is a long source build (a requirement can't
