@@ -33,14 +33,14 @@ from collections.abc import Mapping
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
-from cosplay_agents.core.chat import ChatBackend
+from cosplay_agents.core.chat import BackendError, ChatBackend
 from cosplay_agents.decision.agent import _INTENTION_MODES, SKILL_MODES, SkillAgent
 from cosplay_agents.decision.switching import SwitchConfig
 from cosplay_agents.llm.factory import SPEC_FORMS, is_http_spec, make_backend
 from cosplay_agents.llm.fake_server import FakeChatServer
 from cosplay_agents.llm.local_backend import LocalBackend
 from cosplay_agents.llm.openai_backend import OpenAIBackend
-from cosplay_agents.llm.preflight import PreflightReport, apreflight
+from cosplay_agents.llm.preflight import PreflightError, PreflightReport, apreflight
 
 __all__ = [
     "CosplayOptionError",
@@ -176,6 +176,10 @@ def check_cosplay_options(options: Mapping[str, Any]) -> None:
             )
         if not os.environ.get(env):
             raise CosplayOptionError("api_key_env", f"environment variable {env} is not set")
+    if spec.startswith("openai:") and not base_url and not os.environ.get("COSPLAY_LLM_BASE_URL"):
+        raise CosplayOptionError(
+            "llm", f"{spec!r} needs the server's URL: base_url (--base-url URL, ending in /v1)"
+        )
     for key, minimum in (("llm_timeout", None), ("llm_retries", 0)):
         if key not in options:
             continue
@@ -316,14 +320,17 @@ async def preflight_cosplay(options: Mapping[str, Any]) -> PreflightReport | Non
     spec = str(options.get("llm", "smollm2"))
     if not spec.startswith("openai:"):
         return None
-    backend = _backend(
-        spec,
-        options.get("base_url"),
-        _api_key(None, options.get("api_key_env")),
-        options.get("backend_options"),
-        options.get("llm_timeout"),
-        options.get("llm_retries"),
-    )
+    try:
+        backend = _backend(
+            spec,
+            options.get("base_url"),
+            _api_key(None, options.get("api_key_env")),
+            options.get("backend_options"),
+            options.get("llm_timeout"),
+            options.get("llm_retries"),
+        )
+    except BackendError as exc:  # no URL, a bad option: still one error before the run
+        raise PreflightError(f"{spec}: {exc}") from exc
     use = options.get("use_adapters", "auto")
     adapters = options.get("adapters", DEFAULT_ADAPTERS)
     names: list[str] = []

@@ -76,6 +76,15 @@ def test_an_unreachable_server_is_one_error_before_any_episode(tmp_path, capsys)
     assert err.count("\n") == 1 and not (tmp_path / "records").exists()
 
 
+def test_openai_without_a_url_fails_at_load(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("COSPLAY_LLM_BASE_URL", raising=False)
+    assert _bench(tmp_path, "--llm", "openai:m") == 2
+    message = "cosplay bench: --llm: 'openai:m' needs the server's URL: base_url (--base-url URL"
+    assert capsys.readouterr().err.startswith(message)
+    with pytest.raises(PreflightError, match="openai:m: no base URL given"):
+        run_owning_loop(preflight_cosplay({"llm": "openai:m"}))  # options not checked first
+
+
 def test_a_model_the_server_does_not_serve_is_one_error(tmp_path, capsys):
     with FakeChatServer("x", models=["served"], profile="vllm") as s:
         rc = _bench(tmp_path, "--llm", "openai:other", "--base-url", s.base_url)
@@ -138,9 +147,10 @@ def test_generic_http_settings_survive_llm_and_specific_ones_do_not():
                 "headers": {"X-Run": "g"}, "max_concurrency": 2}}}],
         "games": {"2048": {"episodes": 1}},
     })  # fmt: skip
-    moved = suite.override(agent_options={"cosplay": {"llm": "openai:m"}}).agents[0].options
+    extra = {"llm": "openai:m", "base_url": "http://127.0.0.1:9/v1"}
+    moved = suite.override(agent_options={"cosplay": extra}).agents[0].options
     assert moved == {
-        "llm": "openai:m",
+        **extra,
         "llm_timeout": 9,
         "backend_options": {"timeout": 5, "max_retries": 1, "headers": {"X-Run": "g"},
                             "max_concurrency": 2},
