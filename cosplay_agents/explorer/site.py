@@ -157,7 +157,12 @@ class _Builder:
         }
         if ref.trajectory is None:
             return row
-        trajectory = read_mcap(ref.trajectory)
+        try:
+            trajectory = read_mcap(ref.trajectory)
+        except Exception as exc:  # a damaged file costs its episode view, not the site
+            self.notes.append(f"{ref.episode_id}: trajectory unreadable ({type(exc).__name__})")
+            row["has_trajectory"] = False
+            return row
         frame_paths: dict[int, str] = {}
         if self.frames:
             images, note = replay_frames(trajectory, record.get("env_kwargs"))

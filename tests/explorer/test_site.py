@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import threading
 import urllib.request
 
@@ -151,6 +152,20 @@ def test_rebuild_clears_the_old_site_and_refuses_other_folders(runs, tmp_path):
     with pytest.raises(SiteError, match="is not empty and is not an explorer site"):
         build_site(runs.b, other)
     assert (other / "notes.txt").read_text() == "keep me"
+
+
+def test_a_damaged_trajectory_costs_its_episode_view_only(runs, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(runs.b, run)
+    damaged = sorted((run / "trajectories").glob("*.mcap"))[0]
+    damaged.write_bytes(damaged.read_bytes()[:40])
+    with pytest.raises(Exception) as failure:  # what the MCAP reader says of it
+        read_mcap(damaged)
+    result = build_site(run, tmp_path / "out", frames=False)
+    assert result.notes == (f"{damaged.stem}: trajectory unreadable ({failure.type.__name__})",)
+    row = next(e for e in read_index(result.out)["episodes"] if e["id"] == damaged.stem)
+    assert row["has_trajectory"] is False
+    assert not (result.out / "data" / "ep" / f"{row['key']}.js").exists()
 
 
 def test_cli_explore_and_the_server(runs, tmp_path, capsys):
