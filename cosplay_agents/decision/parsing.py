@@ -20,7 +20,8 @@ of a power's orders (one per unit, by number or in the canonical text form).
 Small models also echo the prompt. Given the ``prompt``, every reader first drops what the
 reply copied from it (:func:`drop_echo`): lines equal to a prompt line (board rows, stats such
 as ``Max tile: 4``, the format line), the legal list when two or more of its lines come back
-(one copied option line is an answer, and stays), and, inside the remaining lines, numbers
+(numbered, or bare option names as a backend lists them when it must parse the reply; one
+copied option line is an answer, and stays), and, inside the remaining lines, numbers
 whose neighbouring words are the prompt's (``... max_tile=4 ...``). So no rule reads an action
 out of the prompt's own numbers. Numbers are read only up to six digits: a longer run of
 digits is no list number, and never reaches ``int`` (whose size limit would raise).
@@ -146,8 +147,10 @@ def drop_echo(text: str, prompt: Prompt, options: Sequence[str] = ()) -> str:
         flat = _ws(line)
         if flat in lines and _norm(flat) not in names and not _LIST_LINE.match(flat):
             continue  # a board row, a stat, a header: never an answer
-        kept.append((line, any(item in flat for item in listed)))
-    copied_list = sum(1 for _, from_list in kept if from_list) >= 2
+        # a line of the numbered list, or a bare option name (the list the backend appends
+        # when it must parse): one of them is an answer, two different ones a copied list
+        kept.append((line, any(item in flat for item in listed) or _norm(flat) in names))
+    copied_list = len({_ws(line) for line, from_list in kept if from_list}) >= 2
     flat_prompt = _ws(source)
     return "\n".join(
         _mask_numbers(line, flat_prompt)
