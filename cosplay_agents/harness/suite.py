@@ -1,6 +1,7 @@
 """Benchmark suites: agents x games x seeds, loaded from TOML and validated.
 
-A suite file (see ``benchmarks/suites/*.toml`` and ``docs/harness.md``)::
+A suite file (see the presets in ``cosplay_agents/harness/suites/*.toml`` and
+``docs/harness.md``)::
 
     name = "smoke"
     agents = ["random", "scripted"]          # or [[agents]] tables (see below)
@@ -89,8 +90,9 @@ __all__ = [
     "parse_suite",
 ]
 
-#: Where the named presets (smoke, default, paper) live in a source checkout.
-SUITES_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "suites"
+#: Where the named presets (smoke, default, paper) live: package data, so an installed wheel
+#: finds them as a source checkout does (they once lived in ``benchmarks/``, outside the wheel).
+SUITES_DIR = Path(__file__).resolve().parent / "suites"
 
 _TOP_KEYS = {"name", "description", "agents", "games", "concurrency", "trajectories", "opponents"}
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
