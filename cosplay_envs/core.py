@@ -30,6 +30,8 @@ from gymnasium.wrappers import OrderEnforcing, TimeLimit
 from pettingzoo import AECEnv
 from pettingzoo.utils.wrappers import BaseWrapper, OrderEnforcingWrapper
 
+from cosplay_envs.text_memory import PromptText
+
 __all__ = [
     "AEC_STATE_FIELDS",
     "TEXT_CHARSET",
@@ -75,8 +77,13 @@ class ScenarioError(ValueError):
 
 
 def text_space(max_length: int = TEXT_MAX_LENGTH) -> spaces.Text:
-    """The ``Text`` space used for every text observation and text action."""
-    return spaces.Text(max_length=max_length, min_length=0, charset=TEXT_CHARSET)
+    """The ``Text`` space used for every text observation and text action.
+
+    A :class:`~cosplay_envs.text_memory.PromptText`: a plain ``spaces.Text`` to every checker,
+    whose shared-memory hooks make ``AsyncVectorEnv`` (shared memory on, the default) return
+    the real text instead of Gymnasium's once-decoded zeros.
+    """
+    return PromptText(max_length=max_length, min_length=0, charset=TEXT_CHARSET)
 
 
 def discrete_observation_space(numeric: spaces.Box, n_actions: int) -> spaces.Dict:
