@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import candy
+from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["CandyCrushEnv", "CandySnapshot"]
@@ -79,6 +80,9 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     Action names in `info["valid_actions"]` are written `((r1,c1),(r2,c2))`.
     A masked (non-matching) id is still a real move: it uses a move, scores 0, leaves the
     board unchanged and sets `info["illegal_reason"]`. An id outside 0-111 raises ValueError.
+    With `illegal_action="penalty"` its reward is `illegal_penalty` (default -1.0) instead of
+    0; `"terminate"` also ends the episode (`cosplay_envs.illegal`). Unmasked PPO/DQN need one
+    of the two, or an action mask.
 
     ## Rewards
     `scoring="eliminated"` (default, lmgame-bench): candies cleared by the move, summed over
@@ -134,7 +138,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     ## Arguments
     `gym.make("cosplay/Candy-v0", moves=50, scoring="eliminated", text=True,
     render_mode="ansi")`. `text=False` leaves the text observation empty (for throughput);
-    `render()` still returns it.
+    `render()` still returns it. `illegal_action="noop"|"penalty"|"terminate"`,
+    `illegal_penalty=-1.0`: what a masked move costs (above).
 
     ## Snapshots
     `snapshot()` returns a frozen `CandySnapshot` (board, counters, last move, the generator's
@@ -155,6 +160,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         moves: int = 50,
         scoring: str = "eliminated",
         text: bool = True,
+        illegal_action: str = "noop",
+        illegal_penalty: float = -1.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
@@ -166,6 +173,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         self.moves = moves
         self.scoring = scoring
         self.text = text
+        self.illegal_rule = IllegalActionRule(illegal_action, illegal_penalty)
         board_space = spaces.Box(0, candy.N_COLOURS - 1, (candy.ROWS, candy.COLS), np.int8)
         self.observation_space = core.discrete_observation_space(board_space, candy.N_ACTIONS)
         self.action_space = spaces.Discrete(candy.N_ACTIONS)
@@ -208,7 +216,8 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         if self._moves_left <= 0:
             self._illegal_reason = "game over: no moves left; call reset()"
             info = self._info()
-            return self._observation(), 0.0, True, False, info
+            reward, _ = self.illegal_rule.apply(0.0, True, info)
+            return self._observation(), reward, True, False, info
         move = candy.play(
             self._board,
             index,
@@ -230,7 +239,10 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
             "one move used, no score"
         )
         info = self._info()
-        return self._observation(), float(move.cascade.points), self._moves_left == 0, False, info
+        reward, terminated = self.illegal_rule.apply(
+            float(move.cascade.points), self._moves_left == 0, info
+        )
+        return self._observation(), reward, terminated, False, info
 
     def snapshot(self) -> CandySnapshot:
         """Everything that decides the rest of the episode, for :meth:`restore`."""

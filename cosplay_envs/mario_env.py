@@ -20,6 +20,7 @@ from gymnasium.error import DependencyNotInstalled
 
 from cosplay_envs import core
 from cosplay_envs.games import mario_features, mario_ram
+from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.mario_package import read_trackers, write_trackers
 from cosplay_envs.scenario import check_fields, scenario_int, shown
 
@@ -193,7 +194,8 @@ class SuperMarioEnv(gym.Env):
 
     ## Arguments
     ``gym.make("cosplay/SuperMario-v0", render_mode=None, world=1, stage=1, frame_skip=4,
-    max_start_noops=30)``
+    max_start_noops=30, illegal_action="noop", illegal_penalty=-1.0)``; every Mario action is
+    legal, so the last two (accepted for one config across the single-player games) never fire.
 
     ## Version history
     * v0: initial release.
@@ -208,6 +210,8 @@ class SuperMarioEnv(gym.Env):
         stage: int = 1,
         frame_skip: int = 4,
         max_start_noops: int = 30,
+        illegal_action: str = "noop",
+        illegal_penalty: float = -1.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
@@ -226,6 +230,9 @@ class SuperMarioEnv(gym.Env):
                 f"max_start_noops must be an integer from 0 to {MAX_START_NOOPS}, "
                 f"got {shown(max_start_noops)}"
             )
+        # Every Mario action is legal: the rule is validated (one suite can pass the same
+        # keywords to all four single-player games) and never fires.
+        self.illegal_rule = IllegalActionRule(illegal_action, illegal_penalty)
         backend = _load_backend()
         self.render_mode = render_mode
         self.world, self.stage = world, stage

@@ -13,6 +13,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import tetris as rules
+from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.scenario import check_fields, scenario_int, shown
 
 __all__ = ["TetrisEnv", "TetrisSnapshot"]
@@ -87,7 +88,9 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
       iff the piece then lies entirely inside the board; the mask marks exactly these.
     - A masked (illegal) id is a no-op: the board and piece are unchanged, the step is used,
       the reward is 0 and ``info["illegal_reason"]`` says why. An id outside 0..39 raises
-      ``ValueError``.
+      ``ValueError``. With ``illegal_action="penalty"`` the reward is ``illegal_penalty``
+      (default -1.0) instead; ``"terminate"`` also ends the episode
+      (:mod:`cosplay_envs.illegal`). Unmasked PPO/DQN need one of the two, or a mask.
 
     ## Rewards
     ``scoring="lmgame"`` (default, lmgame-bench): +1 per piece placed + 10 per line cleared.
@@ -158,6 +161,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     - ``text``: build the text observation (``False`` leaves it empty, for fast training).
     - ``preview``: number of queued pieces shown (0-14).
     - ``render_mode``: ``"ansi"`` makes ``render()`` return the text.
+    - ``illegal_action`` (``"noop"``, ``"penalty"``, ``"terminate"``) and ``illegal_penalty``
+      (-1.0): what a masked placement costs (see Actions).
 
     ## Snapshots
     ``snapshot()`` returns a frozen :class:`TetrisSnapshot` (the game, the rest of the 7-bag,
@@ -179,6 +184,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         scoring: str = "lmgame",
         text: bool = True,
         preview: int = 4,
+        illegal_action: str = "noop",
+        illegal_penalty: float = -1.0,
     ) -> None:
         if scoring not in SCORINGS:
             raise ValueError(f"scoring must be one of {SCORINGS}, got {scoring!r}")
@@ -190,6 +197,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         self.scoring = scoring
         self.text_enabled = bool(text)
         self.preview = preview
+        self.illegal_rule = IllegalActionRule(illegal_action, illegal_penalty)
         n_obs = rules.ROWS * rules.COLS + len(rules.PIECES) * (1 + preview)
         numeric = spaces.Box(0, 1, (n_obs,), np.int8)
         self.observation_space = core.discrete_observation_space(numeric, rules.N_ACTIONS)
@@ -234,7 +242,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             self._last = (result.lines, None)
             self._score += reward
         obs, info = self._observe()
-        return obs, float(reward), game.over, False, info
+        reward, terminated = self.illegal_rule.apply(float(reward), game.over, info)
+        return obs, reward, terminated, False, info
 
     def snapshot(self) -> TetrisSnapshot:
         """Everything that decides the rest of the episode, for :meth:`restore`."""

@@ -19,6 +19,7 @@ from cosplay_envs.core import (
     set_np_random,
 )
 from cosplay_envs.games import twenty48 as rules
+from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["TwentyFortyEightEnv", "TwentyFortyEightSnapshot"]
@@ -115,6 +116,9 @@ class TwentyFortyEightEnv(gym.Env):
     An illegal move (masked: it would not change the board) is a no-op that uses a step:
     reward 0, no tile spawns, ``info["illegal_moves"]`` goes up by one and
     ``info["illegal_reason"]`` says why. An id outside ``0..3`` raises ``ValueError``.
+    With ``illegal_action="penalty"`` the reward is ``illegal_penalty`` (default -1.0) instead;
+    ``"terminate"`` also ends the episode (:mod:`cosplay_envs.illegal`). Unmasked PPO/DQN
+    need one of the two, or an action mask: the silent no-op gives them no signal.
 
     ## Info
     - ``valid_actions``: names of the legal moves, in action-id order;
@@ -163,7 +167,8 @@ class TwentyFortyEightEnv(gym.Env):
 
     ## Arguments
     ``gym.make("cosplay/2048-v0", text=True, render_mode=None)``; ``text=False`` leaves the
-    text field empty (faster, for numeric-only learners); ``max_episode_steps`` overrides 200.
+    text field empty (faster, for numeric-only learners); ``max_episode_steps`` overrides 200;
+    ``illegal_action="noop"|"penalty"|"terminate"`` and ``illegal_penalty=-1.0`` (above).
 
     ## Snapshots
     ``snapshot()`` returns a frozen :class:`TwentyFortyEightSnapshot` (board, score, counters,
@@ -179,11 +184,18 @@ class TwentyFortyEightEnv(gym.Env):
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
 
-    def __init__(self, render_mode: str | None = None, text: bool = True) -> None:
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        text: bool = True,
+        illegal_action: str = "noop",
+        illegal_penalty: float = -1.0,
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         self.render_mode = render_mode
         self.text = bool(text)
+        self.illegal_rule = IllegalActionRule(illegal_action, illegal_penalty)
         numeric = spaces.Box(0, rules.MAX_EXPONENT, (rules.SIZE, rules.SIZE), np.uint8)
         self.observation_space = discrete_observation_space(numeric, 4)
         self.action_space = spaces.Discrete(4)
@@ -231,7 +243,8 @@ class TwentyFortyEightEnv(gym.Env):
             self._last = (0, direction)
             info = self._info(0)
             info["illegal_reason"] = _ILLEGAL_REASON[direction]
-        return self._observation(), reward, self._legal == 0, False, info
+        reward, terminated = self.illegal_rule.apply(reward, self._legal == 0, info)
+        return self._observation(), reward, terminated, False, info
 
     def snapshot(self) -> TwentyFortyEightSnapshot:
         """Everything that decides the rest of the episode, for :meth:`restore`."""
