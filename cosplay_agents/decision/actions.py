@@ -7,7 +7,7 @@ free-form messages, and Diplomacy's one-order-per-unit turns.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator, Mapping
+from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -174,27 +174,32 @@ def complete_orders(chosen: Mapping[str, str], legal_orders: Mapping[str, Any]) 
 
 
 def reply_action(
-    text: str, observation: Any, info: Mapping[str, Any], options: list[str]
+    text: str,
+    observation: Any,
+    info: Mapping[str, Any],
+    options: list[str],
+    prompt: Sequence[Mapping[str, str]] | None = None,
 ) -> Any | None:
     """The env action a reply asks for, read as :func:`choose_action` reads it.
 
     ``None`` when the agent would have fallen back. ``options`` are the decision record's
-    (what the prompt numbered). Training uses this to play a sampled completion of a
-    recorded prompt from the restored state, so a completion is credited with exactly the
-    action the agent would have taken.
+    (what the prompt numbered), ``prompt`` the messages the reply answered (what it echoes
+    of them is ignored, as the agent ignores it). Training uses this to play a sampled
+    completion of a recorded prompt from the restored state, so a completion is credited
+    with exactly the action the agent would have taken.
     """
     legal_orders = info.get("legal_orders")
     if isinstance(legal_orders, Mapping) and legal_orders:
-        chosen, _ = parse_diplomacy_orders(text, legal_orders, options)
+        chosen, _ = parse_diplomacy_orders(text, legal_orders, options, prompt=prompt)
         return complete_orders(chosen, legal_orders)[0] if chosen else None
     if isinstance(observation, Mapping) and "action_mask" in observation:
         ids = [int(i) for i in legal_action_ids(observation)]
-        parsed = parse_choice(text, options)
+        parsed = parse_choice(text, options, prompt=prompt)
         return ids[int(parsed.index)] if parsed.ok else None  # type: ignore[arg-type]
     valid = [str(v) for v in info.get("valid_actions") or []]
     templates = [str(t) for t in info.get("action_templates") or []]
     templates += [v for v in valid if "<" in v and v not in templates]
-    return parse_message_action(text, options, templates)[0]
+    return parse_message_action(text, options, templates, prompt=prompt)[0]
 
 
 def served_adapters(backend: Any) -> set[str]:

@@ -439,7 +439,7 @@ class SkillAgent:
             request = ChatRequest("skill_selection", messages, self._adapter("retrieval"))
             result = yield request
             calls.append(call_record(request, result))
-            parsed = parse_choice(result.text, names, label="SKILL")
+            parsed = parse_choice(result.text, names, label="SKILL", prompt=messages)
             if parsed.ok:
                 pick, method = int(parsed.index), parsed.method  # type: ignore[arg-type]
             else:

@@ -221,7 +221,7 @@ def state_groups(
         rewards: list[float | None] = []
         for sample in group:
             text = tokenizer.decode(sample.completion_ids, skip_special_tokens=True)
-            parsed = parse_choice(text, record.options)
+            parsed = parse_choice(text, record.options, prompt=record.prompt)
             if not parsed.ok:
                 rewards.append(None)
                 report.unusable += 1

@@ -175,7 +175,7 @@ def seat_groups(
             restore_env(env, episode.snapshots[t])
             observation, _, _, _, info = env.last()
             text = tokenizer.decode(sample.completion_ids, skip_special_tokens=True)
-            action = reply_action(text, observation, info, list(record.options))
+            action = reply_action(text, observation, info, list(record.options), record.prompt)
             if action is None:
                 rewards.append(None)
                 report.unusable += 1

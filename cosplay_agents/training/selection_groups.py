@@ -103,7 +103,7 @@ def selection_groups(
         rewards: list[float | None] = []
         for sample in group:
             text = tokenizer.decode(sample.completion_ids, skip_special_tokens=True)
-            parsed = parse_choice(text, names, label="SKILL")
+            parsed = parse_choice(text, names, label="SKILL", prompt=call.messages)
             if not parsed.ok:
                 rewards.append(None)
                 report.unusable += 1
