@@ -3,7 +3,8 @@
 The harness codes to the public Gymnasium / PettingZoo AEC APIs and the cosplay env contract
 only. A game's identity (key, names, env id, seats, extra) is the game table's
 (:mod:`cosplay_envs.catalog`); what the harness adds per game is small and lives here: the
-headline metric of the paper's Table 1 and how to read the outcome fields (Avalon role / side /
+headline metric of the paper's Table 1, its possible range (the intervals are clipped to it),
+and how to read the outcome fields (Avalon role / side /
 win, Diplomacy supply centres) from the final ``info``.
 """
 
@@ -17,10 +18,12 @@ from typing import Any
 import gymnasium as gym
 
 import cosplay_envs
+from cosplay_agents.harness.stats import Bounds
 from cosplay_envs.catalog import DIPLOMACY_POWERS, GameEntry, resolve_game
 
 __all__ = [
     "AVALON_ROLES",
+    "DIPLOMACY_CENTRES",
     "DIPLOMACY_POWERS",
     "GAMES",
     "GameSpec",
@@ -98,11 +101,14 @@ class GameSpec:
     Attributes:
         game: the game's row of the game table (key, title, env id, seats, extra).
         metric: the Table-1 metric name.
+        bounds: the metric's possible range ``(low, high)``, ``None`` where unbounded; the
+            intervals of a table are clipped to it (:mod:`cosplay_agents.harness.stats`).
         outcome: reads the outcome fields from the seat's final info and return.
     """
 
     game: GameEntry
     metric: str = "Reward"
+    bounds: Bounds = (None, None)
     outcome: Callable[[Mapping[str, Any], float], dict[str, Any]] = _plain_outcome
 
     @property
@@ -155,10 +161,24 @@ class GameSpec:
         return float(record["return"])
 
 
-#: What scoring differs from the default (reward, plain outcome) per game key.
+#: Supply centres on the standard Diplomacy map: no power can hold more.
+DIPLOMACY_CENTRES = 34
+
+#: What scoring differs from the default (reward, unbounded, plain outcome) per game key. The
+#: bounds are the metric's possible range under the env's default options: 2048's merge score,
+#: Tetris's pieces and lines and Candy's cleared candies never go below 0 (a suite that turns
+#: on an illegal-move penalty breaks that, and a range some value breaks is then ignored);
+#: Mario's reward has the clock's negative term, so it has no lower bound.
 _SCORING: dict[str, dict[str, Any]] = {
-    "avalon": {"metric": "Win Rate", "outcome": _avalon_outcome},
-    "diplomacy": {"metric": "Mean SC", "outcome": _diplomacy_outcome},
+    "2048": {"bounds": (0.0, None)},
+    "tetris": {"bounds": (0.0, None)},
+    "candy": {"bounds": (0.0, None)},
+    "avalon": {"metric": "Win Rate", "bounds": (0.0, 100.0), "outcome": _avalon_outcome},
+    "diplomacy": {
+        "metric": "Mean SC",
+        "bounds": (0.0, float(DIPLOMACY_CENTRES)),
+        "outcome": _diplomacy_outcome,
+    },
 }
 
 #: The harness's view of every game of the table, in the table's order.

@@ -2,7 +2,8 @@
 
 ``main.png``: one panel per game (the scales differ by orders of magnitude), one bar per
 agent with its 95% interval. ``avalon.png`` / ``diplomacy.png``: per-role and per-power bars,
-grouped by agent.
+grouped by agent. Error bars run from the interval's clipped ends (``Summary.low`` /
+``high``), so a win rate's bar never leaves [0, 100] %; each bar's label says its n.
 """
 
 from __future__ import annotations
@@ -15,17 +16,27 @@ from cosplay_agents.harness.tables import Table
 
 __all__ = ["plot_tables"]
 
+#: Axis labels with their units, for the metrics whose table names leave the unit out.
+_UNITS = {"Win Rate": "Win rate (%)", "Mean SC": "Supply centres (of 34)", "SC": "Supply centres"}
 
-def _bars(cells: list[object]) -> tuple[list[float], list[float]]:
-    means, errors = [], []
+
+def _bars(cells: list[object]) -> tuple[list[float], list[list[float]], list[int]]:
+    """Means, asymmetric error extents ``[below, above]`` (from the clipped ends) and n."""
+    means: list[float] = []
+    below: list[float] = []
+    above: list[float] = []
+    counts: list[int] = []
     for cell in cells:
-        if isinstance(cell, Summary):
+        if isinstance(cell, Summary) and not math.isnan(cell.half_width):
             means.append(cell.mean)
-            errors.append(0.0 if math.isnan(cell.half_width) else cell.half_width)
+            below.append(max(cell.mean - cell.low, 0.0))
+            above.append(max(cell.high - cell.mean, 0.0))
         else:
-            means.append(float("nan"))
-            errors.append(0.0)
-    return means, errors
+            means.append(cell.mean if isinstance(cell, Summary) else float("nan"))
+            below.append(0.0)
+            above.append(0.0)
+        counts.append(cell.n if isinstance(cell, Summary) else 0)
+    return means, [below, above], counts
 
 
 def _plot_panels(table: Table, path: Path) -> Path:
@@ -40,10 +51,14 @@ def _plot_panels(table: Table, path: Path) -> Path:
     fig, axes = plt.subplots(1, len(columns), figsize=(3.2 * len(columns), 3.2), squeeze=False)
     labels = [label for label, _ in table.rows]
     for ax, column in zip(axes[0], columns, strict=True):
-        means, errors = _bars([cells.get(column.key) for _, cells in table.rows])
+        means, errors, counts = _bars([cells.get(column.key) for _, cells in table.rows])
         ax.bar(range(len(labels)), means, yerr=errors, capsize=4, color="tab:blue")
-        ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
-        ax.set_title(f"{column.title}\n{column.metric}")
+        ticks = [
+            f"{label}\n(n={n})" if n else label for label, n in zip(labels, counts, strict=True)
+        ]
+        ax.set_xticks(range(len(labels)), ticks, rotation=30, ha="right")
+        ax.set_title(column.title)
+        ax.set_ylabel(_UNITS.get(column.metric, column.metric))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -59,11 +74,12 @@ def _plot_grouped(table: Table, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(1.2 * len(table.columns) + 3, 3.6))
     width = 0.8 / max(len(table.rows), 1)
     for i, (label, cells) in enumerate(table.rows):
-        means, errors = _bars([cells.get(c.key) for c in table.columns])
+        means, errors, counts = _bars([cells.get(c.key) for c in table.columns])
         xs = [x + (i - (len(table.rows) - 1) / 2) * width for x in range(len(table.columns))]
-        ax.bar(xs, means, width=width, yerr=errors, capsize=3, label=label)
+        total = max(counts, default=0)  # the overall column counts every episode of the row
+        ax.bar(xs, means, width=width, yerr=errors, capsize=3, label=f"{label} (n={total})")
     ax.set_xticks(range(len(table.columns)), [c.title for c in table.columns], rotation=20)
-    ax.set_ylabel(table.columns[0].metric)
+    ax.set_ylabel(_UNITS.get(table.columns[0].metric, table.columns[0].metric))
     ax.set_title(table.caption)
     ax.legend()
     fig.tight_layout()

@@ -4,8 +4,14 @@ Layouts, from ``cos-play.tex``: Table 1 (per-game reward for the single-player g
 average, Avalon win rate and Diplomacy mean supply centres), the Avalon per-role table (Merlin,
 Servant, Good avg., Assassin, Minion, Evil avg., overall) and the Diplomacy per-power table.
 A ``summary`` table (episodes, failures, return, native score, length) is added for checking,
-and, when the run has skill banks, the skill-reusability table (the paper's Table 3) and each
+a ``fallbacks`` table says per LLM row how often a reply was replaced by the rule-based
+fallback (so a reader sees whether the model or the fallback played), and, when the run has
+skill banks, the skill-reusability table (the paper's Table 3) and each
 bank's growth (:mod:`cosplay_agents.harness.skills_report`).
+Intervals are clipped to each metric's possible range (:attr:`GameSpec.bounds`). Table 1's
+"Avg." is kept as the paper's raw mean of the four single-player rewards (comparable with the
+paper, but dominated by the largest scale); "Norm." beside it averages each game's reward as a
+percentage of the scripted baseline's in the same run, which no single game dominates.
 Only ``ok`` records of the agent under test count; opponents' seats never do. The per-role and
 per-power tables say whom they were measured against (a note naming the opponents' labels,
 e.g. ``cosplay (openai:MODEL)``, and how often an LLM opponent fell back to its default move),
@@ -29,12 +35,19 @@ from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, GAMES
 from cosplay_agents.harness.plots import plot_tables
 from cosplay_agents.harness.records import iter_records
 from cosplay_agents.harness.skills_report import find_banks, skill_tables
-from cosplay_agents.harness.stats import summarize
+from cosplay_agents.harness.stats import Bounds, Summary, summarize
 from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
 
 __all__ = ["Report", "build_report", "build_tables"]
 
 _SINGLE = ("2048", "tetris", "candy", "mario")
+#: The row whose per-game means "Norm." divides by.
+_BASELINE = "scripted"
+_MAIN_CAPTION = (
+    "Performance across game categories (mean ± 95% CI, n episodes). Avg. is the paper's raw "
+    "mean of the single-player rewards; Norm. is the mean over those games of the reward as % "
+    f"of the {_BASELINE} baseline's in this run."
+)
 _RENDERERS = {"md": to_markdown, "csv": to_csv, "tex": to_latex}
 
 
@@ -121,6 +134,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
     """Aggregate records into the tables; returns ``(tables, n_failed)``."""
     main, avalon, diplomacy, summary = _Values(), _Values(), _Values(), _Values()
     against = {"avalon": _Against(), "diplomacy": _Against()}
+    fallbacks: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     failed = 0
     for record in records:
         agent, game = str(record["agent"]), str(record["game"])
@@ -129,6 +143,10 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             summary.add(agent, f"{game}:failed", 1.0)
             continue
         spec = GAMES[game]
+        counted = _own_counts(record)
+        if counted is not None:
+            fallbacks[f"{agent} / {game}"][0] += int(counted.get("fallbacks", 0))
+            fallbacks[f"{agent} / {game}"][1] += int(counted.get("decisions", 0))
         main.add(agent, game, spec.metric_value(record))
         summary.add(agent, f"{game}:return", float(record["return"]))
         summary.add(agent, f"{game}:length", float(record["length"]))
@@ -148,9 +166,10 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             diplomacy.add(agent, str(record["seat"]), sc)
             diplomacy.add(agent, "mean", sc)
 
-    def cell(values: list[float] | None) -> Any:
-        return summarize(values, method) if values else None
+    def cell(values: list[float] | None, bounds: Bounds = (None, None)) -> Summary | None:
+        return summarize(values, method, bounds=bounds) if values else None
 
+    win, centres = GAMES["avalon"].bounds, GAMES["diplomacy"].bounds
     tables = {
         "main": _main_table(main, cell),
         "avalon": _keyed_table(
@@ -160,7 +179,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             + [("good", "Good Avg.", "Win Rate", "Good"), ("evil", "Evil Avg.", "Win Rate", "Evil")]
             + [("overall", "Avg.", "Win Rate", "Overall")],
             avalon,
-            cell,
+            lambda values: cell(values, win),
             order=["merlin", "servant", "good", "assassin", "minion", "evil", "overall"],
             supergroups=(("Avalon", 6), ("Overall", 1)),
             note=against["avalon"].note(),
@@ -171,13 +190,41 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             [(p, p.capitalize(), "Mean SC", "Diplomacy") for p in DIPLOMACY_POWERS]
             + [("mean", "Mean", "SC", "Overall")],
             diplomacy,
-            cell,
+            lambda values: cell(values, centres),
             decimals=2,
             note=against["diplomacy"].note(),
         ),
         "summary": _summary_table(summary, cell),
+        "fallbacks": _fallback_table(fallbacks),
     }
     return tables, failed
+
+
+def _own_counts(record: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """The decision counters of the agent under test's seat (LLM agents count them), or None."""
+    usage = record.get("usage")
+    seat = usage.get(str(record.get("seat"))) if isinstance(usage, Mapping) else None
+    counts = seat.get("counts") if isinstance(seat, Mapping) else None
+    return counts if isinstance(counts, Mapping) and "decisions" in counts else None
+
+
+def _fallback_table(counts: Mapping[str, list[int]]) -> Table:
+    """Per LLM row and game: decisions, fallbacks and their rate, pooled over episodes."""
+    columns = [
+        Column("decisions", "Decisions", "", decimals=0),
+        Column("fallbacks", "Fallbacks", "", decimals=0),
+        Column("rate", "Fallback", "Rate (%)"),
+    ]
+    caption = (
+        "Decisions whose reply was replaced by the rule-based fallback (the agent's own seats, "
+        "pooled over episodes): a high rate means the fallback, not the model, played."
+    )
+    table = Table("fallbacks", caption, columns, highlight=False, show_n=False)
+    for label, (fell_back, decisions) in counts.items():
+        rate = 100.0 * fell_back / decisions if decisions else None
+        cells = {"decisions": float(decisions), "fallbacks": float(fell_back), "rate": rate}
+        table.rows.append((label, cells))
+    return table
 
 
 def _main_table(values: _Values, cell: Any) -> Table:
@@ -187,20 +234,43 @@ def _main_table(values: _Values, cell: Any) -> Table:
     columns += [
         Column("mario", "Super Mario Bros", "Reward", "Single-Player"),
         Column("avg", "Avg.", "Reward", "Single-Player"),
+        Column("norm", "Norm.", f"% {_BASELINE.capitalize()}", "Single-Player"),
         Column("avalon", "Avalon", "Win Rate", "Multi-Player"),
         Column("diplomacy", "Diplomacy", "Mean SC", "Multi-Player", decimals=2),
     ]
-    table = Table("main", "Performance across game categories (mean ± 95% CI).", columns)
-    # "Avg." is over the single-player games of the run; a row that skipped one of them (an
-    # LLM agent on a reduced budget) shows "-" rather than an average over fewer games.
+    table = Table("main", _MAIN_CAPTION, columns)
+    # "Avg." and "Norm." are over the single-player games of the run; a row that skipped one
+    # of them (an LLM agent on a reduced budget) shows "-" rather than an average over fewer.
     played = [g for g in _SINGLE if any(per_game.get(g) for per_game in values.data.values())]
-    for agent, per_game in values.data.items():
-        cells = {key: cell(per_game.get(key)) for key in GAMES}
+    rows = {
+        agent: {key: cell(per_game.get(key), GAMES[key].bounds) for key in GAMES}
+        for agent, per_game in values.data.items()
+    }
+    baseline = rows.get(_BASELINE, {})
+    for agent, cells in rows.items():
         singles = [cells[g].mean for g in played if cells.get(g) is not None]
         complete = bool(singles) and len(singles) == len(played)
         cells["avg"] = float(np.mean(singles)) if complete else None
+        cells["norm"] = _normalised(cells, baseline, played) if complete else None
         table.rows.append((agent, cells))
     return table
+
+
+def _normalised(
+    cells: Mapping[str, Any], baseline: Mapping[str, Any], games: list[str]
+) -> float | None:
+    """Mean over ``games`` of ``100 * mean / baseline mean``; None without a positive baseline.
+
+    A ratio to a baseline of 0 or below (Mario's reward can be negative) has no meaning, so
+    such a game leaves the cell empty rather than averaged over fewer games.
+    """
+    ratios = []
+    for game in games:
+        base = baseline.get(game)
+        if base is None or base.mean <= 0:
+            return None
+        ratios.append(100.0 * cells[game].mean / base.mean)
+    return float(np.mean(ratios)) if ratios else None
 
 
 def _keyed_table(
@@ -234,7 +304,11 @@ def _summary_table(values: _Values, cell: Any) -> Table:
         Column("length", "Length", ""),
     ]
     table = Table(
-        "summary", "Episodes per agent and game (mean ± 95% CI).", columns, highlight=False
+        "summary",
+        "Episodes per agent and game (mean ± 95% CI).",
+        columns,
+        highlight=False,
+        show_n=False,  # the Episodes column is the n
     )
     for agent, per_key in values.data.items():
         for game in GAMES:
@@ -247,7 +321,7 @@ def _summary_table(values: _Values, cell: Any) -> Table:
                 "failed": float(n_failed),
                 "return": cell(returns),
                 "score": cell(per_key.get(f"{game}:score")),
-                "length": cell(per_key.get(f"{game}:length")),
+                "length": cell(per_key.get(f"{game}:length"), (0.0, None)),
             }
             table.rows.append((f"{agent} / {game}", cells))
     return table

@@ -1,9 +1,16 @@
-"""Means and 95% confidence intervals over evaluation episodes.
+"""Means and 95% confidence intervals over evaluation episodes, kept inside the possible range.
 
-The paper reports ``mean +- half-width`` of a Student-t interval over evaluation rollouts.
-The t quantile is computed here (regularised incomplete beta by continued fraction, then
-bisection) so the core install needs no scipy; the tests check it against published table
-values. A percentile bootstrap with a seeded generator is available as an option.
+The paper reports ``mean +- half-width`` of a Student-t interval over evaluation rollouts; a
+seeded percentile bootstrap is the option. Both come from :mod:`scipy.stats` (the t quantile
+and :func:`scipy.stats.bootstrap`), not hand-written numerics.
+
+An interval is clipped to the metric's possible range (a win rate lies in [0, 100] %, supply
+centres in [0, 34], a score that cannot be negative in [0, inf)): with n = 2 and win rates 0
+and 100 the t interval is 50 +- 635, which claims rates nobody can have; clipped it is the
+honest [0, 100], meaning "unknown". The range is given per game next to the metric's
+definition (:mod:`cosplay_agents.harness.games`). A range that some value breaks (a run with
+an illegal-move penalty, say) is ignored rather than trusted, so clipping never hides data.
+Fewer than :data:`FEW_EPISODES` values still give a cell, flagged (:attr:`Summary.few`).
 """
 
 from __future__ import annotations
@@ -14,85 +21,56 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Summary", "bootstrap_ci", "student_t_cdf", "student_t_quantile", "summarize", "t_ci"]
+__all__ = [
+    "FEW_EPISODES",
+    "Bounds",
+    "Summary",
+    "bootstrap_ci",
+    "student_t_cdf",
+    "student_t_quantile",
+    "summarize",
+    "t_ci",
+]
 
+#: Below this many episodes an interval is shown but flagged: with n = 2 the t quantile is
+#: 12.7 (one degree of freedom), so the interval says little beyond the range itself.
+FEW_EPISODES = 3
 
-def _betacf(a: float, b: float, x: float) -> float:
-    """Continued fraction of the incomplete beta function (modified Lentz)."""
-    tiny, eps = 1e-300, 1e-15
-    qab, qap, qam = a + b, a + 1.0, a - 1.0
-    c, d = 1.0, 1.0 - qab * x / qap
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 400):
-        m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c
-        c = c if abs(c) > tiny else tiny
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c
-        c = c if abs(c) > tiny else tiny
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < eps:
-            break
-    return h
+#: A metric's possible range ``(low, high)``; ``None`` on a side means unbounded there.
+Bounds = tuple[float | None, float | None]
 
-
-def _betainc(a: float, b: float, x: float) -> float:
-    """Regularised incomplete beta ``I_x(a, b)``."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    log_front = (
-        math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
-    )
-    if x < (a + 1.0) / (a + b + 2.0):
-        return math.exp(log_front) * _betacf(a, b, x) / a
-    return 1.0 - math.exp(log_front) * _betacf(b, a, 1.0 - x) / b
+_UNBOUNDED: Bounds = (None, None)
 
 
 def student_t_cdf(t: float, df: float) -> float:
-    """CDF of Student's t distribution with ``df`` degrees of freedom."""
+    """CDF of Student's t distribution with ``df`` degrees of freedom (scipy)."""
     if df <= 0:
         raise ValueError(f"degrees of freedom must be positive, got {df}")
-    tail = 0.5 * _betainc(df / 2.0, 0.5, df / (df + t * t))
-    return 1.0 - tail if t >= 0 else tail
+    from scipy import stats  # about a second to import; only summarising pays for it
+
+    return float(stats.t.cdf(t, df))
 
 
 def student_t_quantile(p: float, df: float) -> float:
-    """Inverse CDF: the ``t`` with ``P(T <= t) = p`` (bisection to machine precision)."""
+    """Inverse CDF: the ``t`` with ``P(T <= t) = p`` (scipy)."""
     if not 0.0 < p < 1.0:
         raise ValueError(f"p must lie in (0, 1), got {p}")
-    if p < 0.5:
-        return -student_t_quantile(1.0 - p, df)
-    lo, hi = 0.0, 1.0
-    while student_t_cdf(hi, df) < p:
-        hi *= 2.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if student_t_cdf(mid, df) < p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-13 * max(1.0, hi):
-            break
-    return 0.5 * (lo + hi)
+    if df <= 0:
+        raise ValueError(f"degrees of freedom must be positive, got {df}")
+    from scipy import stats  # about a second to import; only summarising pays for it
+
+    return float(stats.t.ppf(p, df))
 
 
 @dataclass(frozen=True)
 class Summary:
     """Mean of ``n`` values with a confidence interval ``[low, high]``.
 
-    ``half_width`` is what the paper prints after ``+-``; for a bootstrap interval (which
-    need not be symmetric) it is half the interval's width. With fewer than two values the
-    interval is undefined and ``half_width`` is ``nan``.
+    ``half_width`` is what the paper prints after ``+-``: the unclipped t half-width, or half
+    the width of a bootstrap interval (which need not be symmetric). ``low`` and ``high`` are
+    the interval after clipping to the metric's range; ``clipped`` says whether that changed
+    them, in which case a table prints ``[low, high]`` instead of ``+- half_width``. With fewer
+    than two values the interval is undefined and ``half_width`` is ``nan``.
     """
 
     mean: float
@@ -101,44 +79,79 @@ class Summary:
     high: float
     n: int
     method: str = "t"
+    clipped: bool = False
+
+    @property
+    def few(self) -> bool:
+        """Whether the interval rests on fewer than :data:`FEW_EPISODES` values (flagged)."""
+        return self.n < FEW_EPISODES
 
 
-def t_ci(values: Sequence[float], confidence: float = 0.95) -> Summary:
-    """Student-t interval: ``mean +- t_{(1+c)/2, n-1} * s / sqrt(n)`` with ``s`` the sample sd."""
+def _clip(summary: Summary, values: np.ndarray, bounds: Bounds) -> Summary:
+    """``summary`` with its interval inside ``bounds``, if every value respects them."""
+    lo, hi = bounds
+    lo_f = -math.inf if lo is None else float(lo)
+    hi_f = math.inf if hi is None else float(hi)
+    if math.isnan(summary.half_width) or values.min() < lo_f or values.max() > hi_f:
+        return summary
+    low, high = max(summary.low, lo_f), min(summary.high, hi_f)
+    if (low, high) == (summary.low, summary.high):
+        return summary
+    return Summary(summary.mean, summary.half_width, low, high, summary.n, summary.method, True)
+
+
+def _values(values: Sequence[float]) -> np.ndarray:
     x = np.asarray(values, dtype=float)
-    n = int(x.size)
-    if n == 0:
+    if x.size == 0:
         raise ValueError("no values to summarise")
-    mean = float(x.mean())
+    return x
+
+
+def t_ci(values: Sequence[float], confidence: float = 0.95, bounds: Bounds = _UNBOUNDED) -> Summary:
+    """Student-t interval ``mean +- t_{(1+c)/2, n-1} * s / sqrt(n)``, clipped to ``bounds``."""
+    x = _values(values)
+    n, mean = int(x.size), float(x.mean())
     if n < 2:
         return Summary(mean, math.nan, math.nan, math.nan, n, "t")
     sem = float(x.std(ddof=1)) / math.sqrt(n)
     half = student_t_quantile(0.5 + confidence / 2.0, n - 1) * sem
-    return Summary(mean, half, mean - half, mean + half, n, "t")
+    return _clip(Summary(mean, half, mean - half, mean + half, n, "t"), x, bounds)
 
 
 def bootstrap_ci(
-    values: Sequence[float], confidence: float = 0.95, resamples: int = 10_000, seed: int = 0
+    values: Sequence[float],
+    confidence: float = 0.95,
+    resamples: int = 10_000,
+    seed: int = 0,
+    bounds: Bounds = _UNBOUNDED,
 ) -> Summary:
-    """Percentile bootstrap interval of the mean, from a generator seeded with ``seed``."""
-    x = np.asarray(values, dtype=float)
-    n = int(x.size)
-    if n == 0:
-        raise ValueError("no values to summarise")
-    mean = float(x.mean())
+    """Percentile bootstrap interval of the mean (:func:`scipy.stats.bootstrap`), seeded."""
+    x = _values(values)
+    n, mean = int(x.size), float(x.mean())
     if n < 2:
         return Summary(mean, math.nan, math.nan, math.nan, n, "bootstrap")
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, n, size=(resamples, n))].mean(axis=1)
-    alpha = (1.0 - confidence) / 2.0
-    low, high = (float(v) for v in np.quantile(means, [alpha, 1.0 - alpha]))
-    return Summary(mean, (high - low) / 2.0, low, high, n, "bootstrap")
+    if float(np.ptp(x)) == 0.0:  # every resample has the same mean; scipy warns on this
+        return Summary(mean, 0.0, mean, mean, n, "bootstrap")
+    from scipy import stats  # about a second to import; only summarising pays for it
+
+    result = stats.bootstrap(
+        (x,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=resamples,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    return _clip(Summary(mean, (high - low) / 2.0, low, high, n, "bootstrap"), x, bounds)
 
 
-def summarize(values: Sequence[float], method: str = "t", seed: int = 0) -> Summary:
+def summarize(
+    values: Sequence[float], method: str = "t", seed: int = 0, bounds: Bounds = _UNBOUNDED
+) -> Summary:
     """Dispatch to :func:`t_ci` (``"t"``) or :func:`bootstrap_ci` (``"bootstrap"``)."""
     if method == "t":
-        return t_ci(values)
+        return t_ci(values, bounds=bounds)
     if method == "bootstrap":
-        return bootstrap_ci(values, seed=seed)
+        return bootstrap_ci(values, seed=seed, bounds=bounds)
     raise ValueError(f"unknown CI method {method!r}; accepted: t, bootstrap")

@@ -3,7 +3,12 @@
 A :class:`Table` is data (rows of cells under grouped columns); the three renderers only
 format it, so the layouts are defined once (in :mod:`cosplay_agents.harness.report`) and the
 formats cannot drift apart. Cells print as the paper does, ``mean +- half-width`` of the 95%
-interval; the best mean of a column is bold when there are several rows.
+interval, followed by the episode count ``(n=16)`` in Markdown and LaTeX (the CSV has an ``n``
+column), because an interval means little without its n. An interval clipped to the metric's
+range prints as ``mean [low, high]``, and one from fewer than
+:data:`~cosplay_agents.harness.stats.FEW_EPISODES` episodes is flagged with a dagger and a
+footnote. The best mean of a column is bold when it beats some row: a value every row ties on
+(all zeros, say) is nobody's best.
 """
 
 from __future__ import annotations
@@ -13,9 +18,25 @@ import io
 import math
 from dataclasses import dataclass, field
 
-from cosplay_agents.harness.stats import Summary
+from cosplay_agents.harness.stats import FEW_EPISODES, Summary
 
-__all__ = ["Cell", "Column", "Table", "format_cell", "to_csv", "to_latex", "to_markdown"]
+__all__ = [
+    "FEW_NOTE",
+    "Cell",
+    "Column",
+    "Table",
+    "format_cell",
+    "n_label",
+    "to_csv",
+    "to_latex",
+    "to_markdown",
+]
+
+#: The footnote under a table with a flagged cell.
+FEW_NOTE = (
+    f"† fewer than {FEW_EPISODES} episodes: the interval is shown but says little "
+    "(with n = 2 the t quantile is 12.7)."
+)
 
 #: A cell is an interval summary, a bare number (e.g. the paper's "Avg." column) or empty.
 Cell = Summary | float | None
@@ -42,6 +63,8 @@ class Table:
     that must cover every column. ``note`` is a line under the caption (Markdown) or a
     comment under the table (LaTeX): what the numbers were measured against, e.g. the
     opponents of a multi-player table, which the caption of a fixed layout cannot say.
+    ``show_n`` prints each interval's episode count in Markdown and LaTeX (off where the table
+    has a count column of its own).
     """
 
     name: str
@@ -52,15 +75,27 @@ class Table:
     row_header: str = "Model"
     supergroups: tuple[tuple[str, int], ...] = ()
     note: str = ""
+    show_n: bool = True
 
     def best(self, key: str) -> float | None:
-        """Largest mean in column ``key``, or ``None`` when fewer than two rows compete.
+        """Largest mean in column ``key``, or ``None`` when no row is beaten.
 
-        Every metric in these tables is higher-is-better.
+        ``None`` when fewer than two rows compete or every row ties (all zeros is nobody's
+        best); tied bests are all bold when some other row is lower. Every metric in these
+        tables is higher-is-better.
         """
-        means = [_mean(cells.get(key)) for _, cells in self.rows]
-        means = [m for m in means if m is not None]
-        return max(means) if self.highlight and len(means) > 1 else None
+        means = [round(m, 9) for _, cells in self.rows if (m := _mean(cells.get(key))) is not None]
+        if not self.highlight or len(means) < 2 or min(means) == max(means):
+            return None
+        return max(means)
+
+    def flagged(self) -> bool:
+        """Whether some interval cell rests on too few episodes (the table gets a footnote)."""
+        return any(
+            isinstance(cell, Summary) and _flag(cell)
+            for _, cells in self.rows
+            for cell in cells.values()
+        )
 
 
 def _mean(cell: Cell) -> float | None:
@@ -70,19 +105,36 @@ def _mean(cell: Cell) -> float | None:
 
 
 def format_cell(cell: Cell, decimals: int, pm: str = " ± ") -> str:
-    """``"176.0 ± 12.3"``; a single episode (no interval) prints its mean alone; empty is ``-``."""
+    """``"176.0 ± 12.3"``, ``"50.0 [0.0, 100.0]"`` when clipped; ``-`` when empty.
+
+    A single episode (no interval) prints its mean alone.
+    """
     if cell is None:
         return "-"
-    if isinstance(cell, Summary):
-        if math.isnan(cell.half_width):
-            return f"{cell.mean:.{decimals}f}"
-        return f"{cell.mean:.{decimals}f}{pm}{cell.half_width:.{decimals}f}"
-    return f"{float(cell):.{decimals}f}"
+    if not isinstance(cell, Summary):
+        return f"{float(cell):.{decimals}f}"
+    text = f"{cell.mean:.{decimals}f}"
+    if cell.clipped:
+        return f"{text} [{cell.low:.{decimals}f}, {cell.high:.{decimals}f}]"
+    if math.isnan(cell.half_width):
+        return text
+    return f"{text}{pm}{cell.half_width:.{decimals}f}"
+
+
+def _flag(cell: Summary) -> bool:
+    return 1 < cell.n and cell.few
+
+
+def n_label(cell: Cell) -> str:
+    """``"n=16"``, with a dagger when the interval rests on too few episodes; ``""`` if no n."""
+    if not isinstance(cell, Summary):
+        return ""
+    return f"n={cell.n}{'†' if _flag(cell) else ''}"
 
 
 def _is_best(table: Table, column: Column, cell: Cell) -> bool:
     best, mean = table.best(column.key), _mean(cell)
-    return best is not None and mean is not None and round(mean, 9) == round(best, 9)
+    return best is not None and mean is not None and round(mean, 9) == best
 
 
 def to_markdown(table: Table) -> str:
@@ -96,32 +148,42 @@ def to_markdown(table: Table) -> str:
     for label, cells in table.rows:
         out = [label]
         for column in table.columns:
-            text = format_cell(cells.get(column.key), column.decimals)
-            out.append(f"**{text}**" if _is_best(table, column, cells.get(column.key)) else text)
+            cell = cells.get(column.key)
+            text = format_cell(cell, column.decimals)
+            text = f"**{text}**" if _is_best(table, column, cell) else text
+            counted = n_label(cell) if table.show_n else ""
+            out.append(f"{text} ({counted})" if counted else text)
         lines.append("| " + " | ".join(out) + " |")
+    if table.flagged():
+        lines += ["", FEW_NOTE]
     return "\n".join(lines) + "\n"
 
 
 def to_csv(table: Table) -> str:
-    """Machine-readable CSV: per column a mean, a 95% half-width and an episode count."""
+    """Machine-readable CSV: per column mean, 95% half-width, n, and the interval's ends.
+
+    ``low`` / ``high`` are the ends after clipping to the metric's range, so a reader of the
+    CSV gets the same interval a Markdown reader sees.
+    """
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     header = [table.row_header.lower()]
     for c in table.columns:
         name = f"{c.title} {c.metric}".strip()
-        header += [f"{name} mean", f"{name} ci95", f"{name} n"]
+        header += [f"{name} {part}" for part in ("mean", "ci95", "n", "low", "high")]
     writer.writerow(header)
     for label, cells in table.rows:
         row: list[str] = [label]
         for c in table.columns:
             cell = cells.get(c.key)
             if cell is None:
-                row += ["", "", ""]
+                row += [""] * 5
             elif isinstance(cell, Summary):
-                half = "" if math.isnan(cell.half_width) else f"{cell.half_width:.6g}"
-                row += [f"{cell.mean:.6g}", half, str(cell.n)]
+                ends = [] if math.isnan(cell.half_width) else [cell.half_width, cell.low, cell.high]
+                half, low, high = (f"{v:.6g}" for v in ends) if ends else ("", "", "")
+                row += [f"{cell.mean:.6g}", half, str(cell.n), low, high]
             else:
-                row += [f"{float(cell):.6g}", "", ""]
+                row += [f"{float(cell):.6g}", "", "", "", ""]
         writer.writerow(row)
     return buffer.getvalue()
 
@@ -193,12 +255,16 @@ def to_latex(table: Table) -> str:
             text = format_cell(cell, column.decimals, pm=" \\pm ")
             if text == "-":
                 out.append("--")
-            elif _is_best(table, column, cell):
-                out.append(f"$\\bm{{{text}}}$")
-            else:
-                out.append(f"${text}$")
+                continue
+            text = f"$\\bm{{{text}}}$" if _is_best(table, column, cell) else f"${text}$"
+            if table.show_n and isinstance(cell, Summary):
+                dagger = "$^\\dagger$" if _flag(cell) else ""
+                text += f" {{\\scriptsize ($n{{=}}{cell.n}$){dagger}}}"
+            out.append(text)
         lines.append(" & ".join(out) + " \\\\")
     lines += ["\\bottomrule", "\\end{tabular}"]
     if table.note:  # a comment: the paper's own caption says it in prose
         lines.append(f"% {table.note}")
+    if table.flagged():
+        lines.append(f"% {FEW_NOTE.replace('†', 'dagger:')}")
     return "\n".join(lines) + "\n"

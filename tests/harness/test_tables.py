@@ -33,17 +33,19 @@ def test_markdown_exact():
         "\n"
         "| Model | 2048 Reward | Avg. Reward | Diplomacy Mean SC |\n"
         "|:---|:---:|:---:|:---:|\n"
-        "| x_1 | **10.0 ± 2.5** | **10.0** | - |\n"
-        "| y | 4.0 | 4.0 | 3.50 ± 0.25 |\n"
+        "| x_1 | **10.0 ± 2.5** (n=4) | **10.0** | - |\n"
+        "| y | 4.0 (n=1) | 4.0 | 3.50 ± 0.25 (n=8) |\n"
     )
 
 
 def test_csv_exact():
     assert to_csv(_table()) == (
-        "model,2048 Reward mean,2048 Reward ci95,2048 Reward n,Avg. Reward mean,Avg. Reward ci95,"
-        "Avg. Reward n,Diplomacy Mean SC mean,Diplomacy Mean SC ci95,Diplomacy Mean SC n\n"
-        "x_1,10,2.5,4,10,,,,,\n"
-        "y,4,,1,4,,,3.5,0.25,8\n"
+        "model,2048 Reward mean,2048 Reward ci95,2048 Reward n,2048 Reward low,2048 Reward high,"
+        "Avg. Reward mean,Avg. Reward ci95,Avg. Reward n,Avg. Reward low,Avg. Reward high,"
+        "Diplomacy Mean SC mean,Diplomacy Mean SC ci95,Diplomacy Mean SC n,Diplomacy Mean SC low,"
+        "Diplomacy Mean SC high\n"
+        "x_1,10,2.5,4,7.5,12.5,10,,,,,,,,,\n"
+        "y,4,,1,,,4,,,,,3.5,0.25,8,3.25,3.75\n"
     )
 
 
@@ -58,8 +60,9 @@ def test_latex_exact():
         "\\makecell{\\textbf{Avg.}\\\\ \\textbf{Reward} $\\uparrow$} & "
         "\\makecell{\\textbf{Diplomacy}\\\\ \\textbf{Mean SC} $\\uparrow$} \\\\\n"
         "\\midrule\n"
-        "x\\_1 & $\\bm{10.0 \\pm 2.5}$ & $\\bm{10.0}$ & -- \\\\\n"
-        "y & $4.0$ & $4.0$ & $3.50 \\pm 0.25$ \\\\\n"
+        "x\\_1 & $\\bm{10.0 \\pm 2.5}$ {\\scriptsize ($n{=}4$)} & $\\bm{10.0}$ & -- \\\\\n"
+        "y & $4.0$ {\\scriptsize ($n{=}1$)} & $4.0$ & "
+        "$3.50 \\pm 0.25$ {\\scriptsize ($n{=}8$)} \\\\\n"
         "\\bottomrule\n"
         "\\end{tabular}\n"
     )
@@ -95,6 +98,7 @@ def test_build_tables_paper_layouts():
     assert label == "a"
     assert main["2048"].mean == 150.0 and main["2048"].n == 2
     assert main["avg"] == 100.0  # mean of the per-game means (150, 50)
+    assert main["norm"] is None  # no scripted row to normalise by
     assert main["avalon"].mean == 50.0
     assert main["diplomacy"].mean == 4.0
     avalon = tables["avalon"].rows[0][1]
@@ -121,7 +125,8 @@ def test_avalon_latex_has_the_papers_three_header_rows():
         "\\multicolumn{1}{c}{\\textbf{Overall}} \\\\"
     )
     assert tex[5] == "\\cmidrule(lr){2-4}\\cmidrule(lr){5-7}\\cmidrule(lr){8-8}"
-    assert tex[-3] == "a & $100.0$ & -- & $100.0$ & -- & -- & -- & $100.0$ \\\\"
+    n1 = " {\\scriptsize ($n{=}1$)}"
+    assert tex[-3] == f"a & $100.0${n1} & -- & $100.0${n1} & -- & -- & -- & $100.0${n1} \\\\"
 
 
 def test_note_renders_under_the_markdown_caption_and_as_a_latex_comment():
