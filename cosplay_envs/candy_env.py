@@ -13,6 +13,7 @@ from gymnasium import spaces
 from cosplay_envs import core
 from cosplay_envs.games import candy
 from cosplay_envs.illegal import IllegalActionRule
+from cosplay_envs.render import candy_frame, check_render_mode
 from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["CandyCrushEnv", "CandySnapshot"]
@@ -152,7 +153,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -163,8 +164,7 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         illegal_action: str = "noop",
         illegal_penalty: float = -1.0,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         if isinstance(moves, bool) or not isinstance(moves, int) or moves < 1:
             raise ValueError(f"moves must be a positive integer, got {moves!r}")
         if scoring not in candy.SCORINGS:
@@ -281,10 +281,12 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         """The constructor arguments a snapshot must share with the env it is restored into."""
         return {"moves": self.moves, "scoring": self.scoring}
 
-    def render(self) -> str | None:
-        """The text observation (``render_mode="ansi"``), even when ``text=False``."""
+    def render(self) -> str | np.ndarray | None:
+        """The text (``"ansi"``, even with ``text=False``) or the drawn board (``"rgb_array"``)."""
         if self.render_mode == "ansi":
             return self._text()
+        if self.render_mode == "rgb_array":
+            return candy_frame(self._board)
         return None
 
     # ----------------------------------------------------------------- helpers

@@ -22,6 +22,7 @@ from cosplay_envs import core
 from cosplay_envs.games import mario_features, mario_ram
 from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.mario_package import read_trackers, write_trackers
+from cosplay_envs.render import check_render_mode
 from cosplay_envs.scenario import check_fields, scenario_int, shown
 
 __all__ = ["ACTIONS", "BUTTONS", "MarioSnapshot", "SuperMarioEnv"]
@@ -201,7 +202,7 @@ class SuperMarioEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 15}
 
     def __init__(
         self,
@@ -213,8 +214,7 @@ class SuperMarioEnv(gym.Env):
         illegal_action: str = "noop",
         illegal_penalty: float = -1.0,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         if not (isinstance(world, int) and 1 <= world <= 8):
             raise ValueError(f"world must be an integer in 1..8, got {world!r}")
         if not (isinstance(stage, int) and 1 <= stage <= 4):
@@ -445,10 +445,16 @@ class SuperMarioEnv(gym.Env):
         }
         return observation, info
 
-    def render(self) -> str | None:
-        """The text view (``render_mode="ansi"``); ``None`` without a render mode."""
+    def render(self) -> str | np.ndarray | None:
+        """The text view (``"ansi"``), the NES screen (``"rgb_array"``), or ``None``.
+
+        The screen is nes-py's public ``screen`` buffer, ``(240, 256, 3)`` ``uint8``, copied:
+        the emulator overwrites it in place on the next frame.
+        """
         if self.render_mode == "ansi":
             return self._text
+        if self.render_mode == "rgb_array":
+            return np.array(self._nes.screen, dtype=np.uint8, copy=True)
         return None
 
     def close(self) -> None:

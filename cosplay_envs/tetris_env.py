@@ -14,6 +14,7 @@ from gymnasium import spaces
 from cosplay_envs import core
 from cosplay_envs.games import tetris as rules
 from cosplay_envs.illegal import IllegalActionRule
+from cosplay_envs.render import check_render_mode, tetris_frame
 from cosplay_envs.scenario import check_fields, scenario_int, shown
 
 __all__ = ["TetrisEnv", "TetrisSnapshot"]
@@ -176,7 +177,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     - v0: initial version.
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -191,8 +192,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             raise ValueError(f"scoring must be one of {SCORINGS}, got {scoring!r}")
         if isinstance(preview, bool) or not isinstance(preview, int) or not 0 <= preview <= 14:
             raise ValueError(f"preview must be an int in 0..14, got {preview!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.scoring = scoring
         self.text_enabled = bool(text)
@@ -271,8 +271,10 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         """The constructor arguments a snapshot must share with the env it is restored into."""
         return {"scoring": self.scoring, "preview": self.preview}
 
-    def render(self) -> str | None:
-        """The text observation (``render_mode="ansi"``); ``None`` without a render mode."""
+    def render(self) -> str | np.ndarray | None:
+        """The text (``"ansi"``), the drawn well (``"rgb_array"``), or ``None``."""
+        if self.render_mode == "rgb_array":
+            return tetris_frame(self._require_game().board)
         if self.render_mode != "ansi":
             return None
         game = self._require_game()

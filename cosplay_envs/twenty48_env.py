@@ -20,6 +20,7 @@ from cosplay_envs.core import (
 )
 from cosplay_envs.games import twenty48 as rules
 from cosplay_envs.illegal import IllegalActionRule
+from cosplay_envs.render import check_render_mode, twenty48_frame
 from cosplay_envs.scenario import check_fields, scenario_int
 
 __all__ = ["TwentyFortyEightEnv", "TwentyFortyEightSnapshot"]
@@ -182,7 +183,7 @@ class TwentyFortyEightEnv(gym.Env):
     - v0: initial release.
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -191,8 +192,7 @@ class TwentyFortyEightEnv(gym.Env):
         illegal_action: str = "noop",
         illegal_penalty: float = -1.0,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.text = bool(text)
         self.illegal_rule = IllegalActionRule(illegal_action, illegal_penalty)
@@ -275,10 +275,12 @@ class TwentyFortyEightEnv(gym.Env):
             info["illegal_reason"] = _ILLEGAL_REASON[snapshot.last_illegal]
         return self._observation(), info
 
-    def render(self) -> str | None:
-        """The text view (``render_mode="ansi"``); ``None`` without a render mode."""
+    def render(self) -> str | np.ndarray | None:
+        """The text view (``"ansi"``), the drawn board (``"rgb_array"``), or ``None``."""
         if self.render_mode == "ansi":
             return self._render_text()
+        if self.render_mode == "rgb_array":
+            return twenty48_frame(np.frombuffer(bytes(self._board), np.uint8).reshape(4, 4))
         return None
 
     def _set_board(self, board: rules.Board) -> None:
