@@ -91,7 +91,7 @@ class Table:
 
     def flagged(self) -> bool:
         """Whether some interval cell rests on too few episodes (the table gets a footnote)."""
-        return any(
+        return self.show_n and any(
             isinstance(cell, Summary) and _flag(cell)
             for _, cells in self.rows
             for cell in cells.values()
