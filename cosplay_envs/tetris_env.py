@@ -161,7 +161,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     - ``scoring``: ``"lmgame"`` or ``"nes"``.
     - ``text``: build the text observation (``False`` leaves it empty, for fast training).
     - ``preview``: number of queued pieces shown (0-14).
-    - ``render_mode``: ``"ansi"`` makes ``render()`` return the text.
+    - ``render_mode``: ``"ansi"`` makes ``render()`` return the text, ``"rgb_array"`` the
+      drawn well (:mod:`cosplay_envs.render`).
     - ``illegal_action`` (``"noop"``, ``"penalty"``, ``"terminate"``) and ``illegal_penalty``
       (-1.0): what a masked placement costs (see Actions).
 

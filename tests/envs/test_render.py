@@ -75,11 +75,8 @@ def test_twenty48_frame_follows_the_board() -> None:
     before = env.render()
     env.step(3)  # left: the 2048 moves to column 0 (a tile spawns somewhere)
     after = env.render()
-    assert _centre_of(after, 1, 0) == (237, 194, 46) and _centre_of(before, 1, 0) != (
-        237,
-        194,
-        46,
-    )
+    gold = (237, 194, 46)
+    assert _centre_of(after, 1, 0) == gold and _centre_of(before, 1, 0) != gold
     corner = {"board": [[2, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]]}
     env.reset(seed=0, options={"state": corner})
     frozen = env.render()
