@@ -42,6 +42,7 @@ JOB_EXTRAS = {
         "retention",
         "serve",
         "explore",
+        "docs",
     ],
 }
 #: Installed with ``--no-deps`` in a pip call of their own, because their declared
