@@ -35,7 +35,7 @@ from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, game_spec
 from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.stats import t_ci
+from cosplay_agents.harness.stats import Bounds, t_ci
 from cosplay_agents.harness.suite import parse_suite
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.training.adapters import AdapterModel, LoraSettings
@@ -190,13 +190,20 @@ def ablation_suite(
     )
 
 
-def _cell(values: list[float], digits: int = 1) -> str:
-    """``mean ± 95% CI half-width`` (``n/a`` without values, the value alone for one)."""
+def _cell(values: list[float], bounds: Bounds = (None, None), digits: int = 1) -> str:
+    """``mean ± 95% CI half-width``, or ``mean [low, high]`` when clipped to ``bounds``.
+
+    The metric's possible range keeps an interval honest (a win rate of 0 and 100 is
+    ``50.0 [0.0, 100.0]``, not ``50.0 ± 635.3``); ``n/a`` without values, the value alone
+    for one.
+    """
     if not values:
         return "n/a"
     if len(values) < 2:
         return f"{values[0]:.{digits}f}"
-    s = t_ci(values)
+    s = t_ci(values, bounds=bounds)
+    if s.clipped:
+        return f"{s.mean:.{digits}f} [{s.low:.{digits}f}, {s.high:.{digits}f}]"
     return f"{s.mean:.{digits}f} ± {s.half_width:.{digits}f}"
 
 
@@ -228,7 +235,7 @@ def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool 
     lines = [f"| Model | {game} |", "|---|---|"]
     for row, label in rows.items():
         values = [float(r["return"]) for r in records if r["agent"] == row]
-        lines.append(f"| {label} | {_cell(values)} |")
+        lines.append(f"| {label} | {_cell(values, game_spec(game).bounds)} |")
     text = "\n".join(lines) + "\n"
     return text + (f"\n{note}\n" if note else "")
 
@@ -259,7 +266,8 @@ def _seat_table(records: list[dict[str, Any]], game: str, rows: dict[str, str], 
     ]
     for row, label in rows.items():
         mine = [r for r in records if r["agent"] == row]
-        cells = [_cell([value(r) for r in mine if column(r) == c]) for c in columns]
+        bounds = game_spec(game).bounds
+        cells = [_cell([value(r) for r in mine if column(r) == c], bounds) for c in columns]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {len(mine)} |")
     opponents = sorted({str(o) for r in records for o in (r.get("opponents") or {}).values()})
     text = "\n".join(lines) + "\n"

@@ -25,8 +25,8 @@ def test_avalon_rows_show_win_rate_per_role_and_name_the_opponents(tmp_path: Pat
         "| Model (avalon, win rate % per role) | Merlin | Servant | Assassin | Minion | n |"
     )
     assert "| Base model | n/a | n/a | n/a | 0.0 | 1 |" in lines
-    # merlin: 100 and 0 -> mean 50, t(0.975, 1) * sd / sqrt(2) = 12.706 * 70.71 / 1.414
-    assert "| COS-PLAY (full co-evolution) | 50.0 ± 635.3 | n/a | 100.0 | n/a | 3 |" in lines
+    # merlin: 100 and 0 -> mean 50, t(0.975, 1) * sd / sqrt(2) = 635.3: clipped to [0, 100]
+    assert "| COS-PLAY (full co-evolution) | 50.0 [0.0, 100.0] | n/a | 100.0 | n/a | 3 |" in lines
     assert "Opponents in every other seat: scripted." in lines
 
 
@@ -39,7 +39,8 @@ def test_diplomacy_rows_show_final_centres_per_power(tmp_path: Path) -> None:
     cells = [c.strip() for c in row.strip("|").split("|")]
     powers = ["austria", "england", "france", "germany", "italy", "russia", "turkey"]
     got = dict(zip(powers, cells[1:8], strict=True))
-    assert got["france"] == "6.0 ± 12.7" and got["turkey"] == "3.0" and got["austria"] == "n/a"
+    # 5 and 7 -> 6 ± 12.7, whose low end is clipped to the 0 centres a power can hold
+    assert got["france"] == "6.0 [0.0, 18.7]" and got["turkey"] == "3.0" and got["austria"] == "n/a"
     assert cells[-1] == "3" and "Opponents in every other seat: random." in table
 
 
@@ -48,4 +49,4 @@ def test_single_player_rows_keep_one_return_column(tmp_path: Path) -> None:
     _write(tmp_path, "b", agent="full", **{"return": 14.0})
     table = ablation_table(tmp_path, "2048")
     assert table.splitlines()[0] == "| Model | 2048 |"
-    assert "| COS-PLAY (full co-evolution) | 12.0 ± 25.4 |" in table
+    assert "| COS-PLAY (full co-evolution) | 12.0 [0.0, 37.4] |" in table  # a score is >= 0
