@@ -127,9 +127,14 @@ def coevolve_site(runs: SimpleNamespace, tmp_path_factory: pytest.TempPathFactor
     return build_site(runs.coevolve, tmp_path_factory.mktemp("cv-site") / "out")
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    """One headless system Chromium for every browser test (never a downloaded browser)."""
+    """One headless system Chromium per test module (never a downloaded browser).
+
+    Module-scoped, not session-scoped: Playwright's sync API keeps an asyncio loop running in
+    the main thread while it is open, and every later test that calls ``asyncio.run`` (the
+    harness, the LLM clients) would fail with "cannot be called from a running event loop".
+    """
     if CHROMIUM is None:
         pytest.skip("no system chromium (apt-get install chromium); .ci/run installs it")
     sync_api = pytest.importorskip(

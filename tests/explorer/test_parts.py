@@ -71,8 +71,10 @@ def test_replay_keeps_a_frame_per_step_while_the_text_matches():
     assert note.startswith("frames stop at step 4: the replay no longer shows the recorded")
 
 
-def test_games_without_frames_give_none_and_no_note():
-    assert replay_frames(_trajectory()) == ({}, "")  # 2048 declares no rgb_array
+def test_board_games_draw_frames_and_social_games_give_none():
+    frames, note = replay_frames(_trajectory())  # 2048 draws its board (rgb_array)
+    assert sorted(frames) == list(range(6)) and note == ""
+    assert _decode_png(frames[0]).shape == (4 * 32 + 5 * 2, 4 * 32 + 5 * 2, 3)
     avalon = Trajectory("e", "avalon", 0, {}, [Step(0, "player_0", "x", "pass", "pass", 0.0, {})])
     assert replay_frames(avalon) == ({}, "")
 
