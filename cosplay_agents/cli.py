@@ -13,6 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from cosplay_agents.core.seeding import seeds_argument
@@ -347,11 +348,24 @@ for _command in (
     register_subcommand(*_command)
 
 
+def _installed_version() -> str:
+    """The version of the installed ``cosplay`` distribution, as a bug report should quote it.
+
+    Read from the package metadata rather than a constant in the source, so it cannot drift
+    from what ``pip`` installed; a source tree run without installing says so.
+    """
+    try:
+        return version("cosplay")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full parser, with every registered subcommand."""
     parser = argparse.ArgumentParser(
         prog="cosplay", description="Benchmark, report, replay and play the COS-PLAY games."
     )
+    parser.add_argument("--version", action="version", version=f"cosplay {_installed_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, command in _SUBCOMMANDS.items():
         p = sub.add_parser(name, help=command.help, description=command.help)

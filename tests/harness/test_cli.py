@@ -136,3 +136,12 @@ def test_opponent_flags_an_opponent_cannot_take_exit_2(tmp_path, capsys, argv, m
     assert main([*argv, *(["--run-dir", str(tmp_path)] if argv[0] == "bench" else [])]) == 2
     assert capsys.readouterr().err.startswith(message)
     assert not (tmp_path / "records").exists()
+
+
+def test_version_prints_the_installed_distribution_version(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out == f"cosplay {version('cosplay')}\n"
