@@ -3,8 +3,11 @@
 ``play`` writes to ``out`` exactly the text observation the acting seat receives and nothing
 else; prompts, rewards and rejection notes go to ``err``. So ``cosplay play 2048 < moves.txt``
 prints the same bytes an agent would read, which is how prompts and text views get checked by
-eye (and by the tests). The other seats of Avalon and Diplomacy are filled by bots: any
-agent, with options (an :class:`~cosplay_agents.harness.opponents.OpponentSpec`), as in a suite.
+eye (and by the tests). At the prompt, ``help`` lists the legal actions and these commands
+(on ``err``, so ``out`` stays the agent's view) and ``q`` / ``quit`` / ``exit`` / ``:q`` stop the
+game with status 0; ``play`` writes no record, so quitting loses nothing. The other seats of
+Avalon and Diplomacy are filled by bots: any agent, with options (an
+:class:`~cosplay_agents.harness.opponents.OpponentSpec`), as in a suite.
 """
 
 from __future__ import annotations
@@ -21,9 +24,14 @@ from cosplay_agents.harness.episode import decide, make_env
 from cosplay_agents.harness.games import GameSpec
 from cosplay_agents.harness.opponents import OpponentSpec
 
-__all__ = ["parse_discrete", "play", "replay"]
+__all__ = ["help_text", "parse_discrete", "play", "replay"]
 
-_QUIT = {"quit", "exit", ":q"}
+#: Typed at the prompt, these stop the game (status 0). They are not action names of any game,
+#: so they cannot shadow a move.
+_QUIT = {"q", "quit", "exit", ":q"}
+#: Typed at the prompt, these print :func:`help_text` instead of acting.
+_HELP = {"help", "?"}
+_COMMANDS = "commands: help (this list), q / quit / exit / :q (stop here)\n"
 
 
 def parse_discrete(line: str, observation: Mapping[str, Any], info: Mapping[str, Any]) -> int:
@@ -47,13 +55,43 @@ def parse_discrete(line: str, observation: Mapping[str, Any], info: Mapping[str,
     raise ValueError(f"not an action id or legal action name: {text!r} (legal: {', '.join(valid)})")
 
 
-def _read(inp: IO[str], err: IO[str], prompt: str) -> str | None:
-    err.write(prompt)
-    err.flush()
-    line = inp.readline()
-    if not line or line.strip().lower() in _QUIT:
-        return None
-    return line.rstrip("\n")
+def help_text(observation: Mapping[str, Any], info: Mapping[str, Any]) -> str:
+    """What ``help`` prints: the legal actions now, then the prompt's commands.
+
+    A game with an ``action_mask`` lists ``id name`` pairs, since either may be typed; a text
+    game (Avalon, Diplomacy) lists its ``valid_actions`` and any ``action_templates`` (such as
+    ``say <message>``), which stand for the free-text moves no list can enumerate.
+    """
+    valid = [str(v) for v in info.get("valid_actions", [])]
+    mask = observation.get("action_mask")
+    lines = []
+    if mask is not None:
+        legal = [i for i, m in enumerate(mask) if m]
+        names = valid if len(valid) == len(legal) else [""] * len(legal)
+        lines.append("legal actions (name or id):\n")
+        lines += [f"  {i} {name}".rstrip() + "\n" for i, name in zip(legal, names, strict=True)]
+    else:
+        lines.append("legal actions:\n")
+        lines += [f"  {v}\n" for v in valid]
+        lines += [f"  {t}\n" for t in info.get("action_templates", [])]
+    return "".join(lines) + _COMMANDS
+
+
+def _read(
+    inp: IO[str], err: IO[str], prompt: str, observation: Mapping[str, Any], info: Mapping[str, Any]
+) -> str | None:
+    """The next action line; ``None`` on EOF or a quit command. ``help`` is answered here."""
+    while True:
+        err.write(prompt)
+        err.flush()
+        line = inp.readline()
+        command = line.strip().lower()
+        if not line or command in _QUIT:
+            return None
+        if command in _HELP:
+            err.write(help_text(observation, info))
+            continue
+        return line.rstrip("\n")
 
 
 def play(
@@ -66,7 +104,7 @@ def play(
     out: IO[str],
     err: IO[str],
 ) -> int:
-    """Play one episode from ``inp``; returns 0 at the end of the game or on EOF / ``quit``.
+    """Play one episode from ``inp``; returns 0 at the end of the game or on EOF / ``q``.
 
     ``opponents`` is an agent name or an :class:`OpponentSpec` (an agent with options, e.g.
     the decision agent on a served model).
@@ -91,7 +129,7 @@ def _play_gym(env: Any, seed: int, inp: IO[str], out: IO[str], err: IO[str]) -> 
         out.write(observation["text"] + "\n")
         out.flush()
         while True:
-            line = _read(inp, err, "action (name or id)> ")
+            line = _read(inp, err, "action (name or id)> ", observation, info)
             if line is None:
                 err.write("bye\n")
                 return 0
@@ -141,7 +179,7 @@ async def _play_aec(
             continue
         out.write(observation["text"] + "\n")
         out.flush()
-        line = _read(inp, err, f"{seat}> ")
+        line = _read(inp, err, f"{seat}> ", observation, info)
         if line is None:
             err.write("bye\n")
             return 0

@@ -8,7 +8,7 @@ import pytest
 import cosplay_envs  # noqa: F401
 from cosplay_agents.cli import main
 from cosplay_agents.harness.games import availability, game_spec
-from cosplay_agents.harness.interactive import play
+from cosplay_agents.harness.interactive import help_text, play
 from cosplay_agents.harness.progress import NullProgress, RichProgress, make_progress
 from cosplay_agents.harness.records import iter_records
 
@@ -145,3 +145,38 @@ def test_version_prints_the_installed_distribution_version(capsys):
         main(["--version"])
     assert exit_info.value.code == 0
     assert capsys.readouterr().out == f"cosplay {version('cosplay')}\n"
+
+
+def test_play_help_lists_legal_actions_and_q_quits_with_status_0():
+    # Seed 4's first 2048 board allows up (0), down (2) and left (3); help goes to err, so
+    # out is still exactly the one board the agent would have seen.
+    env = gym.make("cosplay/2048-v0")
+    first = env.reset(seed=4)[0]["text"]
+    env.close()
+    out, err = io.StringIO(), io.StringIO()
+    rc = play(game_spec("2048"), seed=4, inp=io.StringIO("help\nq\n"), out=out, err=err)
+    assert rc == 0
+    assert out.getvalue() == first + "\n"
+    prompt = "action (name or id)> "
+    assert err.getvalue() == (
+        prompt + "legal actions (name or id):\n  0 up\n  2 down\n  3 left\n"
+        "commands: help (this list), q / quit / exit / :q (stop here)\n" + prompt + "bye\n"
+    )
+
+
+def test_help_text_of_a_text_game_lists_moves_then_templates():
+    info = {"valid_actions": ["pass", "say I trust player 1."], "action_templates": ["say <m>"]}
+    assert help_text({"text": "..."}, info) == (
+        "legal actions:\n  pass\n  say I trust player 1.\n  say <m>\n"
+        "commands: help (this list), q / quit / exit / :q (stop here)\n"
+    )
+
+
+def test_play_avalon_help_then_q():
+    out, err = io.StringIO(), io.StringIO()
+    rc = play(game_spec("avalon"), seed=1, inp=io.StringIO("help\nq\n"), out=out, err=err)
+    assert rc == 0
+    assert out.getvalue().count("Avalon, 5 players. You are player_0.") == 1
+    assert err.getvalue().startswith("player_0> legal actions:\n  pass\n")
+    assert err.getvalue().endswith("  say <message>\n" + "commands: help (this list), q / quit "
+                                   "/ exit / :q (stop here)\nplayer_0> bye\n")  # fmt: skip
