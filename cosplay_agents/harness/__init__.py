@@ -16,7 +16,7 @@ from cosplay_agents.harness.games import GAMES, GameSpec, game_spec
 from cosplay_agents.harness.opponents import OpponentSpec
 from cosplay_agents.harness.report import Report, build_report, build_tables
 from cosplay_agents.harness.runner import RunSummary, arun_suite, run_episode, run_suite
-from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci
+from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci, wilson_ci
 from cosplay_agents.harness.suite import EpisodeSpec, Suite, SuiteError, load_suite, parse_suite
 
 __all__ = [
@@ -43,4 +43,5 @@ __all__ = [
     "run_suite",
     "summarize",
     "t_ci",
+    "wilson_ci",
 ]

@@ -8,7 +8,8 @@ a ``fallbacks`` table says per LLM row how often a reply was replaced by the rul
 fallback (so a reader sees whether the model or the fallback played), and, when the run has
 skill banks, the skill-reusability table (the paper's Table 3) and each
 bank's growth (:mod:`cosplay_agents.harness.skills_report`).
-Intervals are clipped to each metric's possible range (:attr:`GameSpec.bounds`). Table 1's
+Intervals are clipped to each metric's possible range (:attr:`GameSpec.bounds`); win rates get
+Wilson score intervals (:func:`~cosplay_agents.harness.stats.wilson_ci`). Table 1's
 "Avg." is kept as the paper's raw mean of the four single-player rewards (comparable with the
 paper, but dominated by the largest scale); "Norm." beside it averages each game's reward as a
 percentage of the scripted baseline's in the same run, which no single game dominates.
@@ -166,8 +167,10 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             diplomacy.add(agent, str(record["seat"]), sc)
             diplomacy.add(agent, "mean", sc)
 
-    def cell(values: list[float] | None, bounds: Bounds = (None, None)) -> Summary | None:
-        return summarize(values, method, bounds=bounds) if values else None
+    def cell(
+        values: list[float] | None, bounds: Bounds = (None, None), rate: bool = False
+    ) -> Summary | None:
+        return summarize(values, method, bounds=bounds, rate=rate) if values else None
 
     win, centres = GAMES["avalon"].bounds, GAMES["diplomacy"].bounds
     tables = {
@@ -179,7 +182,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             + [("good", "Good Avg.", "Win Rate", "Good"), ("evil", "Evil Avg.", "Win Rate", "Evil")]
             + [("overall", "Avg.", "Win Rate", "Overall")],
             avalon,
-            lambda values: cell(values, win),
+            lambda values: cell(values, win, rate=True),
             order=["merlin", "servant", "good", "assassin", "minion", "evil", "overall"],
             supergroups=(("Avalon", 6), ("Overall", 1)),
             note=against["avalon"].note(),
@@ -243,7 +246,10 @@ def _main_table(values: _Values, cell: Any) -> Table:
     # of them (an LLM agent on a reduced budget) shows "-" rather than an average over fewer.
     played = [g for g in _SINGLE if any(per_game.get(g) for per_game in values.data.values())]
     rows = {
-        agent: {key: cell(per_game.get(key), GAMES[key].bounds) for key in GAMES}
+        agent: {
+            key: cell(per_game.get(key), GAMES[key].bounds, GAMES[key].metric == "Win Rate")
+            for key in GAMES
+        }
         for agent, per_game in values.data.items()
     }
     baseline = rows.get(_BASELINE, {})

@@ -11,6 +11,12 @@ honest [0, 100], meaning "unknown". The range is given per game next to the metr
 definition (:mod:`cosplay_agents.harness.games`). A range that some value breaks (a run with
 an illegal-move penalty, say) is ignored rather than trusted, so clipping never hides data.
 Fewer than :data:`FEW_EPISODES` values still give a cell, flagged (:attr:`Summary.few`).
+
+A win rate is a proportion (each episode is a win, 100, or not, 0), and for proportions the
+t interval and the percentile bootstrap both fail where it matters: at 4 wins of 4 each has
+width zero, claiming certainty from four games. :func:`wilson_ci` (the Wilson score interval)
+never does, stays inside [0, 100] % by construction and keeps close to its nominal coverage at
+small n, so :func:`summarize` uses it for every metric marked as a rate, whatever ``method``.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ __all__ = [
     "student_t_quantile",
     "summarize",
     "t_ci",
+    "wilson_ci",
 ]
 
 #: Below this many episodes an interval is shown but flagged: with n = 2 the t quantile is
@@ -146,10 +153,70 @@ def bootstrap_ci(
     return _clip(Summary(mean, (high - low) / 2.0, low, high, n, "bootstrap"), x, bounds)
 
 
-def summarize(
-    values: Sequence[float], method: str = "t", seed: int = 0, bounds: Bounds = _UNBOUNDED
+def _normal_quantile(p: float) -> float:
+    from scipy import stats  # about a second to import; only summarising pays for it
+
+    return float(stats.norm.ppf(p))
+
+
+def wilson_ci(
+    values: Sequence[float], confidence: float = 0.95, bounds: Bounds = (0.0, 100.0)
 ) -> Summary:
-    """Dispatch to :func:`t_ci` (``"t"``) or :func:`bootstrap_ci` (``"bootstrap"``)."""
+    """Wilson score interval of a rate whose values are each ``bounds[0]`` (loss) or ``bounds[1]``.
+
+    With ``k`` wins in ``n``, ``p = k / n`` and ``z`` the normal ``(1 + c) / 2`` quantile, the
+    interval is ``(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``, scaled onto
+    ``bounds``. It is not symmetric about ``p``, so ``half_width`` is half its width and tables
+    print its ends. At ``k = 0`` or ``k = n`` one end is exactly the bound (set so, rather than
+    left to rounding). One value gives no interval (``nan``), as in :func:`t_ci`, so every
+    metric's single-episode cell reads the same.
+
+    Raises:
+        ValueError: a bound is missing, or some value is neither bound (not a win/loss outcome).
+    """
+    x = _values(values)
+    lo, hi = bounds
+    if lo is None or hi is None or not hi > lo:
+        raise ValueError(f"a rate needs finite bounds low < high, got {bounds}")
+    wins = x == hi
+    if not np.all(wins | (x == lo)):
+        raise ValueError(f"a rate's values must each be {lo:g} or {hi:g}")
+    n, k = int(x.size), int(wins.sum())
+    scale = float(hi) - float(lo)
+    mean = float(lo) + scale * k / n
+    if n < 2:  # as for t and bootstrap: one episode is shown as its outcome, no interval
+        return Summary(mean, math.nan, math.nan, math.nan, n, "wilson")
+    p, z = k / n, _normal_quantile(0.5 + confidence / 2.0)
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    spread = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    low = 0.0 if k == 0 else max(centre - spread, 0.0)
+    high = 1.0 if k == n else min(centre + spread, 1.0)
+    low_v, high_v = float(lo) + scale * low, float(lo) + scale * high
+    return Summary(mean, (high_v - low_v) / 2.0, low_v, high_v, n, "wilson")
+
+
+def summarize(
+    values: Sequence[float],
+    method: str = "t",
+    seed: int = 0,
+    bounds: Bounds = _UNBOUNDED,
+    rate: bool = False,
+) -> Summary:
+    """Dispatch to :func:`t_ci` (``"t"``) or :func:`bootstrap_ci` (``"bootstrap"``).
+
+    With ``rate`` (a win rate: every value one of ``bounds``) the interval is
+    :func:`wilson_ci` whatever ``method`` says, since both others collapse to zero width at
+    all wins or all losses; values that are not win/loss outcomes fall back to ``method``.
+    """
+    if method not in ("t", "bootstrap"):
+        raise ValueError(f"unknown CI method {method!r}; accepted: t, bootstrap")
+    if rate:
+        try:
+            return wilson_ci(values, bounds=bounds)
+        except ValueError:
+            if len(values) == 0:
+                raise
     if method == "t":
         return t_ci(values, bounds=bounds)
     if method == "bootstrap":

@@ -5,7 +5,8 @@ format it, so the layouts are defined once (in :mod:`cosplay_agents.harness.repo
 formats cannot drift apart. Cells print as the paper does, ``mean +- half-width`` of the 95%
 interval, followed by the episode count ``(n=16)`` in Markdown and LaTeX (the CSV has an ``n``
 column), because an interval means little without its n. An interval clipped to the metric's
-range prints as ``mean [low, high]``, and one from fewer than
+range, or one not symmetric about the mean (a Wilson interval of a win rate), prints as
+``mean [low, high]``, and one from fewer than
 :data:`~cosplay_agents.harness.stats.FEW_EPISODES` episodes is flagged with a dagger and a
 footnote. The best mean of a column is bold when it beats some row: a value every row ties on
 (all zeros, say) is nobody's best.
@@ -105,7 +106,7 @@ def _mean(cell: Cell) -> float | None:
 
 
 def format_cell(cell: Cell, decimals: int, pm: str = " ± ") -> str:
-    """``"176.0 ± 12.3"``, ``"50.0 [0.0, 100.0]"`` when clipped; ``-`` when empty.
+    """``"176.0 ± 12.3"``, ``"50.0 [0.0, 100.0]"`` when clipped or Wilson; ``-`` when empty.
 
     A single episode (no interval) prints its mean alone.
     """
@@ -114,7 +115,7 @@ def format_cell(cell: Cell, decimals: int, pm: str = " ± ") -> str:
     if not isinstance(cell, Summary):
         return f"{float(cell):.{decimals}f}"
     text = f"{cell.mean:.{decimals}f}"
-    if cell.clipped:
+    if cell.clipped or (cell.method == "wilson" and not math.isnan(cell.half_width)):
         return f"{text} [{cell.low:.{decimals}f}, {cell.high:.{decimals}f}]"
     if math.isnan(cell.half_width):
         return text

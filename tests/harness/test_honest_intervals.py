@@ -109,14 +109,17 @@ def test_fallback_rate_per_llm_row_counts_the_agents_own_seat_only():
     assert "| llm / 2048 | 20 | 4 | 20.0 |" in to_markdown(table)
 
 
-def test_avalon_tables_clip_win_rates():
+def test_avalon_tables_give_win_rates_wilson_intervals():
     won = {"role": "merlin", "side": "good", "won": True}
     lost = {"role": "merlin", "side": "good", "won": False}
     records = [_rec("a", "avalon", 1.0, "player_0", **won), _rec("a", "avalon", 0.0, "p1", **lost)]
     tables = build_tables(records)[0]
     overall = tables["main"].rows[0][1]["avalon"]
-    assert (overall.mean, overall.low, overall.high) == (50.0, 0.0, 100.0)
-    assert tables["avalon"].rows[0][1]["merlin"].high == 100.0
+    # 1 win of 2, z^2 = 3.8415: centre 0.5, spread 1.96 sqrt(0.125 + 0.2401) / 2.9207 = 0.4055.
+    assert overall.method == "wilson" and overall.mean == 50.0
+    assert (overall.low, overall.high) == pytest.approx((9.4530, 90.5470), abs=1e-3)
+    assert tables["avalon"].rows[0][1]["merlin"] == overall  # both games were Merlin's
+    assert "50.0 [9.5, 90.5] (n=2†)" in to_markdown(tables["main"])
 
 
 def test_plot_error_bars_run_to_the_clipped_ends():

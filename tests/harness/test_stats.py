@@ -9,6 +9,7 @@ from cosplay_agents.harness.stats import (
     student_t_quantile,
     summarize,
     t_ci,
+    wilson_ci,
 )
 
 # Two-sided 95% critical values from published Student-t tables.
@@ -61,3 +62,35 @@ def test_summarize_rejects_unknown_method():
         summarize([1.0, 2.0], method="wilson")
     with pytest.raises(ValueError, match="no values"):
         t_ci([])
+
+
+def test_wilson_three_wins_of_four_at_95_percent():
+    # p = 0.75, n = 4, z = 1.959964, z^2 = 3.841459, z^2 / n = 0.960365:
+    # centre = (0.75 + 3.841459 / 8) / 1.960365 = 1.230182 / 1.960365 = 0.627527
+    # spread = 1.959964 * sqrt(0.75 * 0.25 / 4 + 3.841459 / 64) / 1.960365
+    #        = 1.959964 * sqrt(0.046875 + 0.060023) / 1.960365 = 0.326886
+    # so [0.300641, 0.954413], as percentages.
+    s = wilson_ci([100.0, 100.0, 0.0, 100.0])
+    assert (s.mean, s.n, s.method) == (75.0, 4, "wilson")
+    assert (s.low, s.high) == pytest.approx((30.0641, 95.4413), abs=1e-3)
+    assert s.half_width == pytest.approx((95.4413 - 30.0641) / 2, abs=1e-3)
+
+
+def test_wilson_all_wins_keeps_a_lower_end_below_the_rate():
+    # k = n = 4: the lower end is n / (n + z^2) = 4 / 7.841459 = 0.510109; the upper is 1.
+    s = wilson_ci([100.0] * 4)
+    assert s.low == pytest.approx(51.0109, abs=1e-3) and s.high == 100.0
+    assert t_ci([100.0] * 4).half_width == 0.0  # what the t interval would claim instead
+    none = wilson_ci([0.0] * 4)
+    assert none.low == 0.0 and none.high == pytest.approx(100.0 - 51.0109, abs=1e-3)
+
+
+def test_summarize_uses_wilson_for_rates_and_falls_back_for_other_values():
+    assert summarize([0.0, 100.0, 100.0], "bootstrap", bounds=(0.0, 100.0), rate=True).method == (
+        "wilson"
+    )
+    assert summarize([0.0, 50.0, 100.0], bounds=(0.0, 100.0), rate=True).method == "t"
+    with pytest.raises(ValueError, match="must each be 0 or 100"):
+        wilson_ci([0.0, 50.0])
+    with pytest.raises(ValueError, match="unknown CI method"):
+        summarize([0.0, 100.0], "exact", bounds=(0.0, 100.0), rate=True)
