@@ -94,6 +94,20 @@ class GroupReport:
     unusable: int = 0
     reward_mean: float = 0.0
 
+    def credit(self, group: Sequence[Sample], rewards: Sequence[float | None]) -> list[Sample]:
+        """Give each member of one group its reward and count the group; returns the members.
+
+        ``None`` marks an unusable reply; it gets the format penalty (:func:`format_penalised`).
+        """
+        penalised = format_penalised(rewards)
+        total = self.reward_mean * self.samples + sum(penalised)
+        for sample, reward in zip(group, penalised, strict=True):
+            sample.reward = reward
+        self.groups += 1
+        self.samples += len(group)
+        self.reward_mean = total / self.samples if self.samples else 0.0
+        return list(group)
+
     def as_dict(self) -> dict[str, Any]:
         """JSON form; ``unusable_rate`` is the share of sampled replies that did not parse."""
         out = asdict(self)
@@ -207,7 +221,6 @@ def state_groups(
     tokenizer = trainer.model.tokenizer
     samples: list[Sample] = []
     report = GroupReport()
-    rewards_seen: list[float] = []
     starts = {e: _skill_starts(ep.steps) for e, ep in enumerate(episodes)}
     for i in sorted(int(p) for p in picks):
         e, t = candidates[i]
@@ -234,11 +247,5 @@ def state_groups(
                 _score(env, episode.snapshots[t], action, step, starts[e][t], contract,
                        config, lookahead_seed, weights)
             )  # fmt: skip
-        for sample, reward in zip(group, format_penalised(rewards), strict=True):
-            sample.reward = reward
-            samples.append(sample)
-            rewards_seen.append(reward)
-        report.groups += 1
-    report.samples = len(samples)
-    report.reward_mean = float(np.mean(rewards_seen)) if rewards_seen else 0.0
+        samples += report.credit(group, rewards)
     return samples, report

@@ -29,7 +29,7 @@ from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.decision.actions import reply_action
 from cosplay_agents.training.chat import prompt_ids
-from cosplay_agents.training.groups import GroupReport, format_penalised
+from cosplay_agents.training.groups import GroupReport
 from cosplay_agents.training.grpo import GRPOTrainer, Sample
 from cosplay_agents.training.reward_parts import satisfied_effects
 from cosplay_agents.training.rewards import ActionTakingWeights, action_taking_reward
@@ -186,10 +186,5 @@ def seat_groups(
             now = satisfied_effects(contract, start, after)
             rewards.append(action_taking_reward(earned, contract, before, now,
                                                 weights=weights).total)  # fmt: skip
-        for sample, reward in zip(group, format_penalised(rewards), strict=True):
-            sample.reward = reward
-            samples.append(sample)
-        report.groups += 1
-    report.samples = len(samples)
-    report.reward_mean = float(np.mean([s.reward for s in samples])) if samples else 0.0
+        samples += report.credit(group, rewards)
     return samples, report

@@ -32,7 +32,7 @@ from cosplay_agents.core.records import CallRecord, DecisionRecord
 from cosplay_agents.decision.parsing import parse_choice
 from cosplay_agents.decision.retrieval import applicability
 from cosplay_agents.training.chat import prompt_ids
-from cosplay_agents.training.groups import GroupReport, RecordedEpisode, format_penalised
+from cosplay_agents.training.groups import GroupReport, RecordedEpisode
 from cosplay_agents.training.grpo import GRPOTrainer, Sample
 from cosplay_agents.training.rewards import skill_retrieval_reward
 from cosplay_agents.training.rollout import retrieval_reward_at
@@ -117,10 +117,5 @@ def selection_groups(
             else:
                 confidence = float(chosen.get("confidence", 0.0))
                 rewards.append(estimated_retrieval_reward(skill, step.predicates, confidence))
-        for sample, reward in zip(group, format_penalised(rewards), strict=True):
-            sample.reward = reward
-            samples.append(sample)
-        report.groups += 1
-    report.samples = len(samples)
-    report.reward_mean = float(np.mean([s.reward for s in samples])) if samples else 0.0
+        samples += report.credit(group, rewards)
     return samples, report

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from run_helpers import clock_free
 
 ROOT = Path(__file__).resolve().parents[2]
 ARGS = [
@@ -29,15 +30,6 @@ def _coevolve(run_dir: Path) -> subprocess.Popen:
         [*command, "--run-dir", str(run_dir)], cwd=ROOT, env=env, text=True,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )  # fmt: skip
-
-
-def _clock_free(value: object) -> object:
-    """``value`` without its wall-clock fields (step timings), which no rerun reproduces."""
-    if isinstance(value, dict):
-        return {k: _clock_free(v) for k, v in value.items() if k != "seconds"}
-    if isinstance(value, list):
-        return [_clock_free(v) for v in value]
-    return value
 
 
 @pytest.mark.local
@@ -67,4 +59,4 @@ def test_kill_9_between_checkpoints_then_rerun_gives_the_uninterrupted_result(
     assert "resumed from iter-" in err_rerun
     assert json.loads(out_rerun) == json.loads(out)
     metrics = [json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("whole", "killed")]
-    assert _clock_free(metrics[0]) == _clock_free(metrics[1])
+    assert clock_free(metrics[0]) == clock_free(metrics[1])

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from run_helpers import clock_free
 
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import Step
@@ -120,15 +121,6 @@ def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path
         recorded_trajectories([str(tmp_path / "missing")], "2048")
 
 
-def _clock_free(value):
-    """``value`` without its wall-clock fields (step timings), which no rerun reproduces."""
-    if isinstance(value, dict):
-        return {k: _clock_free(v) for k, v in value.items() if k != "seconds"}
-    if isinstance(value, list):
-        return [_clock_free(v) for v in value]
-    return value
-
-
 @pytest.mark.local
 @pytest.mark.slow
 def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
@@ -162,4 +154,4 @@ def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
     assert any(line.startswith("resumed from iter-") for line in lines)
     assert resumed == whole
     metrics = [json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("whole", "killed")]
-    assert _clock_free(metrics[0]) == _clock_free(metrics[1])
+    assert clock_free(metrics[0]) == clock_free(metrics[1])
