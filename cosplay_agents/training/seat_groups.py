@@ -173,6 +173,12 @@ def seat_groups(
         rewards: list[float | None] = []
         for sample in group:
             restore_env(env, episode.snapshots[t])
+            if env.agent_selection != step.agent:  # snapshots must line up with decisions
+                raise RuntimeError(
+                    f"snapshot {t} of episode {episode.seed} is {env.agent_selection}'s turn, "
+                    f"but the recorded decision is {step.agent}'s: record the episode with "
+                    "AECSnapshotRecorder"
+                )
             observation, _, _, _, info = env.last()
             text = tokenizer.decode(sample.completion_ids, skip_special_tokens=True)
             action = reply_action(text, observation, info, list(record.options), record.prompt)
