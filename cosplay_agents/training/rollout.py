@@ -105,11 +105,12 @@ def rotating_seats(
 
     def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
         mine = seats[k % len(seats)]
-        policies = {
-            s: trained(seed, k) if s == mine else make_agent(opponents, game, derive_seed(seed, s),
-                                                             options)
-            for s in seats
-        }  # fmt: skip
+        policies = {}
+        for seat in seats:
+            if seat == mine:
+                policies[seat] = trained(seed, k)
+            else:
+                policies[seat] = make_agent(opponents, game, derive_seed(seed, seat), options)
         return policies, [mine]
 
     return seats_for
