@@ -41,6 +41,7 @@ from cosplay_envs.core import (
 )
 from cosplay_envs.games import avalon as rules
 from cosplay_envs.games import avalon_text as views
+from cosplay_envs.render_social import avalon_frame
 
 __all__ = ["ACTION_MAX_LENGTH", "PETTINGZOO_ID", "AvalonSnapshot", "env", "parallel_env", "raw_env"]
 
@@ -192,7 +193,8 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
     ``cosplay_envs.avalon_v0.env(render_mode=None, rounds=1, max_cycles=None)``: ``rounds``
     discussion rounds per proposal (0 turns discussion off); ``max_cycles`` see Episode end.
     ``render()`` gives the text observation of the agent to act: returned with
-    ``render_mode="ansi"``, printed with ``"human"``. ``parallel_env()`` takes the same.
+    ``render_mode="ansi"``, printed with ``"human"``; ``"rgb_array"`` draws the table
+    (:mod:`cosplay_envs.render_social`). ``parallel_env()`` takes the same.
 
     ## Snapshots
     ``snapshot()`` returns a frozen :class:`AvalonSnapshot` (deep copies of the game and of
@@ -208,7 +210,7 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
 
     metadata = {
         "name": "avalon_v0",
-        "render_modes": ["human", "ansi"],
+        "render_modes": ["human", "ansi", "rgb_array"],
         "render_fps": 4,
         "is_parallelizable": False,  # not by aec_to_parallel: see parallel_env()
     }
@@ -339,10 +341,12 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
         order = sorted(group, key=lambda s: (s - game.leader) % rules.N_PLAYERS)
         return [_AGENTS[s] for s in order[order.index(seat) :]]
 
-    def render(self) -> str | None:
+    def render(self) -> str | np.ndarray | None:
         """The text observation of the agent to act: printed (``human``) or returned (``ansi``)."""
         if self.render_mode is None:
             return None
+        if self.render_mode == "rgb_array":  # the table: cosplay_envs.render_social
+            return avalon_frame(self._game)
         seat = self._game.current_player
         text = printable(views.render_text(self._game, 0 if seat is None else seat))
         return turns.present(self.render_mode, text)
