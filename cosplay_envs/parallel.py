@@ -106,8 +106,8 @@ class GroupedAEC(Protocol):
         """Go back to ``snapshot``."""
         ...
 
-    def render(self) -> str | None:
-        """The text of the agent to act, or ``None``."""
+    def render(self) -> Any:
+        """The text of the agent to act (``ansi``), a frame (``rgb_array``), or ``None``."""
         ...
 
     def close(self) -> None:
@@ -276,8 +276,8 @@ class ParallelTurnEnv(ParallelEnv[str, Any, Any]):
             info["acting"] = list(self.acting)
         return observations, infos
 
-    def render(self) -> str | None:
-        """The AEC env's render: the text of the group's first actor (see its render modes)."""
+    def render(self) -> Any:
+        """The AEC env's render: the group's first actor's text, or the frame (``rgb_array``)."""
         return self.aec_env.render()
 
     def close(self) -> None:

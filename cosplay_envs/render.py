@@ -27,6 +27,7 @@ __all__ = [
     "cell_origin",
     "check_render_mode",
     "grid_frame",
+    "stamp_number",
     "tetris_frame",
     "twenty48_frame",
 ]
@@ -112,7 +113,7 @@ def grid_frame(cells: np.ndarray, palette: Sequence[RGB], background: RGB) -> np
     return frame
 
 
-def _stamp_number(frame: np.ndarray, r: int, c: int, value: int, colour: RGB) -> None:
+def stamp_number(frame: np.ndarray, r: int, c: int, value: int, colour: RGB) -> None:
     """Write ``value`` centred in cell ``(r, c)`` with the 3x5 glyphs (scale 2, else 1)."""
     digits = str(value)
     scale = 2 if len(digits) <= 3 else 1
@@ -133,7 +134,7 @@ def twenty48_frame(exponents: np.ndarray) -> np.ndarray:
     frame = grid_frame(grid, TILE_COLOURS, _BOARD_2048)
     for (r, c), k in np.ndenumerate(grid):
         if k:
-            _stamp_number(frame, r, c, 2 ** int(k), _DARK_DIGITS if k <= 2 else _LIGHT_DIGITS)
+            stamp_number(frame, r, c, 2 ** int(k), _DARK_DIGITS if k <= 2 else _LIGHT_DIGITS)
     return frame
 
 

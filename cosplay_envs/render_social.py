@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_envs.render import CELL, GAP, _stamp_number, cell_origin
+from cosplay_envs.render import CELL, GAP, cell_origin, stamp_number
 
 __all__ = [
     "BACKGROUND",
@@ -67,7 +67,7 @@ def avalon_frame(game: Any) -> np.ndarray:
     for seat in range(n):
         y, x = cell_origin(0, seat)
         frame[y : y + CELL, x : x + CELL] = PLAYER
-        _stamp_number(frame, 0, seat, seat, _DIGITS)
+        stamp_number(frame, 0, seat, seat, _DIGITS)
         if seat == game.leader:
             frame[y : y + MARKER, x : x + MARKER] = LEADER
         if seat in team:
