@@ -39,7 +39,7 @@ from cosplay_agents.harness.skills_report import find_banks, skill_tables
 from cosplay_agents.harness.stats import Bounds, Summary, summarize
 from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
 
-__all__ = ["Report", "build_report", "build_tables"]
+__all__ = ["Report", "build_report", "build_tables", "own_counts"]
 
 _SINGLE = ("2048", "tetris", "candy", "mario")
 #: The row whose per-game means "Norm." divides by.
@@ -144,7 +144,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             summary.add(agent, f"{game}:failed", 1.0)
             continue
         spec = GAMES[game]
-        counted = _own_counts(record)
+        counted = own_counts(record)
         if counted is not None:
             fallbacks[f"{agent} / {game}"][0] += int(counted.get("fallbacks", 0))
             fallbacks[f"{agent} / {game}"][1] += int(counted.get("decisions", 0))
@@ -203,7 +203,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
     return tables, failed
 
 
-def _own_counts(record: Mapping[str, Any]) -> Mapping[str, Any] | None:
+def own_counts(record: Mapping[str, Any]) -> Mapping[str, Any] | None:
     """The decision counters of the agent under test's seat (LLM agents count them), or None."""
     usage = record.get("usage")
     seat = usage.get(str(record.get("seat"))) if isinstance(usage, Mapping) else None

@@ -34,6 +34,7 @@ from typing import Any
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, game_spec
+from cosplay_agents.harness.report import own_counts
 from cosplay_agents.harness.runner import run_suite
 from cosplay_agents.harness.stats import Bounds, t_ci
 from cosplay_agents.harness.suite import parse_suite
@@ -220,6 +221,20 @@ def _records(out_dir: str | Path) -> list[dict[str, Any]]:
     return out
 
 
+def _fallback(records: list[dict[str, Any]]) -> str:
+    """The share of the row's own decisions whose reply a rule replaced (``-``: none counted).
+
+    A row played mostly by the fallback says so: its score is the rule's, not the model's.
+    """
+    fell_back = decisions = 0
+    for rec in records:
+        counts = own_counts(rec)
+        if counts is not None:
+            fell_back += int(counts.get("fallbacks", 0))
+            decisions += int(counts["decisions"])
+    return f"{100.0 * fell_back / decisions:.1f}" if decisions else "-"
+
+
 def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool = False) -> str:
     """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records.
 
@@ -232,10 +247,11 @@ def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool 
     key = game_spec(game).key
     if key in ("avalon", "diplomacy"):
         return _seat_table(records, key, rows, note)
-    lines = [f"| Model | {game} |", "|---|---|"]
+    lines = [f"| Model | {game} | fallback % | n |", "|---|---|---|---|"]
     for row, label in rows.items():
-        values = [float(r["return"]) for r in records if r["agent"] == row]
-        lines.append(f"| {label} | {_cell(values, game_spec(game).bounds)} |")
+        mine = [r for r in records if r["agent"] == row]
+        cell = _cell([float(r["return"]) for r in mine], game_spec(game).bounds)
+        lines.append(f"| {label} | {cell} | {_fallback(mine)} | {len(mine)} |")
     text = "\n".join(lines) + "\n"
     return text + (f"\n{note}\n" if note else "")
 
@@ -261,14 +277,16 @@ def _seat_table(records: list[dict[str, Any]], game: str, rows: dict[str, str], 
 
     what = "win rate % per role" if game == "avalon" else "final supply centres per power"
     lines = [
-        f"| Model ({game}, {what}) | " + " | ".join(c.title() for c in columns) + " | n |",
-        "|---|" + "---|" * (len(columns) + 1),
+        f"| Model ({game}, {what}) | "
+        + " | ".join(c.title() for c in columns)
+        + " | fallback % | n |",
+        "|---|" + "---|" * (len(columns) + 2),
     ]
     for row, label in rows.items():
         mine = [r for r in records if r["agent"] == row]
         bounds = game_spec(game).bounds
         cells = [_cell([value(r) for r in mine if column(r) == c], bounds) for c in columns]
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {len(mine)} |")
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {_fallback(mine)} | {len(mine)} |")
     opponents = sorted({str(o) for r in records for o in (r.get("opponents") or {}).values()})
     text = "\n".join(lines) + "\n"
     text += f"\nOpponents in every other seat: {', '.join(opponents) or 'n/a'}.\n"

@@ -15,18 +15,25 @@ def _write(folder: Path, name: str, **record: object) -> None:
 def test_avalon_rows_show_win_rate_per_role_and_name_the_opponents(tmp_path: Path) -> None:
     bots = {"player_1": "scripted"}
     for i, (role, won) in enumerate([("merlin", True), ("merlin", False), ("assassin", True)]):
-        _write(tmp_path, f"full-{i}", agent="full", seat=f"player_{i}", opponents=bots,
+        seat = f"player_{i}"
+        usage = {seat: {"counts": {"decisions": 10, "fallbacks": 3 * i}}}  # 0, 3, 6 of 10
+        _write(tmp_path, f"full-{i}", agent="full", seat=seat, opponents=bots, usage=usage,
                outcome={"role": role, "won": won})  # fmt: skip
     _write(tmp_path, "base-0", agent="base", seat="player_0", opponents=bots,
            outcome={"role": "minion", "won": False})  # fmt: skip
     _write(tmp_path, "failed", agent="full", seat="player_3", status="failed")
     lines = ablation_table(tmp_path, "avalon").splitlines()
     assert lines[0] == (
-        "| Model (avalon, win rate % per role) | Merlin | Servant | Assassin | Minion | n |"
+        "| Model (avalon, win rate % per role) | Merlin | Servant | Assassin | Minion "
+        "| fallback % | n |"
     )
-    assert "| Base model | n/a | n/a | n/a | 0.0 | 1 |" in lines
+    assert "| Base model | n/a | n/a | n/a | 0.0 | - | 1 |" in lines  # a baseline counts none
     # merlin: 100 and 0 -> mean 50, t(0.975, 1) * sd / sqrt(2) = 635.3: clipped to [0, 100]
-    assert "| COS-PLAY (full co-evolution) | 50.0 [0.0, 100.0] | n/a | 100.0 | n/a | 3 |" in lines
+    # fallbacks pooled over the row's own seats: 9 of 30 decisions
+    assert (
+        "| COS-PLAY (full co-evolution) | 50.0 [0.0, 100.0] | n/a | 100.0 | n/a | 30.0 | 3 |"
+        in lines
+    )
     assert "Opponents in every other seat: scripted." in lines
 
 
@@ -41,12 +48,14 @@ def test_diplomacy_rows_show_final_centres_per_power(tmp_path: Path) -> None:
     got = dict(zip(powers, cells[1:8], strict=True))
     # 5 and 7 -> 6 ± 12.7, whose low end is clipped to the 0 centres a power can hold
     assert got["france"] == "6.0 [0.0, 18.7]" and got["turkey"] == "3.0" and got["austria"] == "n/a"
-    assert cells[-1] == "3" and "Opponents in every other seat: random." in table
+    assert cells[-2:] == ["-", "3"] and "Opponents in every other seat: random." in table
 
 
 def test_single_player_rows_keep_one_return_column(tmp_path: Path) -> None:
-    _write(tmp_path, "a", agent="full", **{"return": 10.0})
+    usage = {"player": {"counts": {"decisions": 4, "fallbacks": 1}}}
+    _write(tmp_path, "a", agent="full", seat="player", usage=usage, **{"return": 10.0})
     _write(tmp_path, "b", agent="full", **{"return": 14.0})
     table = ablation_table(tmp_path, "2048")
-    assert table.splitlines()[0] == "| Model | 2048 |"
-    assert "| COS-PLAY (full co-evolution) | 12.0 [0.0, 37.4] |" in table  # a score is >= 0
+    assert table.splitlines()[0] == "| Model | 2048 | fallback % | n |"
+    # a score is >= 0; one record counted 1 fallback in 4 decisions, the other none
+    assert "| COS-PLAY (full co-evolution) | 12.0 [0.0, 37.4] | 25.0 | 2 |" in table
