@@ -29,119 +29,46 @@ What "done right" means here (each point answers a flaw of the reference code):
 * **No silent staleness.** The trainer counts updates per adapter (``version``); samples drawn
   under an older version are refused unless the caller passes ``allow_stale=True``, and then
   they are counted in ``stale_samples``.
+* **Several processes, one update.** Under ``accelerate launch`` (or ``torchrun``) with more
+  than one process, every process gets the same global batch, computes the advantages on all
+  of it, trains on its shard, and DDP averages the active adapter's gradients, so the step
+  equals the one-process step on the whole batch (see :mod:`.distributed` for how and why).
+  In one process none of that code runs.
 
 Randomness: the trainer's own ``numpy`` generator seeds a ``torch.Generator`` for sampling and,
-inside ``torch.random.fork_rng``, the dropout masks of each update; the
-caller's global torch stream is never advanced, and :meth:`state_dict` restores all of it.
+inside ``torch.random.fork_rng``, the dropout masks of each update (per rank, with several
+processes); the caller's global torch stream is never advanced, and :meth:`state_dict`
+restores all of it. The data types and the scoring math live in :mod:`.grpo_batch`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from contextlib import nullcontext
+from typing import Any, Literal
 
 import numpy as np
 
+from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.training.adapters import AdapterModel
+from cosplay_agents.training.distributed import DataParallel
+from cosplay_agents.training.grpo_batch import (
+    Sample,
+    StalePolicyError,
+    StepStats,
+    completion_logprobs,
+    draw_completions,
+    group_advantages,
+    length_pieces,
+    pad_batch,
+    scorer_module,
+)
 from cosplay_agents.training.grpo_config import GRPOConfig
 
 __all__ = ["GRPOTrainer", "Sample", "StalePolicyError", "StepStats", "group_advantages"]
-
-
-class StalePolicyError(RuntimeError):
-    """Samples were drawn by an older version of the adapter than the one being updated."""
-
-
-@dataclass
-class Sample:
-    """One sampled completion and what is needed to train on it.
-
-    Attributes:
-        prompt_ids: token ids of the prompt.
-        completion_ids: the sampled token ids (end-of-sequence included when it was drawn).
-        logprobs: per completion token, its log-probability under the sampling policy.
-        group: the starting point this sample shares with the rest of its group.
-        adapter: the adapter that sampled it.
-        version: that adapter's update count when it sampled.
-        reward: filled in by the caller before :meth:`GRPOTrainer.step`.
-    """
-
-    prompt_ids: list[int]
-    completion_ids: list[int]
-    logprobs: list[float]
-    group: str
-    adapter: str
-    version: int
-    reward: float = 0.0
-
-
-@dataclass
-class StepStats:
-    """What one update did (all JSON-safe)."""
-
-    adapter: str
-    samples: int = 0
-    groups: int = 0
-    zero_spread_groups: int = 0
-    stale_samples: int = 0
-    tokens: int = 0
-    reward_mean: float = 0.0
-    loss: float = 0.0
-    kl: float = 0.0
-    clip_fraction: float = 0.0
-    optimizer_steps: int = 0
-    seconds: float = 0.0
-    version: int = 0
-    extra: dict[str, float] = field(default_factory=dict)
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return asdict(self)
-
-
-def group_advantages(
-    rewards: Sequence[float],
-    groups: Sequence[str],
-    *,
-    std_floor: float = 1e-6,
-    adv_clip: float | None = None,
-) -> tuple[list[float | None], int]:
-    """Within-group normalised advantages; ``None`` for samples of zero-spread groups.
-
-    Returns:
-        ``(advantages, zero_spread_groups)``. The standard deviation is the population one
-        (``ddof=0``), so a group of two with different rewards gets exactly ``+1`` and ``-1``.
-    """
-    if len(rewards) != len(groups):
-        raise ValueError("one group key per reward is needed")
-    members: dict[str, list[int]] = {}
-    for i, g in enumerate(groups):
-        members.setdefault(g, []).append(i)
-    out: list[float | None] = [None] * len(rewards)
-    flat = 0
-    for idx in members.values():
-        r = np.asarray([rewards[i] for i in idx], dtype=np.float64)
-        std = float(r.std())
-        if len(idx) < 2 or std <= std_floor:
-            flat += 1
-            continue
-        for i, a in zip(idx, (r - r.mean()) / std, strict=True):
-            out[i] = float(np.clip(a, -adv_clip, adv_clip)) if adv_clip is not None else float(a)
-    return out, flat
-
-
-def _cache_kwargs(out: Any) -> dict[str, Any]:
-    """The KV cache of ``out`` as the forward keyword this transformers version expects.
-
-    transformers 5.x renamed ``past_key_values`` to ``cache`` (the old name warns).
-    """
-    cache = getattr(out, "cache", None)
-    if cache is not None:
-        return {"cache": cache}
-    return {"past_key_values": out.past_key_values}
 
 
 class GRPOTrainer:
@@ -150,7 +77,10 @@ class GRPOTrainer:
     Args:
         model: the base model with its adapters.
         config: GRPO settings (see :func:`~cosplay_agents.training.grpo_config.game_schedule`).
-        seed: seed of the trainer's own random stream.
+        seed: seed of the trainer's own random stream (the same on every process).
+        parallel: the processes of a data-parallel run; ``"auto"`` (default) reads them from
+            the launcher's environment (:meth:`DataParallel.from_environment`: ``None`` in a
+            single process); ``None`` forces one-process training.
     """
 
     def __init__(
@@ -158,11 +88,21 @@ class GRPOTrainer:
         model: AdapterModel,
         config: GRPOConfig = GRPOConfig(),  # noqa: B008 (frozen)
         seed: int = 0,
+        *,
+        parallel: DataParallel | Literal["auto"] | None = "auto",
     ) -> None:
         import torch  # optional `local` extra (torch), loaded on use
 
         self.model = model
         self.config = config
+        if isinstance(parallel, str):
+            if parallel != "auto":
+                raise ValueError(f"parallel is 'auto', None or a DataParallel, not {parallel!r}")
+            parallel = DataParallel.from_environment()
+        self.parallel = parallel
+        if self.parallel is not None:
+            self.parallel.check_device(model)
+        self._scorer: Any = None  # the module DDP wraps (built on the first parallel step)
         self.rng = np.random.default_rng(seed)
         self.versions: dict[str, int] = dict.fromkeys(model.names, 0)
         self.optimizers: dict[str, Any] = {}
@@ -201,43 +141,9 @@ class GRPOTrainer:
             if max_new_tokens is None
             else min(max_new_tokens, cfg.max_new_tokens)
         )
-        model = self.model
-        model.activate(adapter)
+        self.model.activate(adapter)
         gen = torch.Generator(device="cpu").manual_seed(self._seed() if seed is None else seed)
-        eos = model.tokenizer.eos_token_id
-        was_training = model.peft.training
-        model.peft.eval()
-        ids = torch.tensor([list(prompt_ids)], dtype=torch.long, device=model.device)
-        tokens: list[list[int]] = [[] for _ in range(n)]
-        lps: list[list[float]] = [[] for _ in range(n)]
-        done = [False] * n
-        try:
-            with torch.no_grad():
-                # The prompt is run once, with the LM head on its last position only; its KV
-                # cache is then copied to the n rows that sample (n x less prompt compute, no
-                # [n, prompt, vocab] logits).
-                decoder, head = model.split_lm()
-                out = decoder(input_ids=ids, use_cache=True)
-                logits = head(out.last_hidden_state[:, -1:]).expand(n, -1, -1)
-                cache = _cache_kwargs(out)
-                next(iter(cache.values())).batch_repeat_interleave(n)
-                for _ in range(max(1, limit)):
-                    logp = torch.log_softmax(logits[:, -1].float() / cfg.temperature, dim=-1)
-                    nxt = torch.multinomial(logp.exp().cpu(), 1, generator=gen).to(ids.device)
-                    chosen = logp.gather(1, nxt).squeeze(1).tolist()
-                    for i, (tok, lp) in enumerate(
-                        zip(nxt.squeeze(1).tolist(), chosen, strict=True)
-                    ):
-                        if not done[i]:
-                            tokens[i].append(tok)
-                            lps[i].append(lp)
-                            done[i] = tok == eos
-                    if all(done):
-                        break
-                    out = model.peft(input_ids=nxt, use_cache=True, **cache)
-                    logits, cache = out.logits, _cache_kwargs(out)
-        finally:
-            model.peft.train(was_training)
+        tokens, lps = draw_completions(self.model, prompt_ids, n, limit, cfg.temperature, gen)
         version = self.versions[adapter]
         return [
             Sample(list(prompt_ids), tokens[i], lps[i], group or "g", adapter, version)
@@ -247,68 +153,42 @@ class GRPOTrainer:
     # ------------------------------------------------------------------ update
 
     def _batch(self, samples: Sequence[Sample]) -> tuple[Any, Any, Any, Any]:
-        """Right-padded ``input_ids``, attention mask, completion mask and old log-probs.
-
-        The masks are ``[batch, width - 1]``: column ``t`` is the position whose hidden state
-        predicts token ``t + 1``, so a completion of ``c`` tokens after a prompt of ``p`` marks
-        columns ``p - 1 .. p + c - 2``. The width is this batch's own longest sequence, so a
-        minibatch of short samples is not padded to the longest sample of the whole step.
-        """
-        import torch  # optional `local` extra (torch), loaded on use
-
-        pad = self.model.tokenizer.pad_token_id or 0
-        seqs = [s.prompt_ids + s.completion_ids for s in samples]
-        width = max(len(s) for s in seqs)
-        ids = torch.full((len(seqs), width), pad, dtype=torch.long)
-        attn = torch.zeros((len(seqs), width), dtype=torch.long)
-        cmask = torch.zeros((len(seqs), width - 1), dtype=torch.float32)
-        old = torch.zeros((len(seqs), width - 1), dtype=torch.float32)
-        for i, (s, seq) in enumerate(zip(samples, seqs, strict=True)):
-            ids[i, : len(seq)] = torch.tensor(seq)
-            attn[i, : len(seq)] = 1
-            start = len(s.prompt_ids) - 1  # logits at t predict token t + 1
-            cmask[i, start : start + len(s.completion_ids)] = 1.0
-            old[i, start : start + len(s.completion_ids)] = torch.tensor(s.logprobs)
-        dev = self.model.device
-        return ids.to(dev), attn.to(dev), cmask.to(dev), old.to(dev)
+        """:func:`~.grpo_batch.pad_batch` of ``samples`` on the model's device."""
+        return pad_batch(samples, self.model.tokenizer.pad_token_id or 0, self.model.device)
 
     def _minibatches(self, samples: Sequence[Sample]) -> list[tuple[list[int], Any]]:
-        """``(indices, _batch(...))`` per minibatch of ``samples``, similar lengths together.
-
-        Samples are ordered by length before they are cut into ``minibatch``-sized pieces so a
-        piece is padded to little more than its own longest sample (the order of the pieces
-        does not change the accumulated gradient, which is a sum).
-        """
-        size = self.config.minibatch or max(len(samples), 1)
-        order = sorted(
-            range(len(samples)),
-            key=lambda i: len(samples[i].prompt_ids) + len(samples[i].completion_ids),
-        )
-        pieces = [order[lo : lo + size] for lo in range(0, len(order), size)]
+        """``(indices, _batch(...))`` per minibatch of ``samples``, similar lengths together."""
+        pieces = length_pieces(samples, self.config.minibatch)
         return [(p, self._batch([samples[i] for i in p])) for p in pieces]
 
     def _logprobs(self, ids: Any, attn: Any, mask: Any = None) -> Any:
-        """Log-probability of each next token, at the positions ``mask`` marks only.
+        """:func:`~.grpo_batch.completion_logprobs` of the model as it is now (mask: see there).
 
-        Returns a ``[batch, width - 1]`` tensor aligned with :meth:`_batch`'s masks (zero
-        where ``mask`` is 0). The decoder runs over the whole sequence; the LM head sees only
-        the marked rows (``mask.sum()`` of them, not ``batch x width``), and the
-        temperature-scaled ``log_softmax`` over the vocabulary and the gather run there alone:
-        per row this is exactly the full computation, without the ``[batch, width, vocab]``
-        tensor. Without ``mask`` every real next token is scored (a diagnostic; training and
-        :meth:`kl` always pass the completion mask).
+        Training and :meth:`kl` always pass the completion mask; without one every real next
+        token is scored (a diagnostic).
         """
-        import torch  # optional `local` extra (torch), loaded on use
-
         decoder, head = self.model.split_lm()
-        where = (attn[:, 1:] if mask is None else mask).bool()
-        hidden = decoder(input_ids=ids, attention_mask=attn, use_cache=False).last_hidden_state
-        logits = head(hidden[:, :-1][where]).float() / self.config.temperature  # [tokens, vocab]
-        targets = ids[:, 1:][where].unsqueeze(1)
-        picked = torch.log_softmax(logits, dim=-1).gather(1, targets).squeeze(1)
-        return torch.zeros(where.shape, dtype=picked.dtype, device=picked.device).masked_scatter(
-            where, picked
-        )
+        return completion_logprobs(decoder, head, ids, attn, mask, self.config.temperature)
+
+    def _shard(self, batch: Sequence[Sample]) -> list[int]:
+        """The indices of ``batch`` this process trains on (all of them in one process)."""
+        if self.parallel is None:
+            return list(range(len(batch)))
+        return self.parallel.shard([len(s.prompt_ids) + len(s.completion_ids) for s in batch])
+
+    def _agree(self, samples: Sequence[Sample], advantages: Any) -> None:
+        """With several processes: check they were all given the same batch.
+
+        Done first thing, so a rank handed a different batch cannot fail a check alone (and
+        leave the others waiting in a collective): all raise, or none.
+        """
+        if self.parallel is None:
+            return
+        h = hashlib.blake2b(repr(None if advantages is None else list(advantages)).encode())
+        for s in samples:
+            row = (s.adapter, s.version, s.group, s.reward, s.prompt_ids, s.completion_ids)
+            h.update(repr((row, s.logprobs)).encode())
+        self.parallel.agree("batch", h.hexdigest())
 
     def step(
         self,
@@ -338,6 +218,7 @@ class GRPOTrainer:
         import torch  # optional `local` extra (torch), loaded on use
 
         started = time.perf_counter()
+        self._agree(samples, advantages)
         adapters = {s.adapter for s in samples}
         if len(adapters) != 1:
             raise ValueError(f"one update trains one adapter; samples come from {sorted(adapters)}")
@@ -379,62 +260,100 @@ class GRPOTrainer:
             return stats
         batch = [samples[i] for i in keep]
         kept_adv = [adv[i] for i in keep]
+        mine = self._shard(batch)  # advantages came from the whole batch: now take a shard
+        local, local_adv = [batch[i] for i in mine], [kept_adv[i] for i in mine]
         pieces = []  # (ids, attn, cmask, old, advantages [m, 1], reference log-probs)
         model.activate(adapter)
         with torch.no_grad(), model.reference():
-            for idx, (ids, attn, cmask, old) in self._minibatches(batch):
-                a = torch.tensor([kept_adv[i] for i in idx], device=model.device).unsqueeze(1)
+            for idx, (ids, attn, cmask, old) in self._minibatches(local):
+                a = torch.tensor([local_adv[i] for i in idx], device=model.device).unsqueeze(1)
                 pieces.append((ids, attn, cmask, old, a, self._logprobs(ids, attn, cmask)))
-        tokens = sum(int(p[2].sum().item()) for p in pieces)
+        if not pieces:  # an empty shard still joins the all-reduce, with a zero-weight pass
+            ids, attn, cmask, old = self._batch(batch[:1])
+            zero = torch.zeros_like(cmask)
+            pieces.append((ids, attn, zero, old, torch.zeros((1, 1), device=ids.device), zero))
+        tokens = sum(len(s.completion_ids) for s in batch)  # what the masks mark, all ranks
         stats.tokens = tokens
-        denom = max(tokens, 1)
-        opt = self.optimizers[adapter]
-        kls, losses, clips = [], [], []
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(self._seed())
-            model.peft.train()
-            for _ in range(cfg.epochs):
-                opt.zero_grad(set_to_none=True)
-                loss_sum = kl_sum = clip_sum = 0.0
-                for ids, attn, mask, old, a, ref in pieces:
-                    lp = self._logprobs(ids, attn, mask)
-                    ratio = torch.exp(lp - old)
-                    clipped = torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip)
-                    surrogate = -torch.minimum(ratio * a, clipped * a)
-                    delta = ref - lp
-                    kl = torch.exp(delta) - delta - 1
-                    part = ((surrogate + cfg.kl_coef * kl) * mask).sum() / denom
-                    part.backward()
-                    loss_sum += float(part.item())
-                    kl_sum += float((kl.detach() * mask).sum().item())
-                    out_of_range = ((ratio.detach() - clipped.detach()).abs() > 1e-8).float()
-                    clip_sum += float((out_of_range * mask).sum().item())
-                torch.nn.utils.clip_grad_norm_(model.trainable(), cfg.max_grad_norm)
-                opt.step()
-                kls.append(kl_sum / denom)
-                losses.append(loss_sum)
-                clips.append(clip_sum / denom)
-                stats.optimizer_steps += 1
-        opt.zero_grad(set_to_none=True)  # the gradients are the size of the adapter: free them
+        kls, losses, clips = self._epochs(adapter, pieces, max(tokens, 1))
         self.versions[adapter] = version + 1
         stats.kl, stats.loss = kls[0], float(np.mean(losses))
         stats.clip_fraction = float(np.mean(clips))
+        stats.optimizer_steps = len(losses)
         stats.extra = {"kl_last": kls[-1]}
+        if self.parallel is not None:
+            stats.extra["processes"] = float(self.parallel.world)
         stats.version = version + 1
         stats.seconds = time.perf_counter() - started
         if not math.isfinite(stats.loss):
             raise FloatingPointError(f"GRPO loss became {stats.loss} on {adapter!r}")
         return stats
 
+    def _epochs(
+        self, adapter: str, pieces: list[tuple[Any, ...]], denom: int
+    ) -> tuple[list[float], list[float], list[float]]:
+        """The update's epochs over this process's ``pieces``: per-epoch KL, loss, clip rate.
+
+        ``denom`` is the whole batch's completion-token count. In one process each piece's
+        loss is its tokens' sum over ``denom``. With several, the forward goes through the
+        adapter's DDP, the loss is multiplied by the number of processes (DDP averages), all
+        pieces but the last accumulate under ``no_sync``, and the statistics are summed over
+        the processes, so every number equals the one-process one.
+        """
+        import torch  # optional `local` extra (torch), loaded on use
+
+        cfg, model, par = self.config, self.model, self.parallel
+        opt = self.optimizers[adapter]
+        forward, world, ddp = self._logprobs, 1, None
+        if par is not None:
+            if self._scorer is None:
+                self._scorer = scorer_module(model, cfg.temperature)
+            ddp = forward = par.wrap(adapter, self._scorer)
+            world = par.world
+        scale = denom if par is None else denom / world
+        kls, losses, clips = [], [], []
+        with torch.random.fork_rng(devices=[]):
+            seed = self._seed()
+            torch.manual_seed(seed if par is None else derive_seed(seed, "rank", par.rank))
+            model.peft.train()
+            for _ in range(cfg.epochs):
+                opt.zero_grad(set_to_none=True)
+                loss_sum = kl_sum = clip_sum = 0.0
+                for k, (ids, attn, mask, old, a, ref) in enumerate(pieces):
+                    last = k == len(pieces) - 1
+                    with nullcontext() if par is None else par.accumulate(ddp, sync=last):
+                        lp = forward(ids, attn, mask)
+                        ratio = torch.exp(lp - old)
+                        clipped = torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip)
+                        surrogate = -torch.minimum(ratio * a, clipped * a)
+                        delta = ref - lp
+                        kl = torch.exp(delta) - delta - 1
+                        part = ((surrogate + cfg.kl_coef * kl) * mask).sum() / scale
+                        part.backward()
+                    loss_sum += float(part.item()) / world
+                    kl_sum += float((kl.detach() * mask).sum().item())
+                    out_of_range = ((ratio.detach() - clipped.detach()).abs() > 1e-8).float()
+                    clip_sum += float((out_of_range * mask).sum().item())
+                if par is not None:
+                    loss_sum, kl_sum, clip_sum = par.sum([loss_sum, kl_sum, clip_sum])
+                torch.nn.utils.clip_grad_norm_(model.trainable(), cfg.max_grad_norm)
+                opt.step()
+                kls.append(kl_sum / denom)
+                losses.append(loss_sum)
+                clips.append(clip_sum / denom)
+        opt.zero_grad(set_to_none=True)  # the gradients are the size of the adapter: free them
+        return kls, losses, clips
+
     def kl(self, samples: Sequence[Sample]) -> float:
         """Mean per-token KL (k3) of the current adapter against the base on ``samples``.
 
         Evaluated without dropout and without any update: a diagnostic of how far the adapter
         has moved from the base model on these completions. It takes the same
-        completion-only, minibatched path as :meth:`step`.
+        completion-only, minibatched path as :meth:`step` (with several processes, on each
+        one's shard, the sums then added over the processes).
         """
         import torch  # optional `local` extra (torch), loaded on use
 
+        self._agree(samples, None)
         adapters = {s.adapter for s in samples}
         if len(adapters) != 1:
             raise ValueError("KL is measured for one adapter at a time")
@@ -443,9 +362,10 @@ class GRPOTrainer:
         was_training = model.peft.training
         model.peft.eval()
         total = tokens = 0.0
+        local = [samples[i] for i in self._shard(samples)]
         try:
             with torch.no_grad():
-                for _, (ids, attn, cmask, _old) in self._minibatches(samples):
+                for _, (ids, attn, cmask, _old) in self._minibatches(local):
                     lp = self._logprobs(ids, attn, cmask)
                     with model.reference():
                         ref = self._logprobs(ids, attn, cmask)
@@ -454,6 +374,8 @@ class GRPOTrainer:
                     tokens += float(cmask.sum().item())
         finally:
             model.peft.train(was_training)
+        if self.parallel is not None:
+            total, tokens = self.parallel.sum([total, tokens])
         return total / max(tokens, 1.0)
 
     # ------------------------------------------------------------------ state
