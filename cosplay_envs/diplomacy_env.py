@@ -4,12 +4,13 @@ Adjudication is the ``diplomacy`` engine's (DATC-compliant, AGPLv3, the optional
 ``cosplay[diplomacy]``); this adapter runs the turn structure, keeps the press and renders
 each power's view. Engine reading and order checking: :mod:`cosplay_envs.games.diplomacy_engine`;
 text: :mod:`~cosplay_envs.games.diplomacy_text`; predicates and the numeric board:
-:mod:`~cosplay_envs.games.diplomacy_board`. The env card is :class:`raw_env`'s docstring.
+:mod:`~cosplay_envs.games.diplomacy_board`; what each power sees (infos, views, ``render``):
+:mod:`cosplay_envs.diplomacy_views`; the drawn map: :mod:`cosplay_envs.render_diplomacy`.
+The env card is :class:`raw_env`'s docstring.
 """
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
@@ -28,19 +29,23 @@ from cosplay_envs.core import (
     text_space,
 )
 from cosplay_envs.diplomacy_loader import load_engine
+from cosplay_envs.diplomacy_views import ACTION_LENGTH, TEXT_LENGTH, PowerViews
 from cosplay_envs.games import diplomacy_board as board
 from cosplay_envs.games import diplomacy_engine as de
 from cosplay_envs.games import diplomacy_text as dt
 from cosplay_envs.games.diplomacy_engine import DiplomacySnapshot, copy_game
 from cosplay_envs.wrappers import OrderEnforcing
 
-__all__ = ["DiplomacySnapshot", "env", "load_engine", "parallel_env", "raw_env"]
+__all__ = [
+    "ACTION_LENGTH",
+    "TEXT_LENGTH",
+    "DiplomacySnapshot",
+    "env",
+    "load_engine",
+    "parallel_env",
+    "raw_env",
+]
 
-#: Longest text observation: a full view is about 6,000 characters, press can add more.
-TEXT_LENGTH = 65536
-#: Longest text action: a power's orders fit in a few hundred characters.
-ACTION_LENGTH = 4096
-_STAGE_CODE = {"negotiation": 0, "orders": 1}
 #: What a snapshot deep-copies besides the engine game: AEC bookkeeping, turn and phase data.
 _SNAPSHOT_FIELDS = (
     *AEC_STATE_FIELDS, "_reset_seed", "phases_processed", "_feedback", "_previous",
@@ -60,7 +65,7 @@ def parallel_env(**kwargs: Any) -> ParallelEnv:
     return turns.ParallelTurnEnv(raw_env(**kwargs))
 
 
-class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
+class raw_env(PowerViews, AECEnv):  # noqa: N801 - PettingZoo's naming convention
     """Seven-power Diplomacy on the standard map, with press.
 
     ## Description
@@ -130,7 +135,11 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     ## Arguments
     ``cosplay_envs.diplomacy_v0.env(max_phases=20, negotiation_rounds=1, render_mode=None,
-    max_cycles=None)``; ``render()`` returns (``ansi``) or prints (``human``) the text.
+    max_cycles=None)``. ``render()`` returns (``ansi``) or prints (``human``) the acting
+    power's text view; ``"rgb_array"`` returns a ``(656, 768, 3)`` ``uint8`` map of the board
+    (:mod:`cosplay_envs.render_diplomacy`): the provinces, supply centres in their owners'
+    colours, every unit (army square, fleet triangle; dislodged ones outlined in red) and
+    the phase. ``parallel_env()`` takes the same.
 
     ## Snapshots
     ``snapshot()`` returns a frozen ``DiplomacySnapshot`` (a copy of the engine game, deep
@@ -146,7 +155,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     """
 
     metadata = {
-        "render_modes": ["human", "ansi"],
+        "render_modes": ["human", "ansi", "rgb_array"],
         "render_fps": 4,
         "name": "diplomacy_v0",
         "is_parallelizable": False,  # not by aec_to_parallel: see parallel_env()
@@ -375,114 +384,3 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
     def acting_agents(self) -> list[str]:
         """Who acts in the press round or orders turn now (the turn's queue), in AEC order."""
         return [power.lower() for power in self._queue]
-
-    # ------------------------------------------------------------------ views
-    def _refresh_infos(self, only: list[str] | None = None) -> None:
-        """Rebuild the infos of ``only`` (default: every agent) from sorted engine data."""
-        acting = self._queue[0] if self._queue else None
-        counts = self._counts
-        if only is None:
-            self.infos = {}
-        for agent in self.agents if only is None else only:
-            power = agent.upper()
-            mine = power == acting
-            legal = self._legal[power] if mine and self._stage == "orders" else {}
-            if mine and self._stage == "negotiation":
-                valid = dt.message_templates(power, self._alive)
-            elif legal:  # a power's acting info is built once per phase: no cache needed
-                valid = de.flat_orders(legal)
-            else:
-                valid = []
-            facts, feedback = self._facts[power], self._feedback[power]
-            info: dict[str, Any] = {
-                "power": power,
-                "phase": self._phase,
-                "stage": self._stage if mine else ("done" if self._stage == "done" else "waiting"),
-                "round": self._round,
-                "acting": mine,
-                "valid_actions": valid,
-                "legal_orders": legal,
-                "predicates": facts,
-                "score": counts[power],
-                "phases_processed": self.phases_processed,
-                "supply_centres": counts,
-                "centers": self._centres,
-                "units": self._units,
-                "threatened_homes": self._threatened[power],
-                "eliminated": bool(facts["eliminated"]),
-                "accepted": feedback.get("accepted", []),
-                "rejected": feedback.get("rejected", []),
-            }
-            if info["rejected"]:
-                info["illegal_reason"] = "; ".join(
-                    f"{r['line']!r}: {r['reason']}" for r in info["rejected"][:5]
-                )
-            self.infos[agent] = info
-
-    def _board_text(self) -> str:
-        """The text every power shares this phase: centres, units, the previous phase.
-
-        Every word in it is the engine's (map names, unit types, result codes; scenarios
-        are held to the map by ``validate_scenario``), so it is printable as rendered.
-        """
-        text = dt.shared_board(self._centres, self._units, self._scs, self._previous)
-        return text[:TEXT_LENGTH]
-
-    def _text(self, power: str) -> str:
-        """``power``'s text view, assembled from parts rendered (and cleaned) once per phase.
-
-        Every part is printable already: the per-phase parts are the engine's words or
-        cleaned when rendered, message bodies are cleaned when parsed, so only the length
-        cap is applied here.
-        """
-        cache = self._cache
-        long_name = cache.get("phase_long")
-        if long_name is None:
-            long_name = cache["phase_long"] = de.phase_long(self._game, self._phase, self._stage)
-        board_text = cache.get("board_text")
-        if board_text is None:
-            board_text = cache["board_text"] = self._board_text()
-        orders = cache.get(("orders", power))
-        if orders is None:
-            orders = cache[("orders", power)] = dt.render_orders(self._legal[power])
-        view = {
-            "power": power,
-            "phase": self._phase,
-            "phase_long": long_name,
-            "phase_index": min(self.phases_processed, self.max_phases - 1),
-            "max_phases": self.max_phases,
-            "stage": self.infos.get(power.lower(), {}).get("stage", "done"),
-            "round": self._round,
-            "rounds": self.negotiation_rounds,
-            "builds": self._builds[power],
-            "messages": dt.visible_messages(self._messages, power),
-            "predicates": self._facts[power],
-        }
-        return dt.render_view(view, board_text, orders)[:TEXT_LENGTH]
-
-    def _board(self, power: str) -> np.ndarray:
-        """The numeric observation of ``power`` (see Observation), a fresh copy each call."""
-        stage = _STAGE_CODE.get(self.infos.get(power.lower(), {}).get("stage"), 2)
-        unit_rows = [self._row[u[2:]] for u in self._units[power]]
-        return board.player_board(
-            self._base_board, power, unit_rows, self._home_rows[power], stage, self._round,
-            self.phases_processed,
-        )  # fmt: skip
-
-    def observe(self, agent: str) -> dict[str, Any]:
-        """``agent``'s numeric board and text view."""
-        power = agent.upper()
-        return {"observation": self._board(power), "text": self._text(power)}
-
-    def render(self) -> str | None:
-        """The selected agent's text view (``render_mode="ansi"``)."""
-        if self.render_mode is None:
-            warnings.warn(
-                "render() called without render_mode; pass render_mode='ansi'", stacklevel=2
-            )
-            return None
-        agent = self.agent_selection if self.agents else self.possible_agents[0]
-        return turns.present(self.render_mode, self._text(agent.upper()))
-
-    def close(self) -> None:
-        """Nothing to release: the engine holds no external resources."""

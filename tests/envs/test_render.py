@@ -1,7 +1,8 @@
 """``rgb_array`` rendering: exact pixels for known boards, frames that follow the game.
 
 The frames are numpy drawings (:mod:`cosplay_envs.render`) for 2048, Candy and Tetris, and the
-NES screen for Mario; ``gymnasium.utils.play`` and ``RecordVideo`` need nothing more.
+NES screen for Mario; ``gymnasium.utils.play`` and ``RecordVideo`` on them are tested in
+``test_play_video.py``.
 """
 
 from __future__ import annotations
@@ -134,28 +135,3 @@ def test_human_mode_is_gymnasiums_window_over_our_frames() -> None:
 def test_check_env_renders_every_mode(env_id: str) -> None:
     """Gymnasium's checker remakes the env per declared mode and renders it."""
     check_env(gym.make(env_id, render_mode="rgb_array").unwrapped, skip_render_check=False)
-
-
-def test_play_builds_its_window_from_the_frame() -> None:
-    """``gymnasium.utils.play``'s ``PlayableGame`` sizes its window from our ``rgb_array``."""
-    pytest.importorskip("pygame")
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    from gymnasium.utils.play import PlayableGame  # noqa: PLC0415  (needs pygame)
-
-    env = gym.make("cosplay/2048-v0", render_mode="rgb_array")
-    env.reset(seed=0)
-    game = PlayableGame(env, keys_to_action={"w": 0, "d": 1, "s": 2, "a": 3})
-    assert game.video_size == (138, 138)
-
-
-def test_record_video_writes_a_file(tmp_path: object) -> None:
-    """``RecordVideo`` writes an mp4 of an episode (needs moviepy)."""
-    pytest.importorskip("moviepy")
-    env = gym.wrappers.RecordVideo(
-        gym.make("cosplay/2048-v0", render_mode="rgb_array"), str(tmp_path), disable_logger=True
-    )
-    env.reset(seed=0)
-    for t in range(5):
-        env.step(t % 4)
-    env.close()
-    assert list(tmp_path.glob("*.mp4"))  # type: ignore[attr-defined]
