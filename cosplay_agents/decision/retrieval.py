@@ -12,9 +12,12 @@ Each active skill is scored on three things (COS-PLAY section 4.1):
   least a few times before the ranking freezes on the old favourites.
 
 The confidence is ``w_rel * relevance + w_app * (applicability + 1) / 2 + w_pass * pass_rate +
-w_explore * exploration``. BM25 is implemented here (Robertson's idf with the ``+1`` that keeps
-it positive, ``k1 = 1.5``, ``b = 0.75``): the corpus is a few dozen short documents, so a
-dependency would add nothing.
+w_explore * exploration``. BM25 is :mod:`bm25s` (``k1 = 1.5``, ``b = 0.75``), with the variant
+this module always used: Lucene's idf ``log(1 + (N - df + 0.5) / (df + 0.5))``, which stays
+positive, times ATIRE's term weight ``f (k1 + 1) / (f + k1 (1 - b + b |d| / avgdl))``
+(``method="atire", idf_method="lucene"``), in float64. bm25s's default, Lucene's term weight,
+drops the ``k1 + 1`` factor: the ranking would be the same but every recorded ``bm25`` value
+would shrink by 2.5, so the older numbers stay comparable this way.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import re
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from cosplay_agents.decision.conditions import Predicates, literal_status
 from cosplay_agents.skills.bank import Skill
@@ -48,32 +52,30 @@ def tokenize(text: str) -> list[str]:
 
 
 class BM25:
-    """Okapi BM25 over a fixed list of token lists."""
+    """Okapi BM25 over a fixed list of token lists (:mod:`bm25s`, see the module docstring)."""
 
     def __init__(self, documents: Sequence[Sequence[str]], k1: float = 1.5, b: float = 0.75):
         self.k1, self.b = k1, b
-        self.tf = [Counter(doc) for doc in documents]
-        self.lengths = [len(doc) for doc in documents]
-        self.avgdl = (sum(self.lengths) / len(documents)) if documents else 0.0
-        df: Counter[str] = Counter()
-        for counts in self.tf:
-            df.update(counts.keys())
-        n = len(documents)
-        self.idf = {t: math.log((n - d + 0.5) / (d + 0.5) + 1.0) for t, d in df.items()}
+        self.size = len(documents)
+        self._index: Any = None
+        if any(documents):  # bm25s cannot index an empty corpus; nothing then matches anyway
+            import bm25s  # about a second (it imports jax where installed): only agents pay
+
+            self._index = bm25s.BM25(
+                k1=k1, b=b, method="atire", idf_method="lucene", dtype="float64"
+            )
+            self._index.index([list(doc) for doc in documents], show_progress=False)
 
     def scores(self, query: Iterable[str]) -> list[float]:
-        """BM25 of ``query`` against every document, in document order."""
+        """BM25 of ``query`` against every document, in document order.
+
+        A repeated query term counts once per occurrence; a term no document has adds 0.
+        """
         terms = list(query)
-        out = []
-        for counts, length in zip(self.tf, self.lengths, strict=True):
-            norm = self.k1 * (1 - self.b + self.b * length / self.avgdl) if self.avgdl else 0.0
-            total = 0.0
-            for term in terms:
-                f = counts.get(term, 0)
-                if f:
-                    total += self.idf[term] * f * (self.k1 + 1) / (f + norm)
-            out.append(total)
-        return out
+        if self._index is None or not terms:
+            return [0.0] * self.size
+        ids = self._index.get_tokens_ids(terms)  # unknown terms dropped, repeats kept
+        return [float(v) for v in self._index.get_scores_from_ids(ids)]
 
 
 def skill_document(skill: Skill) -> list[str]:

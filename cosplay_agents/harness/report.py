@@ -5,9 +5,9 @@ average, Avalon win rate and Diplomacy mean supply centres), the Avalon per-role
 Servant, Good avg., Assassin, Minion, Evil avg., overall) and the Diplomacy per-power table.
 A ``summary`` table (episodes, failures, return, native score, length) is added for checking,
 a ``fallbacks`` table says per LLM row how often a reply was replaced by the rule-based
-fallback (so a reader sees whether the model or the fallback played), and, when the run has
-skill banks, the skill-reusability table (the paper's Table 3) and each
-bank's growth (:mod:`cosplay_agents.harness.skills_report`).
+fallback (so a reader sees whether the model or the fallback played), with skill banks the
+reusability table (the paper's Table 3) and each bank's growth (:mod:`.skills_report`), and
+on request the IQM across games with performance profiles (:mod:`.aggregate`).
 Intervals are clipped to each metric's possible range (:attr:`GameSpec.bounds`); win rates get
 Wilson score intervals (:func:`~cosplay_agents.harness.stats.wilson_ci`). Table 1's
 "Avg." is kept as the paper's raw mean of the four single-player rewards (comparable with the
@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_agents.harness import aggregate as _aggregate
 from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, GAMES
 from cosplay_agents.harness.plots import plot_tables
 from cosplay_agents.harness.records import iter_records
@@ -62,6 +63,7 @@ class Report:
     files: list[Path] = field(default_factory=list)
     bank_errors: dict[str, str] = field(default_factory=dict)
     bad_records: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     def markdown(self) -> str:
         """Every non-empty table as Markdown, with skipped games and failures called out."""
@@ -72,6 +74,7 @@ class Report:
             parts.append(f"> **skill bank {path} not loaded**: {error}\n")
         for line in self.bad_records:
             parts.append(f"> **{line}** (left out; `cosplay bench` on this folder reruns it)\n")
+        parts += [f"> {note}\n" for note in self.notes]
         if self.failed:
             parts.append(
                 f"> **{self.failed} failed episode(s)**: see records with status 'failed'\n"
@@ -355,17 +358,24 @@ def build_report(
     formats: Iterable[str] = ("md", "csv", "tex"),
     plots: bool = True,
     banks: Iterable[str | Path] | None = None,
+    aggregate: bool = False,
 ) -> Report:
     """Read every record of ``run_dir`` and write ``report/<table>.<fmt>`` (+ plots).
 
     ``banks`` are skill-bank files whose reusability and growth tables join the report
     (default: every ``RUN_DIR/skills/*.json``; see :mod:`cosplay_agents.harness.skills_report`).
+    ``aggregate`` adds IQMs and performance profiles (:mod:`~cosplay_agents.harness.aggregate`;
+    the ``stats`` extra, else ``MissingStatsExtra`` before anything is written).
     """
     run_dir = Path(run_dir)
     if not (run_dir / "records").is_dir():
         raise FileNotFoundError(f"{run_dir} has no records/ folder; is it a cosplay run folder?")
     bad: list[str] = []
-    tables, failed = build_tables(iter_records(run_dir, lambda b: bad.append(str(b))), method)
+    records: Iterable[Mapping[str, Any]] = iter_records(run_dir, lambda b: bad.append(str(b)))
+    if aggregate:  # checked before anything is written; the records are read twice
+        _aggregate.require_rliable()
+        records = list(records)
+    tables, failed = build_tables(records, method)
     skipped = _read_skipped(run_dir / "skipped.json", bad)
     out = run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
@@ -376,6 +386,11 @@ def build_report(
         tables=tables, skipped=skipped, failed=failed, bank_errors=bank_errors, bad_records=bad
     )
     report.files += bank_plots
+    if aggregate:
+        table, profile = _aggregate.build_aggregate(records, out if plots else None)
+        tables["aggregate"] = table
+        report.files += profile
+        report.notes += [] if table.rows else [f"**aggregate not computed**: {table.note}"]
     for name, table in tables.items():
         if not table.rows:
             continue

@@ -33,7 +33,9 @@ A suite file (see the presets in ``cosplay_agents/harness/suites/*.toml`` and
     options = { llm = "smollm2", constrained = true }
 
 Every error names the offending key (``games.avalon.opponents``), because suites are edited
-by hand and a ``KeyError`` from deep in a run helps nobody.
+by hand and a ``KeyError`` from deep in a run helps nobody. The document's layout is the
+pydantic model :class:`~cosplay_agents.harness.suite_schema.SuiteFile`; a file that breaks it
+fails with every violation, each as ``key: message``, before the entries' own checks run.
 """
 
 from __future__ import annotations
@@ -53,30 +55,29 @@ from cosplay_agents.harness.opponents import DEFAULT_OPPONENT, OpponentSpec
 from cosplay_agents.harness.suite_entries import (
     AgentEntry,
     GameEntry,
+    agent_entry,
     default_cap,
-    parse_agent,
-    parse_game,
-    parse_opponent,
+    game_entry,
+    opponent_spec,
     read_agent_name,
 )
 from cosplay_agents.harness.suite_fields import (
     MAX_CONCURRENCY,
     MAX_STEPS,
     SuiteError,
-    check_keys,
     fail,
     read_game,
     read_int,
     read_seed_range,
     read_seeds,
-    read_str,
-    read_table,
+    validate,
 )
 from cosplay_agents.harness.suite_overrides import (
     merge_options,
     option_flag,
     override_opponents,
 )
+from cosplay_agents.harness.suite_schema import SuiteFile, SuiteName
 
 __all__ = [
     "SUITES_DIR",
@@ -86,6 +87,7 @@ __all__ = [
     "OpponentSpec",
     "Suite",
     "SuiteError",
+    "SuiteFile",
     "load_suite",
     "parse_suite",
 ]
@@ -94,7 +96,6 @@ __all__ = [
 #: finds them as a source checkout does (they once lived in ``benchmarks/``, outside the wheel).
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
 
-_TOP_KEYS = {"name", "description", "agents", "games", "concurrency", "trajectories", "opponents"}
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
@@ -332,31 +333,20 @@ def _unique_labels(entries: tuple[AgentEntry, ...], key: str) -> tuple[AgentEntr
 
 def parse_suite(data: Mapping[str, Any], default_name: str = "suite") -> Suite:
     """Validate a parsed TOML document and build the :class:`Suite`."""
-    check_keys(data, _TOP_KEYS, "")
-    name = read_str(data.get("name", default_name), "name")
-    if _SAFE.search(name):
-        raise fail("name", f"must match [A-Za-z0-9._-]+, got {name!r}")
-    raw_agents = data.get("agents")
-    if not isinstance(raw_agents, list) or not raw_agents:
-        raise fail("agents", "must be a non-empty list of agent names or tables")
-    agents = tuple(parse_agent(a, f"agents[{i}]") for i, a in enumerate(raw_agents))
-    games_table = read_table(data.get("games", {}), "games")
-    if not games_table:
-        raise fail("games", "must list at least one game table, e.g. [games.tetris]")
-    opponents = (
-        parse_opponent(data["opponents"], "opponents") if "opponents" in data else DEFAULT_OPPONENT
-    )
-    games = tuple(parse_game(k, v, opponents) for k, v in games_table.items())
-    trajectories = data.get("trajectories", True)
-    if not isinstance(trajectories, bool):
-        raise fail("trajectories", f"must be true or false, got {trajectories!r}")
+    doc = validate(SuiteFile, dict(data) if isinstance(data, Mapping) else data, "")
+    name = doc.name if doc.name is not None else validate(SuiteName, default_name, "name")
+    agents = tuple(agent_entry(a, f"agents[{i}]") for i, a in enumerate(doc.agents))
+    opponents = DEFAULT_OPPONENT
+    if doc.opponents is not None:
+        opponents = opponent_spec(doc.opponents, "opponents")
+    games = tuple(game_entry(k, v, opponents) for k, v in doc.games.items())
     return Suite(
         name=name,
         agents=_unique_labels(agents, "agents"),
         games=games,
-        description=str(data.get("description", "")),
-        concurrency=read_int(data.get("concurrency", 8), "concurrency", 1, MAX_CONCURRENCY),
-        trajectories=trajectories,
+        description=doc.description,
+        concurrency=doc.concurrency,
+        trajectories=doc.trajectories,
         opponents=opponents,
     )
 

@@ -3,10 +3,13 @@
 An agent entry is an agent under test with its row label and optional budget; a game entry
 is a game's seeds, step cap and (multi-player) seat plan and opponents, an
 :class:`~cosplay_agents.harness.opponents.OpponentSpec` read like an agent entry (same option
-checks). :mod:`cosplay_agents.harness.suite` combines them into a
-:class:`~cosplay_agents.harness.suite.Suite`. Every value is read with
-:mod:`cosplay_agents.harness.suite_fields`, so errors start with the key
-(``agents[2].max_steps: ...``).
+checks). Their tables are validated first as pydantic models
+(:mod:`~cosplay_agents.harness.suite_schema`: unknown keys, missing names, types and bounds);
+the checks a schema cannot make (registered names, each agent's own option check, game names,
+env keywords against the env's constructor, secrets) follow here, with errors of the same
+``key: message`` form (``agents[2].options.llm: ...``).
+:mod:`cosplay_agents.harness.suite` combines the entries into a
+:class:`~cosplay_agents.harness.suite.Suite`.
 """
 
 from __future__ import annotations
@@ -23,24 +26,31 @@ from cosplay_agents.harness.games import GameSpec, env_constructor, game_spec
 from cosplay_agents.harness.opponents import DEFAULT_OPPONENT, OpponentSpec
 from cosplay_agents.harness.secrets import find_secret, looks_secret
 from cosplay_agents.harness.suite_fields import (
-    MAX_EPISODES,
-    MAX_STEPS,
-    check_keys,
     fail,
     read_game,
-    read_int,
     read_seed_range,
-    read_seeds,
     read_str,
     read_table,
+    validate,
+)
+from cosplay_agents.harness.suite_schema import (
+    GAME_KEYS,
+    AgentItem,
+    AgentTable,
+    GameTable,
+    OpponentItem,
+    OpponentTable,
 )
 
 __all__ = [
     "GAME_KEYS",
     "AgentEntry",
     "GameEntry",
+    "agent_entry",
     "budget_label",
     "default_cap",
+    "game_entry",
+    "opponent_spec",
     "parse_agent",
     "parse_game",
     "parse_opponent",
@@ -50,14 +60,11 @@ __all__ = [
     "read_label",
 ]
 
-AGENT_KEYS = {"name", "label", "episodes", "max_steps", "options", "games"}
-OPPONENT_KEYS = {"name", "label", "options"}
 #: Why a key is refused anywhere in a suite: suites are shared and options are recorded.
 NO_KEYS = (
     "keys are never taken from a suite or the command line (options are written into every "
     "record); set api_key_env to the name of the environment variable holding it"
 )
-GAME_KEYS = {"episodes", "seeds", "seed_start", "max_steps", "opponents", "seats", "env_kwargs"}
 
 
 @dataclass(frozen=True)
@@ -89,37 +96,29 @@ class AgentEntry:
 
 def parse_agent(raw: Any, key: str) -> AgentEntry:
     """Validate one ``agents`` item (a name or a table) found at ``key``."""
-    if isinstance(raw, str):
-        return AgentEntry(name=read_agent_name(raw, key), label=raw)
-    table = read_table(raw, key)
-    check_keys(table, AGENT_KEYS, key)
-    if "name" not in table:
-        raise fail(f"{key}.name", "is required")
-    name = read_agent_name(table["name"], f"{key}.name")
-    games = table.get("games")
-    if games is not None:
-        if not isinstance(games, list):
-            raise fail(f"{key}.games", "must be a list of game keys")
-        games = tuple(read_game(g, f"{key}.games") for g in games)
-    episodes = table.get("episodes")
-    episodes = (
-        read_int(episodes, f"{key}.episodes", 1, MAX_EPISODES) if episodes is not None else None
-    )
-    max_steps = table.get("max_steps")
-    if max_steps is not None:
-        max_steps = read_int(max_steps, f"{key}.max_steps", 1, MAX_STEPS)
-    options = read_agent_options(name, table.get("options", {}), f"{key}.options")
-    if "label" in table:
-        label = read_label(table["label"], f"{key}.label")
+    return agent_entry(validate(AgentItem, raw, key), key)
+
+
+def agent_entry(item: str | AgentTable, key: str) -> AgentEntry:
+    """The :class:`AgentEntry` of a validated ``agents`` item: names, options, label checked."""
+    if isinstance(item, str):
+        return AgentEntry(name=read_agent_name(item, key), label=item)
+    name = read_agent_name(item.name, f"{key}.name")
+    games = None
+    if item.games is not None:
+        games = tuple(read_game(g, f"{key}.games[{i}]") for i, g in enumerate(item.games))
+    options = read_agent_options(name, item.options, f"{key}.options")
+    if item.label is not None:
+        label = read_label(item.label, f"{key}.label")
     else:
-        label = budget_label(name, episodes, max_steps)
+        label = budget_label(name, item.episodes, item.max_steps)
     return AgentEntry(
         name=name,
         label=label,
         options=options,
-        episodes=episodes,
+        episodes=item.episodes,
         games=games,
-        max_steps=max_steps,
+        max_steps=item.max_steps,
     )
 
 
@@ -166,15 +165,16 @@ def parse_opponent(raw: Any, key: str) -> OpponentSpec:
     (``episodes``, ``max_steps``, ``games``) belongs to the agent under test, not to the
     seats around it, and is refused.
     """
-    if isinstance(raw, str):
-        return OpponentSpec(read_agent_name(raw, key))
-    table = read_table(raw, key)
-    check_keys(table, OPPONENT_KEYS, key)
-    if "name" not in table:
-        raise fail(f"{key}.name", "is required")
-    name = read_agent_name(table["name"], f"{key}.name")
-    options = read_agent_options(name, table.get("options", {}), f"{key}.options")
-    label = read_label(table["label"], f"{key}.label") if "label" in table else ""
+    return opponent_spec(validate(OpponentItem, raw, key), key)
+
+
+def opponent_spec(item: str | OpponentTable, key: str) -> OpponentSpec:
+    """The :class:`OpponentSpec` of a validated ``opponents`` value found at ``key``."""
+    if isinstance(item, str):
+        return OpponentSpec(read_agent_name(item, key))
+    name = read_agent_name(item.name, f"{key}.name")
+    options = read_agent_options(name, item.options, f"{key}.options")
+    label = read_label(item.label, f"{key}.label") if item.label is not None else ""
     return OpponentSpec(name, options, label)
 
 
@@ -206,43 +206,42 @@ def parse_game(
     that names none.
     """
     where = f"games.{raw_key}"
+    return game_entry(raw_key, validate(GameTable, raw, where), default_opponents)
+
+
+def game_entry(
+    raw_key: str, table: GameTable, default_opponents: OpponentSpec = DEFAULT_OPPONENT
+) -> GameEntry:
+    """The :class:`GameEntry` of a validated ``[games.KEY]`` table."""
+    where = f"games.{raw_key}"
     key = read_game(raw_key, where)
     spec = game_spec(key)
-    table = read_table(raw, where)
-    check_keys(table, GAME_KEYS, where)
-    if "seeds" in table and ("seed_start" in table or "episodes" in table):
+    if table.seeds is not None and (table.seed_start is not None or table.episodes is not None):
         raise fail(f"{where}.seeds", "give either seeds or episodes/seed_start, not both")
-    if "seeds" in table:
-        seeds = read_seeds(table["seeds"], f"{where}.seeds")
+    if table.seeds is not None:
+        seeds = tuple(table.seeds)
     else:
-        seeds = read_seed_range(
-            table.get("seed_start", 0),
-            table.get("episodes", 1),
-            f"{where}.seed_start",
-            f"{where}.episodes",
-        )
-    seats = table.get("seats")
-    if seats is not None:
+        start, episodes = table.seed_start or 0, table.episodes or 1
+        seeds = read_seed_range(start, episodes, f"{where}.seed_start", f"{where}.episodes")
+    seats = None
+    if table.seats is not None:
         if not spec.multiplayer:
             raise fail(f"{where}.seats", f"{key} is single-player; seats apply to avalon/diplomacy")
-        if not isinstance(seats, list) or not seats or any(s not in spec.seats for s in seats):
+        if any(s not in spec.seats for s in table.seats):
             raise fail(f"{where}.seats", f"must be a non-empty list of {list(spec.seats)}")
-        seats = tuple(seats)
-    if "opponents" in table and not spec.multiplayer:
+        seats = tuple(table.seats)
+    if table.opponents is not None and not spec.multiplayer:
         raise fail(f"{where}.opponents", f"{key} is single-player; it has no opponents")
-    max_steps = table.get("max_steps")
     opponents = default_opponents if spec.multiplayer else DEFAULT_OPPONENT
-    if "opponents" in table:
-        opponents = parse_opponent(table["opponents"], f"{where}.opponents")
+    if table.opponents is not None:
+        opponents = opponent_spec(table.opponents, f"{where}.opponents")
     return GameEntry(
         game=key,
         seeds=seeds,
-        max_steps=read_int(max_steps, f"{where}.max_steps", 1, MAX_STEPS)
-        if max_steps is not None
-        else None,
+        max_steps=table.max_steps,
         opponents=opponents,
         seats=seats,
-        env_kwargs=read_env_kwargs(spec, table.get("env_kwargs", {}), f"{where}.env_kwargs"),
+        env_kwargs=read_env_kwargs(spec, table.env_kwargs, f"{where}.env_kwargs"),
     )
 
 

@@ -5,8 +5,8 @@ format it, so the layouts are defined once (in :mod:`cosplay_agents.harness.repo
 formats cannot drift apart. Cells print as the paper does, ``mean +- half-width`` of the 95%
 interval, followed by the episode count ``(n=16)`` in Markdown and LaTeX (the CSV has an ``n``
 column), because an interval means little without its n. An interval clipped to the metric's
-range, or one not symmetric about the mean (a Wilson interval of a win rate), prints as
-``mean [low, high]``, and one from fewer than
+range, or one not symmetric about the mean (a Wilson interval of a win rate, the stratified
+bootstrap of an aggregate IQM), prints as ``mean [low, high]``, and one from fewer than
 :data:`~cosplay_agents.harness.stats.FEW_EPISODES` episodes is flagged with a dagger and a
 footnote. The best mean of a column is bold when it beats some row: a value every row ties on
 (all zeros, say) is nobody's best.
@@ -41,6 +41,9 @@ FEW_NOTE = (
 
 #: A cell is an interval summary, a bare number (e.g. the paper's "Avg." column) or empty.
 Cell = Summary | float | None
+#: Interval methods not symmetric about the mean, so a cell prints their ends: Wilson (win
+#: rates) and the stratified bootstrap of the aggregate IQM (:mod:`.aggregate`).
+_ENDS = ("wilson", "stratified")
 
 
 @dataclass(frozen=True)
@@ -115,7 +118,7 @@ def format_cell(cell: Cell, decimals: int, pm: str = " ± ") -> str:
     if not isinstance(cell, Summary):
         return f"{float(cell):.{decimals}f}"
     text = f"{cell.mean:.{decimals}f}"
-    if cell.clipped or (cell.method == "wilson" and not math.isnan(cell.half_width)):
+    if cell.clipped or (cell.method in _ENDS and not math.isnan(cell.half_width)):
         return f"{text} [{cell.low:.{decimals}f}, {cell.high:.{decimals}f}]"
     if math.isnan(cell.half_width):
         return text

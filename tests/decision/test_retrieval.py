@@ -41,6 +41,29 @@ def test_bm25_matches_hand_computation() -> None:
     assert bm.scores(["b"])[0] < bm.scores(["a"])[0]
 
 
+def test_bm25s_keeps_the_lucene_idf_and_atire_term_weight() -> None:
+    # Two terms, one repeated, one no document has; an empty document in the corpus.
+    docs = [["a", "b", "b"], ["b"], []]
+    bm = BM25(docs, k1=1.2, b=0.5)
+    avgdl = 4 / 3
+
+    def weight(f: int, length: int) -> float:  # ATIRE: f (k1 + 1) / (f + k1 (1 - b + b L/avgdl))
+        return f * 2.2 / (f + 1.2 * (0.5 + 0.5 * length / avgdl))
+
+    idf_a, idf_b = (math.log(1 + (3 - df + 0.5) / (df + 0.5)) for df in (1, 2))  # Lucene
+    scores = bm.scores(["a", "b", "zzz", "b"])
+    assert scores[0] == pytest.approx(idf_a * weight(1, 3) + 2 * idf_b * weight(2, 3), rel=1e-12)
+    assert scores[1] == pytest.approx(2 * idf_b * weight(1, 1), rel=1e-12)
+    assert scores[2] == 0.0
+
+
+def test_bm25_without_terms_or_documents_scores_zero() -> None:
+    assert BM25([]).scores(["a"]) == []
+    assert BM25([[], []]).scores(["a"]) == [0.0, 0.0]
+    assert BM25([["a"], ["b"]]).scores([]) == [0.0, 0.0]
+    assert BM25([["a"], ["b"]]).scores(["zzz"]) == [0.0, 0.0]
+
+
 def test_relevance_ranks_the_matching_protocol_first() -> None:
     bank = tetris_bank()
     # Only text relevance counts here.

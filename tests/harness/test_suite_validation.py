@@ -177,3 +177,45 @@ def test_cli_seed_range_backwards_is_a_usage_error(capsys):
         main(["bench", "--suite", "smoke", "--seeds", "5-2"])
     assert info.value.code == 2
     assert "bad seed range '5-2'" in capsys.readouterr().err
+
+
+EPISODES = "games.candy.episodes: must be an integer from 1 to 100_000, got "
+
+
+@pytest.mark.parametrize(
+    ("games", "message"),
+    [
+        ({"candy": {"episodes": -3}}, EPISODES + "-3"),
+        ({"candy": {"episodes": 2.0}}, EPISODES + "2.0"),  # strict: no coercion
+        ({"candy": {"episodes": "2"}}, EPISODES + "'2'"),
+        ({"candy": {"episodes": True}}, EPISODES + "True"),
+        (
+            {"candy": {"seeds": [1, -2]}},
+            "games.candy.seeds[1]: must be an integer from 0 to 4_294_967_295, got -2",
+        ),
+        (
+            {"candy": {"seeds": [1, 2, 1]}},
+            "games.candy.seeds: seeds must be distinct; 1 appears twice",
+        ),
+        ({"tetris": 3}, "games.tetris: must be a table, got int"),
+        ({}, "games: must be a table of at least one game table, e.g. [games.tetris], got {}"),
+    ],
+)
+def test_schema_errors_say_what_the_key_accepts(games, message):
+    with pytest.raises(SuiteError) as info:
+        parse_suite({"name": "t", "agents": ["random"], "games": games})
+    assert str(info.value) == message
+
+
+def test_every_schema_violation_is_named_in_one_error():
+    data = {"name": "t", "agents": [{"name": "random", "colour": 1}], "concurrency": 0,
+            "games": {"candy": {"episodes": 0}}}  # fmt: skip
+    with pytest.raises(SuiteError) as info:
+        parse_suite(data)
+    assert str(info.value) == (
+        "agents[0].colour: unknown key (accepted: episodes, games, label, max_steps, name, "
+        "options); concurrency: must be an integer from 1 to 4_096, got 0; "
+        "games.candy.episodes: must be an integer from 1 to 100_000, got 0"
+    )
+    with pytest.raises(SuiteError, match=r"^agents: is required \(a non-empty list of agent"):
+        parse_suite({"name": "t", "games": {"tetris": {}}})

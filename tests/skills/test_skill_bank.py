@@ -387,6 +387,48 @@ def test_corrupt_files_raise_clear_errors(tmp_path: Path, mutate, message):
         SkillBank.load(path)
 
 
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda d: {**d, "updates": True}, "bank.updates: expected int, got bool"),
+        (lambda d: {**d, "next_id": "3"}, "bank.next_id: expected int, got str"),
+        (
+            lambda d: {**d, "skills": [{**d["skills"][0], "contract": {"add": ["x", 2]}}]},
+            "bank.skills[0].contract.add: expected a list of strings (item [1] is int) "
+            "(and 3 more)",
+        ),
+        (
+            lambda d: {**d, "skills": [{**d["skills"][0], "status": "zombie"}]},
+            "bank.skills[0].status: 'zombie' is not one of ('active', 'retired', 'merged', "
+            "'split')",
+        ),
+        (
+            lambda d: {**d, "buffer": [{**d["skills"][0]["instances"][0], "actions": {"a": 1.5}}]},
+            "bank.buffer[0].actions: expected an object of integer counts",
+        ),
+        (lambda d: {**d, "skills": [[]]}, "bank.skills[0]: expected an object, got list"),
+        (lambda d: {**d, "schema_version": 0}, "bank.schema_version: 0 is not a valid version"),
+    ],
+)
+def test_schema_errors_name_the_field_and_what_it_takes(mutate, message):
+    bank = SkillBank(game="g")
+    skill_with(bank, [inst("e1", 0, ["x"])], add=["x"])
+    with pytest.raises(BankFormatError) as info:
+        SkillBank.from_dict(mutate(json.loads(json.dumps(bank.to_dict()))))
+    assert str(info.value) == message
+
+
+def test_schema_takes_integers_for_numbers_and_ignores_unknown_keys():
+    bank = SkillBank(game="g")
+    skill_with(bank, [inst("e1", 0, ["x"])], add=["x"])
+    data = json.loads(json.dumps(bank.to_dict()))
+    data["skills"][0]["contract"]["pass_rate"] = 1
+    data["later_field"] = {"anything": True}
+    loaded = SkillBank.from_dict(data)
+    assert loaded.skills["S0001"].contract.pass_rate == 1.0
+    assert isinstance(loaded.skills["S0001"].contract.pass_rate, float)
+
+
 def test_gini_and_reusability():
     assert gini([]) == 0.0 and gini([3, 3, 3]) == 0.0
     assert gini([0, 0, 0, 12]) == pytest.approx(0.75)
