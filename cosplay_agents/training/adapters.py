@@ -129,7 +129,8 @@ class AdapterModel:
             from peft import get_peft_model  # optional `local` extra (torch), loaded on use
 
             cfg = settings.peft_config()
-            with torch.random.fork_rng(devices=[]):
+            device = next(model.parameters()).device  # fork the GPU's stream too (fork_rng)
+            with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
                 torch.manual_seed(derive_seed(seed, "lora", self.names[0]))
                 _peft = get_peft_model(model, cfg, adapter_name=self.names[0])
                 for name in self.names[1:]:
@@ -163,6 +164,17 @@ class AdapterModel:
     def device(self) -> Any:
         """The device the weights live on."""
         return next(self.peft.parameters()).device
+
+    def fork_rng(self) -> Any:
+        """``torch.random.fork_rng`` over the CPU stream and this model's GPU, if it has one.
+
+        Training seeds torch inside it (dropout masks); ``torch.manual_seed`` also seeds every
+        CUDA device, so forking only the CPU stream would reset a caller's GPU stream.
+        """
+        import torch  # optional `local` extra (torch), loaded on use
+
+        device = self.device
+        return torch.random.fork_rng(devices=[device] if device.type == "cuda" else [])
 
     def _check(self, name: str) -> None:
         if name not in self.names:

@@ -311,7 +311,7 @@ class GRPOTrainer:
             world = par.world
         scale = denom if par is None else denom / world
         kls, losses, clips = [], [], []
-        with torch.random.fork_rng(devices=[]):
+        with model.fork_rng():
             seed = self._seed()
             torch.manual_seed(seed if par is None else derive_seed(seed, "rank", par.rank))
             model.peft.train()

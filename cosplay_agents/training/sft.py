@@ -230,7 +230,7 @@ def train_sft(
             continue
         opt = torch.optim.AdamW(model.trainable(), lr=config.lr, weight_decay=0.0)
         history[name] = []
-        with torch.random.fork_rng(devices=[]):
+        with model.fork_rng():
             torch.manual_seed(config.seed)
             model.peft.train()
             for _ in range(config.epochs):
