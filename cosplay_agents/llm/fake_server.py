@@ -15,6 +15,10 @@ or a ``guided_choice`` list forces the reply into the allowed set (the script's 
 is allowed, else the first option); where it does not, the script's reply comes back as free
 text. ``reject_structured=True`` answers such requests with HTTP 400 instead.
 
+vLLM's dynamic LoRA routes (``/v1/load_lora_adapter``, ``/v1/unload_lora_adapter``) work as
+in vLLM (:mod:`cosplay_agents.llm.fake_lora`): a loaded adapter is a model name requests may
+ask for. :meth:`FakeChatServer.answer_next_as` makes the next replies name another model.
+
 Example:
     >>> with FakeChatServer(["hello"]) as server:
     ...     server.base_url.startswith("http://127.0.0.1:")
@@ -31,6 +35,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
+from cosplay_agents.llm.fake_lora import LORA_ROUTES, LoraRegistry
 from cosplay_agents.llm.fake_profiles import PROFILES, ServerProfile, profile_named
 
 __all__ = ["PROFILES", "FakeChatServer", "Script", "ServerProfile"]
@@ -67,6 +72,9 @@ class FakeChatServer:
             :data:`PROFILES` or a :class:`ServerProfile`); ``ideal`` honours everything.
         answer_as: the ``model`` its replies name (default: the one requested), to play a
             server that serves another model under the requested name.
+        runtime_lora_updating: serve the dynamic LoRA routes (vLLM does only with
+            ``VLLM_ALLOW_RUNTIME_LORA_UPDATING=True``; without, they answer 404).
+        max_lora_rank: the largest adapter rank a load accepts (vLLM's ``--max-lora-rank``).
     """
 
     def __init__(
@@ -79,9 +87,14 @@ class FakeChatServer:
         reject_structured: bool = False,
         profile: str | ServerProfile = "ideal",
         answer_as: str | None = None,
+        runtime_lora_updating: bool = True,
+        max_lora_rank: int = 16,
     ) -> None:
         self.profile = profile_named(profile)
         self.answer_as = answer_as
+        #: The adapters loaded at run time (``loaded``: name -> path; ``log``: every call).
+        self.loras = LoraRegistry(self.profile, runtime_lora_updating, max_lora_rank)
+        self._answer_next: list[str | Callable[[str], str]] = []
         self.models = list(models)
         self.api_key = api_key
         self.latency_s = latency_s
@@ -140,6 +153,15 @@ class FakeChatServer:
         with self._lock:
             self._faults.extend(_Fault(None, seconds, None, None) for _ in range(k))
 
+    def answer_next_as(self, model: str | Callable[[str], str], k: int = 1) -> None:
+        """Make the next ``k`` chat replies name ``model`` (or ``model(requested)``).
+
+        For a client that must notice a reply from another adapter than the one it asked
+        for, such as an older version left loaded.
+        """
+        with self._lock:
+            self._answer_next.extend([model] * k)
+
     def reset_log(self) -> None:
         """Forget logged requests and the in-flight maximum."""
         with self._lock:
@@ -164,6 +186,14 @@ class FakeChatServer:
     def _next_fault(self) -> _Fault | None:
         with self._lock:
             return self._faults.pop(0) if self._faults else None
+
+    def _answer_model(self, requested: str) -> str:
+        """A reply's ``model``: the next queued override, else ``answer_as``, else the request's."""
+        with self._lock:
+            override = self._answer_next.pop(0) if self._answer_next else None
+        if override is not None:
+            return override(requested) if callable(override) else override
+        return self.answer_as or requested
 
     def _replies(self, body: dict[str, Any]) -> list[tuple[str, str]]:
         """``(text, finish_reason)`` per sample, as the profile would answer."""
@@ -244,12 +274,18 @@ class FakeChatServer:
             if handler.headers.get("Authorization") != f"Bearer {self.api_key}":
                 return _send_json(handler, 401, profile.error("Incorrect API key provided", 401))
         path = handler.path.split("?")[0].rstrip("/")
-        served = self.models[:1] if profile.pinned else self.models
+        served = self.models[:1] if profile.pinned else self.models + self.loras.names()
         if body is None:
             if path == "/v1/models":
-                data = [{"id": m, "object": "model", "owned_by": "cosplay"} for m in served]
+                data = [{"id": m, "object": "model", "owned_by": "cosplay"} for m in self.models]
+                data = data[:1] if profile.pinned else data + self.loras.cards(self.models[0])
                 return _send_json(handler, 200, {"object": "list", "data": data})
             return _send_json(handler, 404, profile.error(f"no route GET {path}", 404))
+        if path in LORA_ROUTES:
+            status, answer = self.loras.handle(path, body)
+            if isinstance(answer, str):
+                return _send_text(handler, status, answer)
+            return _send_json(handler, status, answer)
         if path != "/v1/chat/completions":
             return _send_json(handler, 404, profile.error(f"no route POST {path}", 404))
         if body.get("_invalid") or not isinstance(body.get("messages"), list):
@@ -271,7 +307,7 @@ class FakeChatServer:
         written = sum(profile.count(text) for text, _ in replies)
         usage = {"prompt_tokens": prompt, "completion_tokens": written,
                  "total_tokens": prompt + written}  # fmt: skip
-        model = self.answer_as or model
+        model = self._answer_model(model)
         if body.get("stream"):
             return _send_stream(handler, model, replies, usage, body, profile.done)
         choices = [
@@ -315,6 +351,16 @@ def _send_json(
     handler.send_header("Content-Length", str(len(data)))
     for key, value in (headers or {}).items():
         handler.send_header(key, value)
+    handler.end_headers()
+    handler.wfile.write(data)
+
+
+def _send_text(handler: BaseHTTPRequestHandler, status: int, text: str) -> None:
+    """A plain-text answer (vLLM's LoRA routes answer success this way)."""
+    data = text.encode()
+    handler.send_response(status)
+    handler.send_header("Content-Type", "text/plain; charset=utf-8")
+    handler.send_header("Content-Length", str(len(data)))
     handler.end_headers()
     handler.wfile.write(data)
 

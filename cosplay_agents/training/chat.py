@@ -12,7 +12,9 @@ The real agents run unchanged during training; only their backend is the trainer
   (:class:`~cosplay_agents.core.chat.GroupSampler`): each LLM hook of the pipeline gets
   ``G`` completions of its prompt with its own adapter (``segmentation``, ``contract``,
   ``curator``); the pipeline acts on the first and the sampler keeps the whole group with the
-  stage's context for :mod:`cosplay_agents.training.bank_rewards`.
+  stage's context for :mod:`cosplay_agents.training.bank_rewards`. Its replies that are not
+  trained on may be served by another backend (``served``: the rollout server, see
+  :mod:`cosplay_agents.training.rollout_server`); the groups are always the trainer's own.
 
 Per-call ``temperature`` is ignored on purpose: log-probabilities must come from the
 distribution the trainer samples from (the GRPO config's temperature), or the PPO ratio would
@@ -27,6 +29,7 @@ from typing import Any
 
 from cosplay_agents.core.chat import (
     BackendError,
+    ChatBackend,
     ChatResult,
     ModelNotFoundError,
     Usage,
@@ -186,6 +189,9 @@ class BankSampler:
             its deterministic answer, counted as a fallback); it is never cut.
         max_groups: at most this many prompts per stage are sampled in one bank update
             (see :meth:`sample_group` for what the others get), which bounds the cost.
+        served: a chat backend for the replies that are not trained on (None: the trainer
+            samples them too). Groups always come from the trainer, whose samples carry the
+            log-probabilities GRPO needs.
     """
 
     name = "bank-sampler"
@@ -196,8 +202,10 @@ class BankSampler:
         group_size: int = 4,
         max_prompt_tokens: int = 1024,
         max_groups: int = 8,
+        served: ChatBackend | None = None,
     ) -> None:
         self.trainer = trainer
+        self.served = served
         self.group_size = group_size
         self.max_prompt_tokens = max_prompt_tokens
         self.max_groups = max_groups
@@ -226,6 +234,12 @@ class BankSampler:
         ids = self._ids(messages)
         if ids is None:
             return self._declined(adapter)
+        if self.served is not None:
+            seed = int(self.trainer.rng.integers(0, 2**31 - 1))  # the run's stream, as sampling
+            max_tokens = self.trainer.config.max_new_tokens
+            result = self.served.chat(messages, adapter=adapter, seed=seed, max_tokens=max_tokens)
+            self.meter.record(result.usage, adapter)
+            return result
         (sample,) = self.trainer.sample(adapter, ids, n=1, group="untrained")
         usage = Usage(len(ids), len(sample.completion_ids))
         self.meter.record(usage, adapter)

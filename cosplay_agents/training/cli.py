@@ -18,6 +18,7 @@ from cosplay_agents.core.seeding import seeds_argument
 from cosplay_agents.training.ablation import run_ablations
 from cosplay_agents.training.adapters import LoraSettings
 from cosplay_agents.training.loop import CoevolveConfig, coevolve
+from cosplay_agents.training.served_chat import RolloutServerError
 
 __all__ = ["add_coevolve_parser", "coevolve_command", "configure_coevolve_parser"]
 
@@ -136,6 +137,30 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
         help="avalon/diplomacy: fixed agent for the other seats in validation and evaluation",
     )
     p.add_argument(
+        "--rollout-server",
+        metavar="URL",
+        help="OpenAI-compatible server serving the adapters by name (vLLM --enable-lora with "
+        "VLLM_ALLOW_RUNTIME_LORA_UPDATING=True), e.g. http://127.0.0.1:8000/v1: rollouts, "
+        "validation and evaluation play there, and adapters are pushed after each GRPO step",
+    )
+    p.add_argument(
+        "--adapter-dir",
+        type=Path,
+        help="where pushed adapters are written, readable by the server "
+        "(default RUN_DIR/served-adapters)",
+    )
+    p.add_argument(
+        "--adapter-dir-on-server",
+        metavar="PATH",
+        help="the --adapter-dir folder's path as the server sees it (default: the same path)",
+    )
+    p.add_argument(
+        "--stale-retries",
+        type=int,
+        default=1,
+        help="times a reply from an older adapter version is asked again before the run stops",
+    )
+    p.add_argument(
         "--teacher-trajectories",
         nargs="*",
         default=(),
@@ -183,6 +208,9 @@ def coevolve_command(args: argparse.Namespace) -> int:
     except (KeyError, ValueError, FileNotFoundError) as exc:
         print(f"cosplay coevolve: {exc}", file=sys.stderr)
         return 2
+    except RolloutServerError as exc:
+        print(f"cosplay coevolve: rollout server: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps(summary, indent=1, default=float))
     return 0
 
@@ -230,6 +258,10 @@ def _build_config(args: argparse.Namespace, grpo: dict[str, Any], **extra: Any) 
         max_new_tokens=args.max_new_tokens,
         max_prompt_tokens=args.max_prompt_tokens,
         skills=not args.no_skills,
+        rollout_server=args.rollout_server,
+        adapter_dir=args.adapter_dir,
+        adapter_dir_on_server=args.adapter_dir_on_server,
+        stale_retries=args.stale_retries,
         **extra,
     )
 

@@ -27,6 +27,10 @@ policy; the trainer refuses stale samples outright):
    whenever validation improves, and at the end, so the best is always kept and a run killed
    between checkpoints resumes to the same result.
 
+With ``rollout_server`` set, a server plays steps 1 and 4 (GRPO groups are still sampled
+here) and each adapter a step changed is pushed to it before the next served call; every
+metrics row says what it served (:mod:`~cosplay_agents.training.rollout_server`).
+
 One update per adapter *name*: a merged map (one adapter for every function) trains the
 decision and bank samples of an iteration in one step each. Single-player games (2048,
 Tetris, Candy Crush, Super Mario Bros).
@@ -71,6 +75,7 @@ from cosplay_agents.training.rollout import (
     recorded_trajectories,
     rotating_seats,
 )
+from cosplay_agents.training.rollout_server import RolloutServer, rollout_server_for
 from cosplay_agents.training.run_config import CoevolveConfig
 from cosplay_agents.training.seat_groups import AECSnapshotRecorder
 from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
@@ -128,6 +133,23 @@ class _Run:
         self.metrics: list[dict[str, Any]] = []
         self.best: dict[str, Any] = {"iteration": None, "validation": -np.inf}
         self.weights = ActionTakingWeights()
+        self.server: RolloutServer | None = rollout_server_for(cfg, self.model, self.run_dir)
+
+    def publish(self) -> None:
+        """Bring the rollout server up to the trainer's adapter versions (if there is one)."""
+        if self.server is not None:
+            self.server.sync(self.trainer.versions, self.log)
+
+    def served(self) -> dict[str, Any]:
+        """The rollout server's counters since the last row (for a metrics row), or nothing."""
+        return {"rollout_server": self.server.drain()} if self.server is not None else {}
+
+    def backend(self) -> Any:
+        """Where the agent's calls go: the rollout server, else the trainer's model."""
+        budget = self.cfg.max_prompt_tokens
+        if self.server is not None:
+            return self.server.backend(self.trainer.config, budget)
+        return TrainerChatBackend(self.trainer, max_prompt_tokens=budget)
 
     def settings(self) -> dict[str, Any]:
         """What the run derived from the game and model (recorded beside the config)."""
@@ -143,9 +165,8 @@ class _Run:
     def agent(self, bank: Any, seed: int, adapters: bool = True) -> SkillAgent:
         """The decision agent over the training model (``bank=None``: no skills)."""
         cfg = self.cfg
-        backend = TrainerChatBackend(self.trainer, max_prompt_tokens=cfg.max_prompt_tokens)
         return SkillAgent(
-            backend,
+            self.backend(),
             cfg.game,
             bank=bank,
             skills="bank" if bank is not None else "none",
@@ -269,13 +290,16 @@ class _Run:
         grpo, groups, selections = decision_updates(
             self.trainer, cfg, eps, it, bank, self.weights, self.horizon.steps
         )
+        self.publish()  # every adapter a step changed, before the next served call
         bank_summary: dict[str, Any] = {}
         if cfg.skills:
             report, bank_stats = bank_update(
-                self.trainer, cfg, self.bank, self.run_dir / "rollouts", it, trajs
-            )
+                self.trainer, cfg, self.bank, self.run_dir / "rollouts", it, trajs,
+                served=self.backend() if self.server is not None else None,
+            )  # fmt: skip
             grpo.update({k: v for k, v in bank_stats.items() if k not in grpo})
             bank_summary = report.summary()
+            self.publish()
         validation = self.evaluate(cfg.validation_seeds)
         counts = [e.seat_policies()[s].counts for e in eps for s in e.trained]
         decisions = int(sum(c["decisions"] for c in counts))
@@ -294,6 +318,7 @@ class _Run:
             "bank_skills": len(self.bank.active_skills()),
             "bank": bank_summary,
             "grpo": grpo,
+            **self.served(),
         }
 
     def save(self, it: int) -> None:
@@ -327,6 +352,15 @@ def _log_iteration(run: _Run, row: dict[str, Any]) -> None:
 def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run (or resume) a co-evolution run; returns the summary also written to ``summary.json``."""
     run = _Run(cfg, log)
+    try:
+        return _coevolve(run)
+    finally:
+        if run.server is not None:
+            run.server.close()
+
+
+def _coevolve(run: _Run) -> dict[str, Any]:
+    cfg, log = run.cfg, run.log
     run.run_dir.mkdir(parents=True, exist_ok=True)
     config = {**asdict(cfg), "derived": run.settings()}
     (run.run_dir / "config.json").write_text(json.dumps(config, indent=1, default=str))
@@ -337,10 +371,13 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
         run.bank = SkillBank.from_dict(ck.bank) if ck.bank else run.bank
         start = ck.iteration + 1
         log(f"resumed from {latest.name}")
+        run.publish()
     else:
         info = run.cold_start() if cfg.sft_episodes else {"sft_examples": 0, "sft_loss": []}
+        run.publish()  # the cold start's weights are version 0
         validation = run.evaluate(cfg.validation_seeds)
-        run.metrics.append({"iteration": 0, "validation_return": validation, **info})
+        row = {"iteration": 0, "validation_return": validation, **info, **run.served()}
+        run.metrics.append(row)
         run.best = {"iteration": 0, "validation": validation}
         run.save(0)
         log(
@@ -362,6 +399,7 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
     best_dir = run.run_dir / "checkpoints" / f"iter-{run.best['iteration']:04d}"
     ck = load_checkpoint(best_dir, run.model, run.trainer)
     best_bank = SkillBank.from_dict(ck.bank) if ck.bank else SkillBank(game=cfg.game)
+    run.publish()  # the best iteration's versions play the evaluation
     evaluation = run.evaluate(cfg.eval_seeds, bank=best_bank if cfg.skills else None)
     summary = {
         "best": run.best,
@@ -369,6 +407,7 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
         "eval_seeds": list(cfg.eval_seeds),
         "iterations": run.iterations,
         "horizon": run.horizon.as_dict(),
+        **run.served(),
     }
     (run.run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     plot_run(run.metrics, run.run_dir / "plots")

@@ -77,6 +77,16 @@ class CoevolveConfig:
             run; their model calls join the scripted teacher's as cold-start data.
         dtype: torch dtype the base model loads in (``bfloat16`` halves GPU memory).
         device: where the model runs (``"cpu"``, ``"cuda"``).
+        rollout_server: URL of an OpenAI-compatible server serving the adapters by name
+            (vLLM ``--enable-lora`` with runtime LoRA updating); the decision agent's calls
+            and the bank's untrained replies go there, and updated adapters are pushed to it
+            after each GRPO step (:mod:`cosplay_agents.training.rollout_server`). None: the
+            trainer's model plays.
+        adapter_dir: where pushed adapters are written (default ``run_dir/served-adapters``);
+            the server must be able to read it.
+        adapter_dir_on_server: that folder's path as the server sees it (default: the same).
+        stale_retries: times a reply from an older adapter version is asked again before
+            the run stops with an error.
 
     Raises:
         ValueError: an unknown game, or validation and evaluation seeds that overlap.
@@ -114,9 +124,14 @@ class CoevolveConfig:
     train_opponents: str | None = None
     train_opponent_options: dict[str, Any] = field(default_factory=dict)
     validation_opponents: str = "scripted"
+    rollout_server: str | None = None
+    adapter_dir: Path | None = None
+    adapter_dir_on_server: str | None = None
+    stale_retries: int = 1
 
     def __post_init__(self) -> None:
         self.game = resolve_game(self.game).key
+        self._check_rollout_server()
         if set(self.validation_seeds) & set(self.eval_seeds):
             both = sorted(set(self.validation_seeds) & set(self.eval_seeds))
             raise ValueError(
@@ -136,6 +151,18 @@ class CoevolveConfig:
             self.max_prompt_tokens = _PROMPT_TOKENS.get(self.game, 1536)
         if self.bank_window < 1:
             raise ValueError(f"bank_window must be at least 1 iteration, got {self.bank_window}")
+
+    def _check_rollout_server(self) -> None:
+        if self.rollout_server is None:
+            if self.adapter_dir is not None or self.adapter_dir_on_server is not None:
+                raise ValueError("adapter_dir and adapter_dir_on_server need rollout_server "
+                                 "(the server the adapters are pushed to)")  # fmt: skip
+            return
+        if not str(self.rollout_server).startswith(("http://", "https://")):
+            raise ValueError("rollout_server must be an http:// or https:// URL (e.g. "
+                             f"http://127.0.0.1:8000/v1), got {self.rollout_server!r}")  # fmt: skip
+        if self.stale_retries < 0:
+            raise ValueError(f"stale_retries must be >= 0, got {self.stale_retries}")
 
     def train_seeds(self, iteration: int) -> list[int]:
         """Training seeds of an iteration (disjoint from validation and evaluation seeds)."""

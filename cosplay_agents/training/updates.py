@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import BANK_FUNCTIONS
+from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, read_mcap
 from cosplay_agents.harness.episode import make_env
@@ -145,18 +146,21 @@ def bank_update(
     rollouts: Path,
     it: int,
     trajs: list[Trajectory],
+    served: ChatBackend | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """The skill-bank agent's update over the replay window, then GRPO on each bank stage.
 
     Every LLM stage is served by a :class:`~cosplay_agents.training.chat.BankSampler`; its
-    groups are scored by :func:`~cosplay_agents.training.bank_rewards.score_group`. Returns
-    the update report and the per-adapter step stats (with the groups per stage).
+    groups are scored by :func:`~cosplay_agents.training.bank_rewards.score_group`. Replies
+    that are not trained on go to ``served`` when given (the rollout server). Returns the
+    update report and the per-adapter step stats (with the groups per stage).
     """
     sampler = BankSampler(
         trainer,
         group_size=trainer.config.group_size,
         max_prompt_tokens=cfg.max_prompt_tokens,
         max_groups=cfg.bank_groups,
+        served=served,
     )
     agent = SkillBankAgent(
         bank,
