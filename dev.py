@@ -43,6 +43,9 @@ JOB_EXTRAS = {
         "serve",
         "explore",
         "docs",
+        "video",
+        "stats",
+        "ray",
     ],
 }
 #: Installed with ``--no-deps`` in a pip call of their own, because their declared

@@ -14,13 +14,24 @@ evaluated on the same states with the same sampling seeds, so differences are pa
   states (``TeacherAgent``: the reply the agent should have given, in its own format);
 * SFT+GRPO: then GRPO on same-prompt groups of training states (the loop's
   ``state_groups``: G completions of one prompt, each rewarded by the same normalised teacher
-  value; unusable replies get a format penalty).
+  value; unusable replies get a format penalty);
+* co-evolution: ``cosplay coevolve`` itself (the whole method, with the skill bank): cold-start
+  SFT of all five adapters on scripted-teacher episodes, then iterations of rollouts, GRPO on
+  the decision adapters with per-decision credit, and the bank agent's update with its own
+  GRPO; its best checkpoint (by validation) is evaluated with its bank in the prompt.
 
 Training and evaluation states come from disjoint seed ranges (no checkpoint is chosen, so
 no validation set is needed). Prints, per condition: the mean score with a 95% CI, the mean
 merge score, the fallback rate (replies a rule replaced), truncated prompts, agreement with
 the teacher's move, wall time, and the paired differences with 95% CIs; reference rows give
 the random policy's and the teacher's scores on the same states.
+
+A second table (``--episode-seeds N``, off by default because it costs about an hour on a
+CPU) plays whole 2048 episodes from N held-out seeds at ``--episode-horizon`` steps with each
+condition and reports the game score. ``--conditions`` picks conditions; ``--reuse FILE``
+takes conditions already measured by an earlier run of the same states (its ``--out`` JSON,
+checked to have the same state settings) instead of evaluating them again, so a condition
+added later is still paired with the others.
 
     python benchmarks/learning.py                       # embedded SmolLM2-135M, CPU
     python benchmarks/learning.py --quick --model tiny  # seconds: keeps the pipeline working
@@ -32,153 +43,42 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from learning_eval import (
+    ADAPTERS,
+    EVAL_SEEDS,
+    TRAIN_SEEDS,
+    Condition,
+    State,
+    collect,
+    evaluate,
+    evaluate_episodes,
+    reference_rows,
+    t_interval,
+    teacher_records,
+)
 
-import cosplay_envs  # noqa: F401  (registers the ids)
-from cosplay_agents.baselines import make_baseline
-from cosplay_agents.baselines.twenty48 import ExpectimaxPolicy
-from cosplay_agents.core.adapters import AdapterMap
-from cosplay_agents.core.records import DecisionRecord
+from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Step
-from cosplay_agents.decision.agent import SkillAgent
-from cosplay_agents.harness.stats import t_ci
-from cosplay_agents.training.chat import TrainerChatBackend
 from cosplay_agents.training.defaults import reply_budget
 from cosplay_agents.training.groups import GroupConfig, RecordedEpisode, state_groups
 from cosplay_agents.training.grpo_config import game_schedule
-from cosplay_agents.training.rollout import TeacherAgent, TeacherBackend
 from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
-from cosplay_envs.core import restore_env, snapshot_env
 
-#: Only the action adapter is trained here; every other function would ask the base model.
-ADAPTERS = AdapterMap.from_mapping(
-    dict.fromkeys(("retrieval", "segmentation", "contract", "curator"))
-)
-TRAIN_SEEDS, EVAL_SEEDS = 0, 50_000  # disjoint seed ranges: episodes never cross
-
-
-@dataclass(frozen=True)
-class State:
-    """One decision state: where it came from, the env state, what the agent sees, and the
-    teacher's normalised value of each legal move."""
-
-    key: str
-    snapshot: Any
-    observation: Any
-    info: dict[str, Any]
-    values: dict[int, float]
+CONDITIONS = ("base", "sft", "sft+grpo", "coevolve")
+#: Settings that define the states and how they are scored: a reused result must share them.
+STATE_SETTINGS = ("model", "train_states", "eval_states", "max_prompt_tokens", "seed")
+EPISODE_SEEDS = 60_000  # whole-episode seeds: disjoint from the state seeds and coevolve's
+COEVOLVE_VALIDATION = (70_000, 70_001)
+COEVOLVE_EVAL = (80_000,)  # its own end-of-run check; the tables here evaluate it afresh
 
 
-def normalised_values(observation: Any) -> dict[int, float]:
-    """Expectimax value of each legal move, scaled to [0, 1] over the legal moves."""
-    board = tuple(int(e) for e in np.asarray(observation["observation"]).reshape(-1))
-    raw = ExpectimaxPolicy().move_values(board)
-    low, high = min(raw.values()), max(raw.values())
-    return {a: (v - low) / (high - low) if high > low else 1.0 for a, v in raw.items()}
-
-
-def collect(first_seed: int, count: int, every: int, horizon: int) -> list[State]:
-    """``count`` states, every ``every``-th decision of seeded expectimax and random episodes."""
-    env = gym.make("cosplay/2048-v0", max_episode_steps=horizon)
-    states: list[State] = []
-    seed = first_seed
-    while len(states) < count:
-        policy = make_baseline("scripted" if seed % 2 == 0 else "random", "2048", seed)
-        obs, info = env.reset(seed=seed)
-        for t in range(horizon):
-            if t % every == every - 1 and len(states) < count:
-                values = normalised_values(obs)
-                states.append(State(f"{seed}-{t}", snapshot_env(env), obs, info, values))
-            obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
-            if terminated or truncated:
-                break
-        seed += 1
-    env.close()
-    return states
-
-
-def merge_score(env: gym.Env, state: State, action: int) -> float:
-    """The merge score of playing ``action`` in ``state``."""
-    restore_env(env, state.snapshot)
-    return float(env.step(action)[1])
-
-
-def teacher_records(states: list[State]) -> list[DecisionRecord]:
-    """The agent's prompt for each state, answered in its format by the expectimax teacher."""
-    out = []
-    for state in states:
-        agent = SkillAgent(
-            TeacherBackend(ADAPTERS),
-            "2048",
-            skills="none",
-            use_adapters=True,
-            adapters=ADAPTERS,
-            history=0,
-            name="teacher",
-        )
-        teacher = TeacherAgent(make_baseline("scripted", "2048", 0), agent)
-        teacher.act(state.observation, state.info)
-        out.append(agent.records[-1])
-    return out
-
-
-def evaluate(
-    trainer: Any,
-    states: list[State],
-    adapters: bool,
-    tokens: int,
-    env: gym.Env,
-    teacher: list[DecisionRecord],
-    limit: int,
-) -> dict[str, Any]:
-    """One greedy-seeded decision per state: scores, fallbacks, truncations, agreement."""
-    started = time.perf_counter()
-    scores, merges, fallbacks, truncations, agree = [], [], 0, 0, 0
-    backend = TrainerChatBackend(trainer, max_prompt_tokens=limit)
-    for state, taught in zip(states, teacher, strict=True):
-        agent = SkillAgent(
-            backend,
-            "2048",
-            skills="none",
-            use_adapters=adapters,
-            adapters=ADAPTERS,
-            max_tokens=tokens,
-            history=0,
-            seed=derive_seed("eval", state.key),
-        )
-        action = int(agent.act(state.observation, state.info))
-        record = agent.records[-1]
-        scores.append(state.values.get(action, 0.0))
-        merges.append(merge_score(env, state, action))
-        fallbacks += record.fallback
-        truncations += bool(record.truncation.get("truncated"))
-        agree += record.action_text == taught.action_text
-        if len(scores) % 50 == 0:
-            print(f"  evaluated {len(scores)}/{len(states)} states", file=sys.stderr)
-    n = len(states)
-    return {
-        "scores": scores,
-        "merges": merges,
-        "fallback_rate": fallbacks / n,
-        "truncations": truncations,
-        "agreement": agree / n,
-        "seconds": time.perf_counter() - started,
-    }
-
-
-def t_interval(values: list[float]) -> tuple[float, float]:
-    """Mean and the half-width of its 95% Student-t interval (the harness's own)."""
-    summary = t_ci(values)
-    return summary.mean, summary.half_width
-
-
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", default="smollm2", help="smollm2 (embedded), tiny, or a folder")
     p.add_argument("--train-states", type=int, default=256)
@@ -189,6 +89,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--group-size", type=int, default=4)
     p.add_argument("--grpo-epochs", type=int, help="passes per GRPO update (default: Table 4)")
     p.add_argument("--max-prompt-tokens", type=int, default=1536)
+    p.add_argument("--conditions", default=",".join(CONDITIONS), help="comma-separated")
+    p.add_argument("--reuse", type=Path, help="take measured conditions from this --out JSON")
+    p.add_argument("--coevolve-iterations", type=int, default=2)
+    p.add_argument("--coevolve-episodes", type=int, default=2, help="rollouts per iteration")
+    p.add_argument("--coevolve-sft-episodes", type=int, default=4, help="teacher episodes")
+    p.add_argument("--coevolve-horizon", type=int, default=50, help="steps per rollout")
+    p.add_argument("--coevolve-dir", type=Path, help="run folder (default: beside --out)")
+    p.add_argument("--episode-seeds", type=int, default=0, help="whole episodes (0: none)")
+    p.add_argument("--episode-horizon", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--threads", type=int, default=1, help="torch threads (1: two threads spin on 2 cores)"
@@ -199,7 +108,36 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.train_states, args.eval_states, args.sft_epochs = 8, 6, 1
         args.grpo_iterations, args.grpo_states, args.group_size = 1, 2, 2
+        args.coevolve_iterations, args.coevolve_episodes = 1, 1
+        args.coevolve_sft_episodes, args.coevolve_horizon = 1, 4
+        args.episode_seeds, args.episode_horizon = min(args.episode_seeds, 2), 4
+    args.conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+    unknown = sorted(set(args.conditions) - set(CONDITIONS))
+    if unknown:
+        p.error(f"unknown conditions {unknown}; choose from {', '.join(CONDITIONS)}")
+    return args
 
+
+def reused_results(args: argparse.Namespace) -> dict[str, Any]:
+    """Conditions measured by an earlier run of the same states (``--reuse``)."""
+    if args.reuse is None:
+        return {}
+    doc = json.loads(args.reuse.read_text())
+    earlier = doc["args"]
+    differ = [k for k in STATE_SETTINGS if earlier.get(k) != getattr(args, k)]
+    if differ:
+        sys.exit(f"--reuse {args.reuse}: measured with other state settings {differ}")
+    if args.episode_seeds and earlier.get("episode_seeds") != args.episode_seeds:
+        sys.exit(f"--reuse {args.reuse}: its episodes used other seeds; drop --episode-seeds")
+    return {
+        k: v | {"reused": str(args.reuse.name)}
+        for k, v in doc["results"].items()
+        if k in CONDITIONS
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     import torch  # noqa: PLC0415  (optional `local` extra (torch), loaded on use)
 
     from cosplay_agents.training.adapters import AdapterModel  # noqa: PLC0415
@@ -209,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter()
     train = collect(TRAIN_SEEDS, args.train_states, 3, 120)
     held_out = collect(EVAL_SEEDS, args.eval_states, 3, 120)
+    episode_seeds = [EPISODE_SEEDS + i for i in range(args.episode_seeds)]
     model = AdapterModel.from_pretrained(args.model, names=ADAPTERS.names())
     budget = reply_budget("2048", model.tokenizer, ADAPTERS)
     grpo = game_schedule("2048").grpo.with_overrides(
@@ -218,40 +157,83 @@ def main(argv: list[str] | None = None) -> int:
     env = gym.make("cosplay/2048-v0", max_episode_steps=10_000)
     env.reset(seed=0)
     taught_train, taught_eval = teacher_records(train), teacher_records(held_out)
-    results: dict[str, Any] = {}
+    results: dict[str, Any] = reused_results(args)
+    wanted = [c for c in args.conditions if c not in results]
+
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
 
     def save() -> None:
         """Write what is done so far, so a long run that is stopped keeps its finished stages."""
         if args.out:
             doc = {"args": vars(args) | {"out": str(args.out)}, "results": results}
-            args.out.write_text(json.dumps(doc, indent=1, default=float))
+            write_text_atomic(args.out, json.dumps(doc, indent=1, default=str))
 
-    results["base"] = evaluate(
-        trainer, held_out, False, budget.tokens, env, taught_eval, args.max_prompt_tokens
-    )
+    def measure(name: str, condition: Condition, extra: dict[str, Any]) -> None:
+        row = evaluate(condition, held_out, budget.tokens, env, taught_eval, args.max_prompt_tokens)
+        if episode_seeds:
+            row["episodes"] = evaluate_episodes(
+                condition,
+                episode_seeds,
+                args.episode_horizon,
+                budget.tokens,
+                args.max_prompt_tokens,
+            )
+        results[name] = row | extra
+        save()
+
+    if "base" in wanted:
+        measure("base", Condition(trainer, use_adapters=False), {})
+    if {"sft", "sft+grpo"} & set(wanted):
+        started = time.perf_counter()
+        sft_loss = train_sft(
+            model,
+            sft_examples(taught_train),
+            SFTConfig(
+                epochs=args.sft_epochs,
+                seed=args.seed,
+                max_length=args.max_prompt_tokens + budget.tokens,
+            ),
+        )
+        extra = {
+            "train_seconds": time.perf_counter() - started,
+            "loss": sft_loss.get("action_taking", []),
+        }
+        if "sft" in wanted:
+            measure("sft", Condition(trainer, use_adapters=True), extra)
+    if "sft+grpo" in wanted:
+        started = time.perf_counter()
+        log = run_grpo(args, trainer, train, taught_train, env)
+        extra = {"train_seconds": time.perf_counter() - started, "grpo": log}
+        measure("sft+grpo", Condition(trainer, use_adapters=True), extra)
+    if "coevolve" in wanted:
+        started = time.perf_counter()
+        condition, extra = run_coevolve(args)
+        extra["train_seconds"] = time.perf_counter() - started
+        measure("coevolve", condition, extra)
+    reference_rows(held_out, taught_eval, env, results)
+    report(args, results, len(train), budget.tokens, time.perf_counter() - wall)
     save()
-    started = time.perf_counter()
-    examples = [
+    return 0
+
+
+def sft_examples(taught: list[Any]) -> list[SFTExample]:
+    """The teacher's rendered replies as SFT examples, with the full agent prompt."""
+    return [
         SFTExample(
             "action_taking",
             r.prompt[-1]["content"],
             r.calls[-1].completion,
             messages=tuple((m["role"], m["content"]) for m in r.prompt),
         )
-        for r in taught_train
+        for r in taught
     ]
-    sft_cfg = SFTConfig(
-        epochs=args.sft_epochs, seed=args.seed, max_length=args.max_prompt_tokens + budget.tokens
-    )
-    sft_loss = train_sft(model, examples, sft_cfg)
-    sft_seconds = time.perf_counter() - started
-    results["sft"] = evaluate(
-        trainer, held_out, True, budget.tokens, env, taught_eval, args.max_prompt_tokens
-    )
-    results["sft"]["train_seconds"] = sft_seconds
-    results["sft"]["loss"] = sft_loss.get("action_taking", [])
-    save()
-    started = time.perf_counter()
+
+
+def run_grpo(
+    args: argparse.Namespace, trainer: Any, train: list[State], taught: list[Any], env: gym.Env
+) -> list[dict[str, Any]]:
+    """GRPO on same-prompt groups of the training states, rewarded by the teacher's value."""
     episodes = [
         RecordedEpisode(
             i,
@@ -269,11 +251,11 @@ def main(argv: list[str] | None = None) -> int:
             ],
             [s.snapshot],
         )
-        for i, (s, r) in enumerate(zip(train, taught_train, strict=True))
+        for i, (s, r) in enumerate(zip(train, taught, strict=True))
     ]
-    grpo_log = []
+    log = []
     for it in range(args.grpo_iterations):
-        samples, report = state_groups(
+        samples, group_report = state_groups(
             trainer,
             "action_taking",
             episodes,
@@ -284,58 +266,125 @@ def main(argv: list[str] | None = None) -> int:
             outcome=lambda episode, t, action: train[episode.seed].values.get(int(action), 0.0),
         )
         step = trainer.step(samples).as_dict()
-        grpo_log.append({**report.as_dict(), "kl": step["kl"], "loss": step["loss"]})
-        print(f"grpo {it + 1}/{args.grpo_iterations}: {grpo_log[-1]}", file=sys.stderr)
-    results["sft+grpo"] = evaluate(
-        trainer, held_out, True, budget.tokens, env, taught_eval, args.max_prompt_tokens
+        log.append({**group_report.as_dict(), "kl": step["kl"], "loss": step["loss"]})
+        print(f"grpo {it + 1}/{args.grpo_iterations}: {log[-1]}", file=sys.stderr)
+    return log
+
+
+def run_coevolve(args: argparse.Namespace) -> tuple[Condition, dict[str, Any]]:
+    """``cosplay coevolve`` on 2048 with the bank, then its best checkpoint as a condition."""
+    from cosplay_agents.skills.bank import SkillBank  # noqa: PLC0415  (heavy imports on use)
+    from cosplay_agents.training.adapters import AdapterModel  # noqa: PLC0415
+    from cosplay_agents.training.checkpoint import load_checkpoint  # noqa: PLC0415
+    from cosplay_agents.training.grpo import GRPOTrainer  # noqa: PLC0415
+    from cosplay_agents.training.loop import CoevolveConfig, coevolve  # noqa: PLC0415
+
+    base = args.out.parent if args.out else Path(".")
+    cfg = CoevolveConfig(
+        game="2048",
+        run_dir=args.coevolve_dir or base / "learning-coevolve",
+        model=args.model,
+        iterations=args.coevolve_iterations,
+        episodes_per_iteration=args.coevolve_episodes,
+        max_steps=args.coevolve_horizon,
+        group_size=args.group_size,
+        group_states=args.grpo_states,
+        validation_seeds=COEVOLVE_VALIDATION,
+        eval_seeds=COEVOLVE_EVAL,
+        sft_episodes=args.coevolve_sft_episodes,
+        sft_epochs=args.sft_epochs,
+        seed=args.seed,
+        grpo={"epochs": args.grpo_epochs} if args.grpo_epochs else {},
+        max_prompt_tokens=args.max_prompt_tokens,
     )
-    results["sft+grpo"]["train_seconds"] = time.perf_counter() - started
-    results["sft+grpo"]["grpo"] = grpo_log
-
-    def random_move(state: State) -> int:
-        legal = np.flatnonzero(state.observation["action_mask"])
-        return int(np.random.default_rng(derive_seed("random", state.key)).choice(legal))
-
-    references = {
-        "random (reference)": [random_move(s) for s in held_out],
-        "teacher (reference)": [
-            int(r.option_actions[r.options.index(r.action_text)]) for r in taught_eval
-        ],
+    summary = coevolve(cfg, log=lambda line: print(f"coevolve: {line}", file=sys.stderr))
+    # The run's best checkpoint, loaded as the loop itself builds its model and trainer.
+    model = AdapterModel.from_pretrained(
+        cfg.model, names=cfg.adapters.names(), settings=cfg.lora, dtype=cfg.dtype, seed=cfg.seed
+    )
+    tokens = reply_budget("2048", model.tokenizer, cfg.adapters).tokens
+    grpo = game_schedule("2048").grpo.with_overrides(
+        group_size=cfg.group_size, max_new_tokens=tokens, **cfg.grpo
+    )
+    trainer = GRPOTrainer(model, grpo, seed=cfg.seed)
+    best = summary["best"]["iteration"]
+    ck = load_checkpoint(Path(cfg.run_dir) / "checkpoints" / f"iter-{best:04d}", model, trainer)
+    bank = SkillBank.from_dict(ck.bank) if ck.bank else SkillBank(game="2048")
+    metrics = json.loads((Path(cfg.run_dir) / "metrics.json").read_text())
+    keep = ("iteration", "validation_return", "fallback_rate", "bank_skills", "train_env_return")
+    extra = {
+        "best_iteration": best,
+        "bank_skills": len(bank.active_skills()),
+        "run_dir": str(cfg.run_dir),
+        "iterations": [{k: row[k] for k in keep if k in row} for row in metrics],
     }
+    return Condition(trainer, True, cfg.adapters, bank, max_tokens=tokens), extra
+
+
+PAIRS = (
+    ("sft", "base"),
+    ("sft+grpo", "sft"),
+    ("sft+grpo", "base"),
+    ("coevolve", "sft+grpo"),
+    ("coevolve", "base"),
+)
+
+
+def report(
+    args: argparse.Namespace, results: dict[str, Any], trained_on: int, tokens: int, wall: float
+) -> None:
+    """The primary table, the paired differences and (if played) the whole-episode table."""
+    done = [c for c in CONDITIONS if c in results]
     print(
-        f"\n2048, one decision per held-out state: {len(held_out)} states (seeds from "
-        f"{EVAL_SEEDS}), trained on {len(train)} (seeds from {TRAIN_SEEDS}); model "
-        f"{args.model}; reply budget {budget.tokens} tokens; "
-        f"{time.perf_counter() - wall:.0f} s in all"
+        f"\n2048, one decision per held-out state: {args.eval_states} states (seeds from "
+        f"{EVAL_SEEDS}), trained on {trained_on} (seeds from {TRAIN_SEEDS}); model "
+        f"{args.model}; reply budget {tokens} tokens; {wall:.0f} s in all"
     )
     print(
         "\n| condition | teacher-valued score (95% CI) | merge score | fallback rate "
-        "| truncated | agrees with teacher | eval s |"
+        "| truncated | agrees with teacher | eval s | measured |"
     )
-    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|")
-    for name in ("base", "sft", "sft+grpo"):
+    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|:---|")
+    for name in done:
         r = results[name]
         mean, half = t_interval(r["scores"])
         print(
             f"| {name} | {mean:.3f} ± {half:.3f} | {np.mean(r['merges']):.2f} | "
             f"{r['fallback_rate']:.1%} | {r['truncations']} | {r['agreement']:.1%} | "
-            f"{r['seconds']:.0f} |"
+            f"{r['seconds']:.0f} | {r.get('reused', 'this run')} |"
         )
-    for name, moves in references.items():
-        scores = [s.values.get(a, 0.0) for s, a in zip(held_out, moves, strict=True)]
-        merges = [merge_score(env, s, a) for s, a in zip(held_out, moves, strict=True)]
-        mean, half = t_interval(scores)
-        results[name] = {"scores": scores, "merges": merges}
-        print(f"| {name} | {mean:.3f} ± {half:.3f} | {np.mean(merges):.2f} | - | - | - | - |")
+    for name in ("random (reference)", "teacher (reference)"):
+        mean, half = t_interval(results[name]["scores"])
+        print(
+            f"| {name} | {mean:.3f} ± {half:.3f} | {np.mean(results[name]['merges']):.2f} "
+            "| - | - | - | - | this run |"
+        )
     print("\n| paired difference | mean (95% CI) | CI above zero |")
     print("|:---|:---:|:---:|")
-    for a, b in (("sft", "base"), ("sft+grpo", "sft"), ("sft+grpo", "base")):
-        diff = [x - y for x, y in zip(results[a]["scores"], results[b]["scores"], strict=True)]
-        mean, half = t_interval(diff)
-        results[f"{a} - {b}"] = {"mean": mean, "half_width": half}
-        print(f"| {a} - {b} | {mean:+.3f} ± {half:.3f} | {'yes' if mean - half > 0 else 'no'} |")
-    save()
-    return 0
+    for a, b in PAIRS:
+        if a in results and b in results:
+            diff = [x - y for x, y in zip(results[a]["scores"], results[b]["scores"], strict=True)]
+            mean, half = t_interval(diff)
+            results[f"{a} - {b}"] = {"mean": mean, "half_width": half}
+            print(
+                f"| {a} - {b} | {mean:+.3f} ± {half:.3f} | {'yes' if mean - half > 0 else 'no'} |"
+            )
+    played = [c for c in done if "episodes" in results[c]]
+    if not played:
+        return
+    print(
+        f"\nWhole episodes: {args.episode_seeds} held-out seeds (from {EPISODE_SEEDS}), "
+        f"{args.episode_horizon} steps each (the env's cap is 200: a reduced CPU horizon)"
+    )
+    print("\n| condition | game score (95% CI) | fallback rate | truncated | decisions | s |")
+    print("|:---|:---:|:---:|:---:|:---:|:---:|")
+    for name in played:
+        e = results[name]["episodes"]
+        mean, half = t_interval(e["returns"])
+        print(
+            f"| {name} | {mean:.1f} ± {half:.1f} | {e['fallback_rate']:.1%} | "
+            f"{e['truncations']} | {e['decisions']} | {e['seconds']:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -27,13 +27,10 @@ policy; the trainer refuses stale samples outright):
    whenever validation improves, and at the end, so the best is always kept and a run killed
    between checkpoints resumes to the same result.
 
-With ``rollout_server`` set, a server plays steps 1 and 4 (GRPO groups are still sampled
-here) and each adapter a step changed is pushed to it before the next served call; every
-metrics row says what it served (:mod:`~cosplay_agents.training.rollout_server`).
-
-One update per adapter *name*: a merged map (one adapter for every function) trains the
-decision and bank samples of an iteration in one step each. Single-player games (2048,
-Tetris, Candy Crush, Super Mario Bros).
+With ``rollout_server`` set, a server plays steps 1 and 4 (GRPO groups are sampled here) and
+every adapter a step changed is pushed to it (:mod:`~cosplay_agents.training.rollout_server`).
+One update per adapter *name*: a merged map (one adapter for every function) trains an
+iteration's decision and bank samples in one step each.
 """
 
 from __future__ import annotations
@@ -46,39 +43,34 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
-from cosplay_agents.core.trajectory import Trajectory, write_mcap
+from cosplay_agents.core.trajectory import write_mcap
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.training.adapters import AdapterModel
-from cosplay_agents.training.bank_teacher import scripted_bank_examples
 from cosplay_agents.training.chat import TrainerChatBackend
 from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from cosplay_agents.training.cold_start import cold_start_data
 from cosplay_agents.training.defaults import horizon, reply_budget
-from cosplay_agents.training.groups import (
-    SnapshotRecorder,
-)
+from cosplay_agents.training.distributed import DataParallel
+from cosplay_agents.training.groups import SnapshotRecorder
 from cosplay_agents.training.grpo import GRPOTrainer
 from cosplay_agents.training.grpo_config import game_schedule
 from cosplay_agents.training.plots import plot_run
 from cosplay_agents.training.rewards import ActionTakingWeights
 from cosplay_agents.training.rollout import (
     Episode,
-    TeacherAgent,
-    TeacherBackend,
     episode_reward,
     episode_trajectory,
     play_episodes,
-    recorded_trajectories,
     rotating_seats,
 )
 from cosplay_agents.training.rollout_server import RolloutServer, rollout_server_for
 from cosplay_agents.training.run_config import CoevolveConfig
 from cosplay_agents.training.seat_groups import AECSnapshotRecorder
-from cosplay_agents.training.sft import SFTConfig, examples_from_trajectories, train_sft
+from cosplay_agents.training.sft import SFTConfig, train_sft
 from cosplay_agents.training.updates import (
     bank_update,
     decision_updates,
@@ -100,8 +92,19 @@ class _Run:
     """State of one run (built by :func:`coevolve`)."""
 
     def __init__(self, cfg: CoevolveConfig, log: Callable[[str], None]) -> None:
-        self.cfg, self.log = cfg, log
+        # Under `accelerate launch` every rank replays the same seeded rollouts (the trainer
+        # checks each step's batch agrees) into its own folder; rank 0's is the run's and logs.
+        self.parallel = DataParallel.from_environment()
+        main = self.parallel is None or self.parallel.is_main
+        self.cfg, self.log = cfg, log if main else (lambda line: None)
         self.run_dir = Path(cfg.run_dir)
+        if not main:
+            self.run_dir = self.run_dir / "ranks" / f"rank-{self.parallel.rank}"
+        if self.parallel is not None and cfg.rollout_server:
+            raise ValueError(
+                "--rollout-server with several training processes is not supported yet: "
+                "run the trainer in one process beside the server, or drop --rollout-server"
+            )
         schedule = game_schedule(cfg.game)
         self.iterations = cfg.iterations or schedule.total_steps
         self.interval = cfg.checkpoint_interval or schedule.checkpoint_interval
@@ -119,7 +122,7 @@ class _Run:
             names=cfg.adapters.names(),
             settings=cfg.lora,
             dtype=cfg.dtype,
-            device=cfg.device,
+            device=str(self.parallel.device) if self.parallel is not None else cfg.device,
             seed=cfg.seed,
         )
         self.reply = reply_budget(
@@ -128,7 +131,7 @@ class _Run:
         grpo = schedule.grpo.with_overrides(
             group_size=cfg.group_size, max_new_tokens=self.reply.tokens, **cfg.grpo
         )
-        self.trainer = GRPOTrainer(self.model, grpo, seed=cfg.seed)
+        self.trainer = GRPOTrainer(self.model, grpo, seed=cfg.seed, parallel=self.parallel)
         self.bank = SkillBank(game=cfg.game)
         self.metrics: list[dict[str, Any]] = []
         self.best: dict[str, Any] = {"iteration": None, "validation": -np.inf}
@@ -210,35 +213,13 @@ class _Run:
         )
 
     def cold_start(self) -> dict[str, Any]:
+        """SFT of every adapter on the scripted teacher's episodes; the bank starts from them."""
         cfg = self.cfg
-        seeds = [-(1 + j) % (2**31) for j in range(cfg.sft_episodes)]  # never a train seed
-
-        def teacher(seed: int, k: int) -> TeacherAgent:
-            agent = SkillAgent(
-                TeacherBackend(cfg.adapters),
-                cfg.game,
-                skills="none",
-                use_adapters=True,
-                adapters=cfg.adapters,
-                max_view_chars=cfg.max_view_chars,
-                max_prompt_tokens=cfg.max_prompt_tokens,
-                history=3,
-                name="teacher",
-            )
-            return TeacherAgent(make_baseline("scripted", cfg.game, seed), agent)
-
-        eps = play_episodes(cfg.game, teacher, seeds, self.horizon.steps, env_kwargs=cfg.env_kwargs)
-        trajs = [self._trajectory(f"teacher-{e.seed}", e, "scripted") for e in eps]
-        trajs += recorded_trajectories(cfg.teacher_trajectories, cfg.game)
-        examples = examples_from_trajectories(trajs, adapters=cfg.adapters)
-        if cfg.skills:
-            bank_examples, bank, bank_trajs = scripted_bank_examples(
-                cfg.game, trajs, cfg.bank_sft_episodes, self.horizon.steps, len(seeds),
-                adapters=cfg.adapters, env_kwargs=cfg.env_kwargs,
-            )  # fmt: skip
-            examples += bank_examples
-            self.bank = bank
-            for traj in bank_trajs:  # iteration 0 of the bank's replay window
+        data = cold_start_data(cfg, self.horizon.steps)
+        examples = data.examples
+        if data.bank is not None:
+            self.bank = data.bank
+            for traj in data.bank_trajectories:  # iteration 0 of the bank's replay window
                 write_mcap(self._rollouts(0) / f"{traj.episode_id}.mcap", traj)
         sft = SFTConfig(
             epochs=cfg.sft_epochs,
@@ -257,9 +238,6 @@ class _Run:
 
     def _rollouts(self, it: int) -> Path:
         return rollout_dir(self.run_dir / "rollouts", it)
-
-    def _trajectory(self, episode_id: str, ep: Episode, agent: str) -> Trajectory:
-        return episode_trajectory(episode_id, self.cfg.game, ep, agent)
 
     def iterate(self, it: int) -> dict[str, Any]:
         cfg = self.cfg
@@ -284,7 +262,9 @@ class _Run:
         )
         trajs = []
         for k, ep in enumerate(eps):
-            traj = self._trajectory(f"iter{it:04d}-seed{ep.seed}-{k}", ep, "cosplay-train")
+            traj = episode_trajectory(
+                f"iter{it:04d}-seed{ep.seed}-{k}", cfg.game, ep, "cosplay-train"
+            )
             write_mcap(self._rollouts(it) / f"{traj.episode_id}.mcap", traj)
             trajs.append(traj)
         grpo, groups, selections = decision_updates(
@@ -353,7 +333,10 @@ def coevolve(cfg: CoevolveConfig, log: Callable[[str], None] = print) -> dict[st
     """Run (or resume) a co-evolution run; returns the summary also written to ``summary.json``."""
     run = _Run(cfg, log)
     try:
-        return _coevolve(run)
+        summary = _coevolve(run)
+        if run.parallel is not None:
+            run.parallel.barrier()  # no rank leaves (and tears the process group down) early
+        return summary
     finally:
         if run.server is not None:
             run.server.close()
@@ -363,7 +346,7 @@ def _coevolve(run: _Run) -> dict[str, Any]:
     cfg, log = run.cfg, run.log
     run.run_dir.mkdir(parents=True, exist_ok=True)
     config = {**asdict(cfg), "derived": run.settings()}
-    (run.run_dir / "config.json").write_text(json.dumps(config, indent=1, default=str))
+    write_text_atomic(run.run_dir / "config.json", json.dumps(config, indent=1, default=str))
     latest = latest_checkpoint(run.run_dir / "checkpoints")
     if latest is not None:
         ck = load_checkpoint(latest, run.model, run.trainer)
@@ -409,7 +392,7 @@ def _coevolve(run: _Run) -> dict[str, Any]:
         "horizon": run.horizon.as_dict(),
         **run.served(),
     }
-    (run.run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    write_text_atomic(run.run_dir / "summary.json", json.dumps(summary, indent=1, default=float))
     plot_run(run.metrics, run.run_dir / "plots")
     log(
         f"best iteration {run.best['iteration']} (validation {run.best['validation']:.2f}); "

@@ -24,14 +24,49 @@ def test_quick_mode_reports_every_condition(tmp_path: Path) -> None:
     out = tmp_path / "learning.json"
     proc = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "learning.py"), "--quick", "--model", "tiny",
-         "--out", str(out)],
+         "--episode-seeds", "2", "--out", str(out)],
         capture_output=True, text=True, cwd=ROOT, timeout=600, check=True,
     )  # fmt: skip
     for row in ("| base |", "| sft |", "| sft+grpo |", "| random (reference) |",
-                "| teacher (reference) |", "| sft - base |", "| sft+grpo - sft |"):  # fmt: skip
+                "| teacher (reference) |", "| coevolve |", "| sft - base |",
+                "| sft+grpo - sft |", "| coevolve - sft+grpo |"):  # fmt: skip
         assert row in proc.stdout
     results = json.loads(out.read_text())["results"]
     assert len(results["base"]["scores"]) == len(results["sft+grpo"]["scores"]) == 6
     assert results["teacher (reference)"]["scores"] == [1.0] * 6  # the teacher's own move
     assert 0.0 <= results["sft"]["fallback_rate"] <= 1.0
     assert results["sft+grpo"]["grpo"][0]["groups"] == 2
+    # the co-evolution condition is `cosplay coevolve` itself: its run folder and best checkpoint
+    coevolve = results["coevolve"]
+    assert len(coevolve["scores"]) == 6
+    assert (Path(coevolve["run_dir"]) / "summary.json").is_file()
+    assert [row["iteration"] for row in coevolve["iterations"]] == [0, 1]
+    # the whole-episode table: every condition on the same 2 seeds, 4 decisions each
+    assert "Whole episodes: 2 held-out seeds" in proc.stdout
+    for name in ("base", "sft", "sft+grpo", "coevolve"):
+        assert results[name]["episodes"]["decisions"] == 8
+
+
+@pytest.mark.local
+@pytest.mark.slow
+def test_reuse_takes_measured_conditions_and_refuses_other_states(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    script = [sys.executable, str(ROOT / "benchmarks" / "learning.py"), "--quick", "--model",
+              "tiny"]  # fmt: skip
+    first = tmp_path / "first.json"
+    subprocess.run([*script, "--conditions", "base", "--out", str(first)], cwd=ROOT,
+                   capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
+    second = tmp_path / "second.json"
+    proc = subprocess.run(
+        [*script, "--conditions", "base,sft", "--reuse", str(first), "--out", str(second)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, check=True,
+    )  # fmt: skip
+    earlier, later = (json.loads(p.read_text())["results"] for p in (first, second))
+    assert later["base"]["scores"] == earlier["base"]["scores"]
+    assert later["base"]["reused"] == "first.json"
+    assert "| sft - base |" in proc.stdout and "first.json |" in proc.stdout
+    other = subprocess.run(
+        [*script, "--max-prompt-tokens", "1024", "--reuse", str(first)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert other.returncode != 0 and "other state settings ['max_prompt_tokens']" in other.stderr

@@ -116,3 +116,35 @@ def test_sft_lowers_reply_loss_and_touches_only_the_trained_adapter() -> None:
             assert torch.equal(p, base[n]), n
     with pytest.raises(ValueError, match="at least one example"):
         reply_loss(am, [])
+
+
+def test_minibatches_and_checkpointing_give_the_whole_batch_update() -> None:
+    """One pass of four examples, four passes of one, and checkpointed passes: the same step."""
+    torch = pytest.importorskip("torch")
+    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
+
+    torch.set_num_threads(1)
+    # replies of different lengths, so an unweighted mean of pass means would differ
+    examples = [
+        SFTExample("action_taking", f"Board {i} " * (3 + i), "ACTION: " + "up " * (1 + 3 * i))
+        for i in range(4)
+    ]
+    weights = {}
+    for name, minibatch, checkpointed in (("whole", 4, False), ("one", 1, False),
+                                          ("checkpointed", 2, True)):  # fmt: skip
+        model, tok = tiny_causal_lm(seed=0)
+        am = AdapterModel(model, tok, settings=LoraSettings(r=4, alpha=8, dropout=0.0))
+        config = SFTConfig(lr=1e-2, epochs=2, batch_size=4, max_length=256,
+                           minibatch=minibatch, activation_checkpointing=checkpointed)  # fmt: skip
+        train_sft(am, examples, config)
+        weights[name] = {n: p.detach().clone() for n, p in am.parameters("action_taking").items()}
+        base = am.peft.get_base_model()
+        on = getattr(base, "is_activation_checkpointing", None)
+        assert not (on if on is not None else base.is_gradient_checkpointing)  # switched off
+    for name in ("one", "checkpointed"):
+        for key, value in weights["whole"].items():
+            torch.testing.assert_close(weights[name][key], value, rtol=1e-4, atol=1e-6)
+    with pytest.raises(ValueError, match="minibatch must be a positive integer"):
+        SFTConfig(minibatch=0)
