@@ -148,3 +148,26 @@ def test_minibatches_and_checkpointing_give_the_whole_batch_update() -> None:
             torch.testing.assert_close(weights[name][key], value, rtol=1e-4, atol=1e-6)
     with pytest.raises(ValueError, match="minibatch must be a positive integer"):
         SFTConfig(minibatch=0)
+
+
+@pytest.mark.slow  # three fresh processes, each importing torch and transformers
+def test_the_sft_memory_benchmark_runs_every_configuration() -> None:
+    """benchmarks/sft_memory.py on the tiny model: three rows, the same loss in each."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("torch")
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "sft_memory.py"
+    out = subprocess.run(
+        [sys.executable, str(script), "--model", "tiny", "--prompt-tokens", "120"],
+        capture_output=True, text=True, timeout=300, check=True,
+    ).stdout  # fmt: skip
+    rows = re.findall(r"^(minibatch=\S+(?: \(\w+\)| \+ checkpointing))\s+\d+\s+[\d.]+\s+([\d.]+)",
+                      out, flags=re.M)  # fmt: skip
+    assert [name for name, _ in rows] == [
+        "minibatch=4 (old)", "minibatch=1 (default)", "minibatch=1 + checkpointing"
+    ]  # fmt: skip
+    assert len({round(float(loss), 3) for _, loss in rows}) == 1  # the same update in each
+    assert "peak RSS old/default:" in out
