@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 __all__ = [
     "CuratorDecision",
+    "Reward",
     "SegmentAssignment",
     "f1_score",
     "literal_holds",
@@ -162,3 +163,17 @@ def number_citations(reason: str, evidence: Iterable[float], tol: float = 0.01) 
             matched += 1
             pool.pop(hit)
     return matched, fabricated
+
+
+@dataclass(frozen=True)
+class Reward:
+    """A scalar reward and the weighted terms it is the sum of."""
+
+    total: float
+    terms: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, **terms: float) -> Reward:
+        """Build from weighted terms; ``total`` is their sum."""
+        clean = {k: float(v) for k, v in terms.items()}
+        return cls(float(sum(clean.values())), clean)
