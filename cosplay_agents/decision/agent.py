@@ -20,11 +20,9 @@ skill and why, the intention, the adapter of each call, the parse rule and wheth
 fallback was used. Training reads it back with ``DecisionRecord.from_extras``. Token usage
 and latency go to the agent's own :class:`~cosplay_agents.core.chat.UsageMeter`
 (:meth:`SkillAgent.drain_usage`), never into env infos or step extras, since latencies are
-clock readings.
-
-Decisions are written once as a generator that yields chat requests; :meth:`act` serves them
-with ``backend.chat`` and :meth:`aact` with ``await backend.achat``, so the sync and async
-paths cannot drift apart.
+clock readings. Each decision is written once, as a generator of chat requests that
+:class:`~cosplay_agents.decision.driver.ChatDriven` serves blocking (``act``) or awaiting
+(``aact``).
 """
 
 from __future__ import annotations
@@ -44,6 +42,7 @@ from cosplay_agents.decision.actions import (
     served_adapters,
 )
 from cosplay_agents.decision.budget import PromptBudget
+from cosplay_agents.decision.driver import ChatDriven, Decision
 from cosplay_agents.decision.parsing import parse_choice, parse_intention
 from cosplay_agents.decision.prompts import (
     intention_messages,
@@ -71,23 +70,7 @@ SKILL_MODES = ("bank", "fixed", "none")
 _INTENTION_MODES = ("reply", "rules", "llm")
 
 
-Decision = Generator[ChatRequest, ChatResult, Any]
-
-
-def _budget(backend: Any, max_prompt_tokens: int | None) -> PromptBudget | None:
-    """The action prompt's budget: the given limit, else the backend's own, else none.
-
-    A backend with a tokenizer (``count_tokens``) measures prompts exactly; otherwise the
-    tokenizer-free estimate is used.
-    """
-    limit = max_prompt_tokens or getattr(backend, "max_prompt_tokens", None)
-    if not limit:
-        return None
-    count = getattr(backend, "count_tokens", None)
-    return PromptBudget(int(limit), count) if callable(count) else PromptBudget(int(limit))
-
-
-class SkillAgent:
+class SkillAgent(ChatDriven):
     """The COS-PLAY decision agent: a policy over any chat backend.
 
     Args:
@@ -166,7 +149,7 @@ class SkillAgent:
         self.max_tokens = max_tokens
         self.history_len = history
         self.max_view_chars = max_view_chars
-        self.budget = _budget(backend, max_prompt_tokens)
+        self.budget = PromptBudget.for_backend(backend, max_prompt_tokens)
         self.name = name
         self._served: set[str] | None = None
         self._seed = seed
@@ -249,27 +232,6 @@ class SkillAgent:
 
     # -- acting ---------------------------------------------------------------------------
 
-    def act(self, observation: Any, info: Mapping[str, Any]) -> Any:
-        """Choose an action (blocking backend calls)."""
-        gen = self._decide(observation, info)
-        try:
-            request = next(gen)
-            while True:
-                request = gen.send(self._serve(request, self.backend.chat(**self._call(request))))
-        except StopIteration as stop:
-            return stop.value
-
-    async def aact(self, observation: Any, info: Mapping[str, Any]) -> Any:
-        """Choose an action, awaiting the backend so other episodes run meanwhile."""
-        gen = self._decide(observation, info)
-        try:
-            request = next(gen)
-            while True:
-                result = await self.backend.achat(**self._call(request))
-                request = gen.send(self._serve(request, result))
-        except StopIteration as stop:
-            return stop.value
-
     def _call(self, request: ChatRequest) -> dict[str, Any]:
         seed = None if self._seed is None else (self._seed + self.counts["decisions"]) % 2**31
         kwargs: dict[str, Any] = {
@@ -283,10 +245,6 @@ class SkillAgent:
             kwargs["choices"] = request.choices
         kwargs.update(request.kwargs)
         return kwargs
-
-    def _serve(self, request: ChatRequest, result: ChatResult) -> ChatResult:
-        self.meter.record(result.usage, request.adapter)
-        return result
 
     def _adapter(self, function: str) -> str | None:
         name = self.adapters.adapter_for(function)
@@ -363,12 +321,8 @@ class SkillAgent:
             counts=self.counts,
             budget=self.budget,
         )
-        action, action_name, fallback, result = (
-            choice.action,
-            choice.name,
-            choice.fallback,
-            choice.result,
-        )
+        action, action_name = choice.action, choice.name
+        fallback, result = choice.fallback, choice.result
         if self.intention_mode == "reply":
             stated = parse_intention(result.text) if result is not None else None
             if stated is not None:

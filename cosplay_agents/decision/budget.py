@@ -83,6 +83,19 @@ class PromptBudget:
         if not isinstance(self.limit, int) or self.limit < 1:
             raise ValueError(f"a prompt budget must be a positive token count, got {self.limit!r}")
 
+    @classmethod
+    def for_backend(cls, backend: Any, max_prompt_tokens: int | None) -> PromptBudget | None:
+        """The given limit, else the backend's own ``max_prompt_tokens``, else no budget.
+
+        A backend with a tokenizer (``count_tokens``) measures prompts exactly; otherwise the
+        tokenizer-free estimate is used.
+        """
+        limit = max_prompt_tokens or getattr(backend, "max_prompt_tokens", None)
+        if not limit:
+            return None
+        count = getattr(backend, "count_tokens", None)
+        return cls(int(limit), count) if callable(count) else cls(int(limit))
+
     def fit(
         self, build: Callable[[dict[str, Any]], Messages], context: dict[str, Any]
     ) -> tuple[Messages, Truncation]:

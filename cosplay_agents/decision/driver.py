@@ -1,0 +1,65 @@
+"""Serving a decision written once as a generator of chat requests, blocking or awaiting.
+
+A decision yields each :class:`~cosplay_agents.decision.actions.ChatRequest` it needs and is
+sent back the :class:`~cosplay_agents.core.chat.ChatResult`; :class:`ChatDriven` serves it
+with ``backend.chat`` in :meth:`~ChatDriven.act` and with ``await backend.achat`` in
+:meth:`~ChatDriven.aact`. Writing the decision once is what keeps the sync and async paths
+from drifting apart: the harness's asyncio executor and a plain Gymnasium loop play the same
+agent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Mapping
+from typing import Any
+
+from cosplay_agents.core.chat import ChatBackend, ChatResult, UsageMeter
+from cosplay_agents.decision.actions import ChatRequest
+
+__all__ = ["ChatDriven", "Decision"]
+
+#: A decision: yields chat requests, is sent their results, returns the action.
+Decision = Generator[ChatRequest, ChatResult, Any]
+
+
+class ChatDriven:
+    """A policy whose decisions are :data:`Decision` generators, served over ``backend``.
+
+    Subclasses set ``backend`` and ``meter`` and define :meth:`_decide` (the decision) and
+    :meth:`_call` (a request's keyword arguments for ``chat``/``achat``).
+    """
+
+    backend: ChatBackend
+    meter: UsageMeter
+
+    def _decide(self, observation: Any, info: Mapping[str, Any]) -> Decision:
+        raise NotImplementedError
+
+    def _call(self, request: ChatRequest) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def act(self, observation: Any, info: Mapping[str, Any]) -> Any:
+        """Choose an action (blocking backend calls)."""
+        gen = self._decide(observation, info)
+        try:
+            request = next(gen)
+            while True:
+                request = gen.send(self._serve(request, self.backend.chat(**self._call(request))))
+        except StopIteration as stop:
+            return stop.value
+
+    async def aact(self, observation: Any, info: Mapping[str, Any]) -> Any:
+        """Choose an action, awaiting the backend so other episodes run meanwhile."""
+        gen = self._decide(observation, info)
+        try:
+            request = next(gen)
+            while True:
+                result = await self.backend.achat(**self._call(request))
+                request = gen.send(self._serve(request, result))
+        except StopIteration as stop:
+            return stop.value
+
+    def _serve(self, request: ChatRequest, result: ChatResult) -> ChatResult:
+        """Count the call's token usage under its adapter, then hand the result on."""
+        self.meter.record(result.usage, request.adapter)
+        return result
