@@ -1,8 +1,10 @@
 """Five-player Avalon as a PettingZoo AEC environment with table talk.
 
 The rules live in :mod:`cosplay_envs.games.avalon` (state machine) and
-:mod:`cosplay_envs.games.avalon_text` (parsing and views); this module only maps them onto the
-AEC API. ``env()`` is the entry point; ``raw_env`` is the unwrapped class.
+:mod:`cosplay_envs.games.avalon_text` (parsing and views); scenarios are
+:mod:`cosplay_envs.avalon_scenario` and each player's info :mod:`cosplay_envs.avalon_info`.
+This module only maps them onto the AEC API. ``env()`` is the entry point; ``raw_env`` is the
+unwrapped class.
 
 ``parallel_env()`` is the same game as a PettingZoo ``ParallelEnv``
 (:mod:`cosplay_envs.parallel`): the team vote and the quest are one parallel step each (votes
@@ -26,13 +28,13 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from cosplay_envs import parallel as turns
+from cosplay_envs.avalon_info import player_info
 from cosplay_envs.avalon_scenario import load_scenario
 from cosplay_envs.core import (
     AEC_STATE_FIELDS,
     apply_state,
     capture_state,
     check_snapshot,
-    json_safe,
     printable,
     rng_from_state,
     rng_state,
@@ -323,7 +325,10 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
 
     def _refresh_infos(self) -> None:
         game = self._game
-        self.infos = {agent: _info(game, seat_of(agent), self) for agent in self.agents}
+        self.infos = {
+            agent: player_info(game, seat_of(agent), self._scores[agent], self._outcomes.get(agent))
+            for agent in self.agents
+        }
 
     def acting_agents(self) -> list[str]:
         """The actors of the group (parallel step) that starts now, in AEC order.
@@ -358,48 +363,3 @@ class raw_env(AECEnv, EzPickle):  # noqa: N801  (PettingZoo's naming convention)
 def seat_of(agent: str) -> int:
     """Seat number of a ``player_k`` agent name."""
     return _AGENTS.index(agent)
-
-
-def _info(game: rules.AvalonGame, seat: int, owner: raw_env) -> dict[str, Any]:
-    agent = _AGENTS[seat]
-    talking = game.current_player == seat and game.phase in {"discussion", "evil_discussion"}
-    info: dict[str, Any] = {
-        "valid_actions": game.valid_actions(seat),
-        "action_templates": ["say <message>"] if talking else [],
-        "predicates": views.predicates(game, seat),
-        "score": owner._scores[agent],
-        "seat": seat,
-        "role": game.roles[seat],
-        "known_evil": list(game.known_evil(seat)),
-        "phase": game.phase,
-        "quest": min(game.quest, len(rules.TEAM_SIZES) - 1) + 1,
-        "team_size": game.team_size,
-        "leader": game.leader,
-        "proposal": list(game.proposal or ()),
-        "rejections": game.rejections,
-        "quests": [{"team": list(q.team), "fails": q.fails} for q in game.quests],
-        "votes": [
-            {
-                "quest": v.quest + 1,
-                "attempt": v.attempt,
-                "leader": v.leader,
-                "team": list(v.team),
-                "votes": list(v.votes),
-                "approved": v.approved,
-            }
-            for v in game.vote_history
-        ],
-    }
-    outcome = owner._outcomes.get(agent)
-    if outcome is not None:
-        info["last_action"] = outcome.canonical
-        if outcome.illegal_reason is not None:
-            info["illegal_reason"] = outcome.illegal_reason
-    if game.is_over:
-        info.update(
-            winner=game.winner,
-            reason=game.reason,
-            roles=list(game.roles),
-            assassination_target=game.assassination_target,
-        )
-    return json_safe(info)

@@ -1,4 +1,11 @@
-"""Gymnasium adapter for Candy Crush; the rules live in :mod:`cosplay_envs.games.candy`."""
+"""Gymnasium adapter for Candy Crush (``cosplay/Candy-v0``).
+
+The rules live in :mod:`cosplay_envs.games.candy` (the action numbering in
+:mod:`cosplay_envs.games.candy_actions`); what the player is shown, the predicates and the
+text, is :mod:`cosplay_envs.games.candy_text`. This module maps them onto Gymnasium's API:
+spaces, reset and scenarios, step and the illegal-action rule, snapshots, rendering and the
+env card.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +19,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import candy
+from cosplay_envs.games import candy_text as view
 from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.render import candy_frame, check_render_mode
 from cosplay_envs.scenario import check_fields, scenario_int
@@ -328,44 +336,19 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
             "action_mask": (self._counts > 0).astype(np.int8),
         }
 
-    def _matching(self) -> list[int]:
-        return [int(i) for i in np.flatnonzero(self._counts)]
-
     def _info(self) -> dict[str, Any]:
-        matching = self._matching()
-        best = int(self._counts.max())
+        matching = [int(i) for i in np.flatnonzero(self._counts)]
         last = self._last
         waves = list(last.cascade.wave_eliminated) if last else []
-        moves_left = self._moves_left
-        bucket = (
-            "many"
-            if moves_left > 20
-            else "some"
-            if moves_left > 5
-            else "few"
-            if moves_left
-            else "none"
-        )
-        colours = np.bincount(self._board.reshape(-1), minlength=candy.N_COLOURS)
         return {
             "valid_actions": [candy.ACTION_NAMES[i] for i in matching],
-            "predicates": {
-                "matching_swaps_available": bool(matching),
-                "matching_swaps": len(matching),
-                "matching_swaps_bucket": _swaps_bucket(len(matching)),
-                "best_clear": best,
-                "big_match_available": best >= 4,
-                "moves_left_bucket": bucket,
-                "last_move_matched": bool(last and last.matched),
-                "last_move_cascaded": len(waves) >= 2,
-                "dominant_colour": candy.COLOUR_LETTERS[int(np.argmax(colours))],
-            },
+            "predicates": view.predicates(self._board, self._counts, last, self._moves_left),
             "score": self._score,
             "eliminated": self._eliminated,
-            "moves_left": moves_left,
+            "moves_left": self._moves_left,
             "moves_used": self._moves_used,
             "matching_swaps": len(matching),
-            "best_clear": best,
+            "best_clear": int(self._counts.max()),
             "last_eliminated": sum(waves),
             "last_waves": len(waves),
             "wave_eliminated": waves,
@@ -374,48 +357,11 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
         } | ({} if self._illegal_reason is None else {"illegal_reason": self._illegal_reason})
 
     def _text(self) -> str:
-        lines = [
-            f"Candy Crush 8x8, 4 colours. Score: {self._score}  "
-            f"Moves left: {self._moves_left}  Moves used: {self._moves_used}",
-            "Colours: "
-            + " ".join(
-                f"{k}={n}" for k, n in zip(candy.COLOUR_LETTERS, candy.COLOUR_NAMES, strict=True)
-            ),
-            "    " + " ".join(str(c) for c in range(candy.COLS)),
-        ]
-        for r in range(candy.ROWS):
-            row = " ".join(candy.COLOUR_LETTERS[int(v)] for v in self._board[r])
-            lines.append(f"  {r} {row}")
-        lines.append("Last move: " + self._describe_last())
-        matching = self._matching()
-        if self._moves_left <= 0:
-            lines.append("Game over: no moves left.")
-        elif matching:
-            lines.append(
-                f"Matching swaps ({len(matching)}), as id ((r1,c1),(r2,c2)) "
-                "-> candies cleared at once:"
-            )
-            lines.extend(
-                f"  {i} {candy.ACTION_NAMES[i]} -> {int(self._counts[i])}" for i in matching
-            )
-        return core.printable("\n".join(lines))
-
-    def _describe_last(self) -> str:
-        last = self._last
-        if last is None:
-            return "none yet" + (" (board reshuffled)" if self._reshuffles else "")
-        name = candy.action_name(last.action)
-        if not last.matched:
-            text = f"{name} made no line (swapped back, move used, reward 0)"
-        else:
-            waves = last.cascade.wave_eliminated
-            detail = "+".join(str(n) for n in waves)
-            plural = "wave" if len(waves) == 1 else "waves"
-            text = (
-                f"{name} cleared {sum(waves)} candies in {len(waves)} {plural} ({detail}), "
-                f"reward {last.cascade.points}"
-            )
-        return text + ("; no matching swap was left, board reshuffled" if last.reshuffled else "")
+        text = view.render_text(
+            self._board, self._counts, self._last, self._score, self._moves_left,
+            self._moves_used, self._reshuffles,
+        )  # fmt: skip
+        return core.printable(text)
 
 
 def _with_arrays(
@@ -425,12 +371,3 @@ def _with_arrays(
     if move is None:
         return None
     return replace(move, cascade=replace(move.cascade, board=board), clear_counts=counts)
-
-
-def _swaps_bucket(count: int) -> str:
-    """Coarse size of the move set: what a strategy reacts to, stable across most moves."""
-    if count == 0:
-        return "none"
-    if count <= 3:
-        return "few"
-    return "some" if count <= 9 else "many"

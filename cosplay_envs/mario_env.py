@@ -3,14 +3,14 @@
 The emulator (nes-py) and the game (gym-super-mario-bros, which ships the ROM under its own
 licence) come from the optional ``mario`` extra and are imported only when the env is built.
 What the agent sees is decoded from RAM by :mod:`cosplay_envs.games.mario_ram` and
-:mod:`cosplay_envs.games.mario_features`; this file only drives the emulator, keeps episode
-counters and assembles the observation, reward and info.
+:mod:`cosplay_envs.games.mario_features`; scenarios (the replay form) and snapshots are
+:mod:`cosplay_envs.mario_scenario`; this file only drives the emulator, keeps episode counters
+and assembles the observation, reward and info.
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -22,17 +22,16 @@ from cosplay_envs import core
 from cosplay_envs.games import mario_features, mario_ram
 from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.mario_package import read_trackers, write_trackers
+from cosplay_envs.mario_scenario import (
+    MAX_START_NOOPS,
+    MarioSnapshot,
+    parse_replay,
+    start_counters,
+)
 from cosplay_envs.render import check_render_mode
-from cosplay_envs.scenario import check_fields, scenario_int, shown
+from cosplay_envs.scenario import shown
 
 __all__ = ["ACTIONS", "BUTTONS", "MarioSnapshot", "SuperMarioEnv"]
-
-#: Most no-op frames a start may take (scenario ``start_noops``, ``max_start_noops``): about
-#: 17 s of game time, far past the paper's 0-30 and well before the level timer (400 game
-#: seconds) would end the episode inside the emulator.
-MAX_START_NOOPS = 1000
-#: Most actions a scenario replay may hold: more than the level timer lets Mario take.
-MAX_REPLAY_ACTIONS = 5000
 
 #: The paper's seven actions, in action-id order.
 ACTIONS: tuple[str, ...] = ("noop", "right", "right+A", "A", "left", "left+A", "down")
@@ -56,36 +55,6 @@ def _load_backend() -> type:
     except ImportError as exc:
         raise DependencyNotInstalled(f"{_INSTALL_HINT}; import failed: {exc}") from exc
     return SuperMarioBrosEnv
-
-
-@dataclass(frozen=True)
-class MarioSnapshot:
-    """An emulator snapshot plus the env's episode counters, from :meth:`SuperMarioEnv.snapshot`.
-
-    The emulator part is nes-py's opaque in-process state, so a snapshot restores exactly but
-    cannot be pickled or sent to another process; for a portable scenario use the replay form
-    ``{"start_noops": n, "actions": [...]}`` (see the env card). Besides the emulator and the
-    counters it keeps what :meth:`SuperMarioEnv.restore` needs to hand back the step's own
-    ``(observation, info)``: whether the episode had ended, the last step's reward parts, and
-    the generator's state (:func:`~cosplay_envs.core.rng_state`; it draws the start no-ops).
-    """
-
-    emulator: Any
-    world: int
-    stage: int
-    counters: dict[str, int | bool] = field(default_factory=dict)
-    package: dict[str, Any] = field(default_factory=dict)
-    frame_skip: int | None = None
-    done: bool = False
-    reward_parts: dict[str, float] = field(default_factory=dict)
-    package_parts: dict[str, float] = field(default_factory=dict)
-    rng: dict[str, Any] | None = None
-    rng_seed: int | None = None
-
-    @property
-    def config(self) -> tuple[tuple[str, Any], ...]:
-        """The constructor arguments the env it is restored into must share."""
-        return (("world", self.world), ("stage", self.stage), ("frame_skip", self.frame_skip))
 
 
 class SuperMarioEnv(gym.Env):
@@ -260,22 +229,13 @@ class SuperMarioEnv(gym.Env):
         if isinstance(state, MarioSnapshot):
             self._load_snapshot(state)
         else:
-            replay = self._parse_replay(state)
+            replay = parse_replay(state, len(ACTIONS))
             noops = replay[0]
             if noops is None:
                 noops = int(self.np_random.integers(0, self.max_start_noops + 1))
             for _ in range(noops):
                 self._nes.step(0)
-            view = mario_ram.decode(self._nes.ram)
-            self._counters = {
-                "steps": 0,
-                "start_noops": noops,
-                "x_start": view.mario.x,
-                "x_max": view.mario.x,
-                "coins": view.coins,
-                "time": view.time,
-                "flag": False,
-            }
+            self._counters = start_counters(mario_ram.decode(self._nes.ram), noops)
             self._done = False
             for position, action in enumerate(replay[1]):
                 package_parts, terminated = self._advance(action)
@@ -328,30 +288,6 @@ class SuperMarioEnv(gym.Env):
         self._counters["steps"] = int(self._counters["steps"]) + 1
         self._counters["frames"] = frames
         return {**totals, "flag_get": flag}, bool(terminated)
-
-    def _parse_replay(self, state: Any) -> tuple[int | None, list[int]]:
-        """Validate the portable scenario form ``{"start_noops": n, "actions": [ids]}``."""
-        if state is None:
-            return None, []
-        if not isinstance(state, dict):
-            raise core.ScenarioError(
-                "field 'state' must be a MarioSnapshot from env.snapshot() or a dict "
-                f"{{'start_noops': int, 'actions': [int]}}, got {type(state).__name__}"
-            )
-        check_fields(state, ("start_noops", "actions"))
-        noops = core.require_field(state, "start_noops", "a non-negative integer")
-        noops = scenario_int(noops, "start_noops", 0, MAX_START_NOOPS)
-        actions = state.get("actions", [])
-        if not isinstance(actions, list | tuple) or len(actions) > MAX_REPLAY_ACTIONS:
-            raise core.ScenarioError(
-                f"field 'actions' must be a list of at most {MAX_REPLAY_ACTIONS} action ids, "
-                f"got {shown(actions)}"
-            )
-        try:
-            ids = [core.action_index(a, len(ACTIONS)) for a in actions]
-        except ValueError as exc:
-            raise core.ScenarioError(f"field 'actions': {exc}") from exc
-        return noops, ids
 
     # ---------------------------------------------------------------------------- snapshots
     def snapshot(self) -> MarioSnapshot:

@@ -1,10 +1,16 @@
-"""Gymnasium adapter for Tetris with macro placements (``cosplay/Tetris-v0``)."""
+"""Gymnasium adapter for Tetris with macro placements (``cosplay/Tetris-v0``).
+
+The rules are :mod:`cosplay_envs.games.tetris` (pieces in
+:mod:`cosplay_envs.games.tetris_pieces`); what the player is shown, the numeric observation,
+the predicates and the text, is :mod:`cosplay_envs.games.tetris_text`. This module maps them
+onto Gymnasium's API: spaces, reset and scenarios, step and the illegal-action rule,
+snapshots, rendering and the env card.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from io import StringIO
 from typing import Any
 
 import gymnasium as gym
@@ -13,6 +19,7 @@ from gymnasium import spaces
 
 from cosplay_envs import core
 from cosplay_envs.games import tetris as rules
+from cosplay_envs.games import tetris_text as view
 from cosplay_envs.illegal import IllegalActionRule
 from cosplay_envs.render import check_render_mode, tetris_frame
 from cosplay_envs.scenario import check_fields, scenario_int, shown
@@ -336,13 +343,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         previews = rules.preview_placements(game.board, game.heights, game.current)
         if game.over:
             previews.mask[:] = 0
-        numeric = np.zeros(self.observation_space["observation"].shape, dtype=np.int8)
-        numeric[: rules.ROWS * rules.COLS] = game.board.reshape(-1)
-        base = rules.ROWS * rules.COLS
-        for slot, piece in enumerate([game.current, *game.queue]):
-            numeric[base + slot * len(rules.PIECES) + piece] = 1
         obs = {
-            "observation": numeric,
+            "observation": view.encode(game, self.observation_space["observation"].shape[0]),
             "text": self._text(game, previews) if self.text_enabled else "",
             "action_mask": previews.mask.copy(),
         }
@@ -354,31 +356,8 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     def _info(
         self, game: rules.TetrisGame, previews: rules.Previews, lines_cleared: int
     ) -> dict[str, Any]:
-        heights = game.heights
-        holes = rules.count_holes(game.board, heights)
-        bump = rules.bumpiness(heights)
-        stack = int(heights.max())
-        walls = np.concatenate([[rules.ROWS], heights, [rules.ROWS]])
-        wells = np.minimum(walls[:-2], walls[2:]) - heights
-        deepest = int(max(0, wells.max()))
         legal = np.flatnonzero(previews.mask)
-        best = int(previews.lines[legal].max()) if legal.size else 0
-        predicates: dict[str, bool | int | str] = {
-            "holes": holes,
-            "has_holes": holes > 0,
-            "stack_height": stack,
-            "height_bucket": _bucket(stack, ((5, "low"), (10, "medium"), (15, "high")), "critical"),
-            "surface": _bucket(bump, ((5, "flat"), (12, "rough")), "jagged"),
-            "well_present": deepest >= 3,
-            "deepest_well": deepest,
-            "can_clear_line": best > 0,
-            "best_lines": best,
-            "tetris_ready": best == 4,
-            "clean_placements": int((previews.new_holes[legal] <= 0).sum()),
-            "current_piece": rules.PIECES[game.current],
-            "next_piece": rules.PIECES[game.queue[0]] if game.queue else "",
-            "game_over": game.over,
-        }
+        predicates = view.predicates(game, previews)
         return {
             "valid_actions": [rules.ACTION_NAMES[a] for a in legal],
             "predicates": predicates,
@@ -391,54 +370,12 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
             "pieces": game.pieces,
             "current": rules.PIECES[game.current],
             "queue": [rules.PIECES[p] for p in game.queue],
-            "stack_height": stack,
-            "holes": holes,
-            "bumpiness": bump,
+            "stack_height": predicates["stack_height"],
+            "holes": predicates["holes"],
+            "bumpiness": rules.bumpiness(game.heights),
             "lines_cleared": lines_cleared,
             "illegal_actions": self._illegal,
         }
 
     def _text(self, game: rules.TetrisGame, previews: rules.Previews) -> str:
-        out = StringIO()
-        letter = rules.PIECES[game.current]
-        out.write(
-            f"Tetris | score {self._score} ({self.scoring}) | lines {game.lines} | "
-            f"level {game.level} | pieces {game.pieces}\n"
-        )
-        out.write("Board (row 0 at the top; '#' filled, '.' empty):\n")
-        out.write("    " + "".join(str(c) for c in range(rules.COLS)) + "\n")
-        for r, row in enumerate(game.board):
-            out.write(f"{r:>3} " + "".join("#" if v else "." for v in row) + "\n")
-        queue = ", ".join(rules.PIECES[p] for p in game.queue) or "(none)"
-        out.write(f"Current piece: {letter}   Next: {queue}\n")
-        shapes = [s for s in rules.SHAPES[game.current] if s is not None]
-        out.write(f"Rotations of {letter} (leftmost cell = the column you name):\n")
-        pictures = [rules.shape_picture(s) for s in shapes]
-        out.write("  " + "".join(f"rot{s.rotation}".ljust(6) for s in shapes).rstrip() + "\n")
-        for i in range(max(len(p) for p in pictures)):
-            cells = "".join((p[i] if i < len(p) else "").ljust(6) for p in pictures)
-            out.write("  " + cells.rstrip() + "\n")
-        holes = rules.count_holes(game.board, game.heights)
-        out.write(
-            f"Stack height {int(game.heights.max())} | holes {holes} | "
-            f"bumpiness {rules.bumpiness(game.heights)}\n"
-        )
-        legal = np.flatnonzero(previews.mask)
-        if game.over or not legal.size:
-            out.write("Game over: no legal placement.\n")
-            return core.printable(out.getvalue())
-        out.write("Legal placements (action: lines cleared, new holes, stack height after):\n")
-        for a in legal:
-            out.write(
-                f"  {rules.ACTION_NAMES[a]}: lines {int(previews.lines[a])}, "
-                f"new holes {int(previews.new_holes[a])}, height {int(previews.height_after[a])}\n"
-            )
-        return core.printable(out.getvalue())
-
-
-def _bucket(value: int, bounds: tuple[tuple[int, str], ...], above: str) -> str:
-    """Name of the first ``(upper, name)`` bound that ``value`` does not exceed."""
-    for upper, name in bounds:
-        if value <= upper:
-            return name
-    return above
+        return core.printable(view.render_text(game, previews, self._score, self.scoring))

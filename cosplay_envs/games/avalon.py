@@ -9,17 +9,36 @@ understood and why it overrode an action. No gym import: the PettingZoo adapter
 Official rules kept where common engines take shortcuts (see the project's social-games notes):
 five rejected teams in a row on one quest win for evil (no auto-approved fifth team), good
 players can only play Success, and the Assassin must name a good player.
+
+The fixed tables (roles, team sizes, phases, the observation layout) are
+:mod:`cosplay_envs.games.avalon_tables` and the history records
+:mod:`cosplay_envs.games.avalon_records`; both are re-exported here, so this module stays the
+one import for the rules.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
 
 from cosplay_envs.games import avalon_text as text
+from cosplay_envs.games.avalon_records import Message, Outcome, QuestRecord, VoteRecord
+from cosplay_envs.games.avalon_tables import (
+    ASSASSINATION_ATTEMPTS,
+    DEFAULT_ROLES,
+    EVIL_ROLES,
+    GOOD_ROLES,
+    MAX_REJECTIONS,
+    N_PLAYERS,
+    OBS_HIGH,
+    OBS_LAYOUT,
+    PHASES,
+    QUESTS_TO_WIN,
+    ROLE_NAMES,
+    TEAM_SIZES,
+)
 
 __all__ = [
     "DEFAULT_ROLES",
@@ -32,99 +51,11 @@ __all__ = [
     "PHASES",
     "TEAM_SIZES",
     "AvalonGame",
+    "Message",
     "Outcome",
     "QuestRecord",
     "VoteRecord",
 ]
-
-N_PLAYERS = 5
-DEFAULT_ROLES = ("Merlin", "Servant", "Servant", "Minion", "Assassin")
-GOOD_ROLES = frozenset({"Merlin", "Servant"})
-EVIL_ROLES = frozenset({"Minion", "Assassin"})
-TEAM_SIZES = (2, 3, 2, 3, 3)
-QUESTS_TO_WIN = 3
-MAX_REJECTIONS = 5
-#: Refused assassinations (an evil or unreadable target) before the default target applies.
-ASSASSINATION_ATTEMPTS = 3
-PHASES = (
-    "discussion",
-    "proposal",
-    "vote",
-    "quest",
-    "evil_discussion",
-    "assassination",
-    "game_over",
-)
-
-
-ROLE_NAMES = ("Merlin", "Servant", "Minion", "Assassin")
-
-#: ``(name, length, high)`` of each block of the numeric observation, in order (low is 0).
-#: quest_result: 0 not played, else 1 + fail cards; last_vote / own_vote: 0 none, 1 approve,
-#: 2 reject; winner: 0 none, 1 good, 2 evil; quest_teams: 5 blocks of 5 seats.
-OBS_LAYOUT: tuple[tuple[str, int, int], ...] = (
-    ("seat", N_PLAYERS, 1),
-    ("role", len(ROLE_NAMES), 1),
-    ("known_evil", N_PLAYERS, 1),
-    ("quest_result", len(TEAM_SIZES), 1 + max(TEAM_SIZES)),
-    ("quest_teams", len(TEAM_SIZES) * N_PLAYERS, 1),
-    ("quest", len(TEAM_SIZES), 1),
-    ("leader", N_PLAYERS, 1),
-    ("rejections", 1, MAX_REJECTIONS),
-    ("phase", len(PHASES), 1),
-    ("proposal", N_PLAYERS, 1),
-    ("last_vote", N_PLAYERS, 2),
-    ("turn", N_PLAYERS, 1),
-    ("own_vote", 1, 2),
-    ("winner", 1, 2),
-    ("assassination_target", N_PLAYERS, 1),
-)
-
-#: Upper bound of every entry of the numeric observation.
-OBS_HIGH = np.concatenate([np.full(size, high, np.int8) for _, size, high in OBS_LAYOUT])
-
-
-@dataclass(frozen=True)
-class Message:
-    """One discussion turn; ``quest == -1`` marks the evil players' talk before the kill."""
-
-    quest: int
-    attempt: int
-    speaker: int
-    text: str
-
-
-@dataclass(frozen=True)
-class VoteRecord:
-    """A resolved team vote; the votes are public once everyone has voted."""
-
-    quest: int
-    attempt: int
-    leader: int
-    team: tuple[int, ...]
-    votes: tuple[bool, ...]
-    approved: bool
-
-
-@dataclass(frozen=True)
-class QuestRecord:
-    """A played quest: who went and how many Fail cards came out (never who played them)."""
-
-    team: tuple[int, ...]
-    fails: int
-
-    @property
-    def success(self) -> bool:
-        """One Fail card sinks a quest at five players."""
-        return self.fails == 0
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """What :meth:`AvalonGame.act` made of an action: its canonical form and any override."""
-
-    canonical: str
-    illegal_reason: str | None = None
 
 
 class AvalonGame:

@@ -13,7 +13,8 @@ Conventions:
 * A *line* is a horizontal or vertical run of three or more equal colours.
 * Actions follow lmgame-bench's numbering: ids ``0..55`` swap ``(r, c)`` with ``(r+1, c)``
   (``r = i // 8``, ``c = i % 8``); ids ``56..111`` swap ``(r, c)`` with ``(r, c+1)``
-  (``j = i - 56``, ``r = j // 7``, ``c = j % 7``).
+  (``j = i - 56``, ``r = j // 7``, ``c = j % 7``). The numbering is a fixed table of its
+  own, :mod:`cosplay_envs.games.candy_actions`, re-exported here.
 * A cascade resolves every line of a wave at once, then applies gravity, then refills the
   empty cells at the top, and repeats until the board is stable (see :func:`resolve`).
 """
@@ -23,6 +24,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from cosplay_envs.games.candy_actions import (
+    ACTION_NAMES,
+    COLS,
+    N_ACTIONS,
+    N_VERTICAL,
+    ROWS,
+    SWAP_FIRST,
+    SWAP_SECOND,
+    action_id,
+    action_name,
+    swap_cells,
+)
 
 __all__ = [
     "ACTION_NAMES",
@@ -54,12 +68,7 @@ __all__ = [
     "swap_clear_counts",
 ]
 
-ROWS = 8
-COLS = 8
 N_COLOURS = 4
-#: Vertical swaps come first: (ROWS - 1) * COLS of them.
-N_VERTICAL = (ROWS - 1) * COLS
-N_ACTIONS = N_VERTICAL + ROWS * (COLS - 1)
 COLOUR_LETTERS = "RGBY"
 COLOUR_NAMES = ("red", "green", "blue", "yellow")
 #: Cell cleared by a match, waiting for gravity and refill.
@@ -72,52 +81,6 @@ SCORINGS = ("eliminated", "saga")
 
 #: How many shuffles that keep the colour counts are tried before a fresh board is drawn.
 _SHUFFLE_ATTEMPTS = 100
-
-
-def _action_table() -> tuple[np.ndarray, np.ndarray]:
-    """Flat cell indices of the two cells each action swaps, in action-id order."""
-    first, second = [], []
-    for i in range(N_ACTIONS):
-        (r1, c1), (r2, c2) = swap_cells(i)
-        first.append(r1 * COLS + c1)
-        second.append(r2 * COLS + c2)
-    return np.array(first, dtype=np.intp), np.array(second, dtype=np.intp)
-
-
-def swap_cells(action: int) -> tuple[tuple[int, int], tuple[int, int]]:
-    """The two cells ``((r1, c1), (r2, c2))`` action ``action`` swaps (lmgame-bench order)."""
-    if not 0 <= action < N_ACTIONS:
-        raise ValueError(f"action {action} is outside 0..{N_ACTIONS - 1}")
-    if action < N_VERTICAL:
-        r, c = divmod(action, COLS)
-        return (r, c), (r + 1, c)
-    r, c = divmod(action - N_VERTICAL, COLS - 1)
-    return (r, c), (r, c + 1)
-
-
-def action_id(a: tuple[int, int], b: tuple[int, int]) -> int:
-    """Action id of swapping cells ``a`` and ``b`` (in either order); they must be adjacent."""
-    (r1, c1), (r2, c2) = sorted([tuple(a), tuple(b)])
-    if not (0 <= r1 < ROWS and 0 <= c1 < COLS and 0 <= r2 < ROWS and 0 <= c2 < COLS):
-        raise ValueError(f"cells {a} and {b} must lie on the {ROWS}x{COLS} board")
-    if (r2 - r1, c2 - c1) == (1, 0):
-        return r1 * COLS + c1
-    if (r2 - r1, c2 - c1) == (0, 1):
-        return N_VERTICAL + r1 * (COLS - 1) + c1
-    raise ValueError(f"cells {a} and {b} are not orthogonally adjacent")
-
-
-def action_name(action: int) -> str:
-    """Canonical name of an action, ``((r1,c1),(r2,c2))``, the form LLM agents write."""
-    (r1, c1), (r2, c2) = swap_cells(action)
-    return f"(({r1},{c1}),({r2},{c2}))"
-
-
-#: :func:`action_name` of every action, in id order (the env lists them after every move).
-ACTION_NAMES: tuple[str, ...] = tuple(action_name(i) for i in range(N_ACTIONS))
-
-
-_FIRST, _SECOND = _action_table()
 
 
 def matched_mask(board: np.ndarray) -> np.ndarray:
@@ -144,7 +107,7 @@ def matched_mask(board: np.ndarray) -> np.ndarray:
 def swap(board: np.ndarray, action: int) -> np.ndarray:
     """A copy of ``board`` with the two cells of ``action`` exchanged."""
     flat = board.reshape(-1).copy()
-    i, j = _FIRST[action], _SECOND[action]
+    i, j = SWAP_FIRST[action], SWAP_SECOND[action]
     flat[i], flat[j] = flat[j], flat[i]
     return flat.reshape(board.shape)
 
@@ -159,8 +122,8 @@ def swap_clear_counts(board: np.ndarray) -> np.ndarray:
     flat = board.reshape(-1)
     boards = np.repeat(flat[None, :], N_ACTIONS, axis=0)
     rows = np.arange(N_ACTIONS)
-    boards[rows, _FIRST] = flat[_SECOND]
-    boards[rows, _SECOND] = flat[_FIRST]
+    boards[rows, SWAP_FIRST] = flat[SWAP_SECOND]
+    boards[rows, SWAP_SECOND] = flat[SWAP_FIRST]
     return matched_mask(boards.reshape(N_ACTIONS, ROWS, COLS)).sum(axis=(1, 2))
 
 
