@@ -14,8 +14,9 @@ Memory: a step of ``batch_size`` examples runs as forward/backward passes of ``m
 examples with gradients accumulated, each pass weighted by its share of the batch's reply
 tokens, so the update is the whole batch's mean reply loss while the activations are one
 minibatch's. On CPU, padded batches also take attention's materialising path, which is why
-the default is one example per pass: SmolLM2-135M on ~760-token prompts peaks at 12.7 GB RSS
-with four examples per pass and 4.4 GB with one (3.1 GB with ``activation_checkpointing``).
+the default is one example per pass: SmolLM2-135M on ~690-token prompts peaks at 9.0 GB RSS
+with four examples per pass and 4.3 GB with one (2.8 GB with ``activation_checkpointing``;
+``benchmarks/sft_memory.py``).
 """
 
 from __future__ import annotations
