@@ -44,6 +44,7 @@ nav:
   - LLM backends: llm.md
   - Decision agent: decision.md
   - Training: training.md
+  - Scaling out: scale.md
   - Stable-Baselines3: sb3.md
   - Architecture: architecture.md
   - Reliability: reliability.md

@@ -3,7 +3,13 @@
 A policy that awaits a fixed latency L per decision (standing in for an LLM call) plays
 cosplay/2048-v0 with C episodes in flight, through the real runner (records and MCAP
 trajectories written). Ideal throughput is C / L decisions per second; the ratio shows what
-the harness, the env and the disk cost. Target: >= 90% of ideal at C = 32.
+the harness, the env and the disk cost. Targets: >= 90% of ideal at C = 32 and at C = 128.
+
+Everything but the wait runs on the one event loop, so the ratio falls once C / L times the
+CPU a decision costs nears a whole core: the ``cpu/dec`` column (process CPU per decision,
+episode start and end included) and ``loop busy`` (CPU seconds over wall seconds) say how
+near, and ``loop busy`` well below 100% with a low ratio means the process was not given the
+core (a shared machine), not that the harness was slow.
 
     python benchmarks/harness_overhead.py [--latency 0.05] [--steps 20]
 """
@@ -42,8 +48,10 @@ class LatencyPolicy:
         return self.act(observation, info)
 
 
-def measure(concurrency: int, latency: float, steps: int, rounds: int) -> tuple[float, float]:
-    """Return (achieved decisions/s, ideal decisions/s)."""
+def measure(
+    concurrency: int, latency: float, steps: int, rounds: int
+) -> tuple[float, float, float, float]:
+    """Return (achieved decisions/s, ideal decisions/s, CPU s per decision, CPU s / wall s)."""
     episodes = concurrency * rounds
     suite = parse_suite(
         {
@@ -54,15 +62,15 @@ def measure(concurrency: int, latency: float, steps: int, rounds: int) -> tuple[
         }
     )
     with tempfile.TemporaryDirectory() as run_dir:
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         summary = asyncio.run(arun_suite(suite, run_dir))
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         assert summary.failed == 0, "benchmark episodes failed"
         from cosplay_agents.harness.records import iter_records
 
         decisions = sum(r["length"] for r in iter_records(run_dir))
     # Episodes can end early (a full board); the ideal counts the same decisions at C / L.
-    return decisions / wall, concurrency / latency
+    return decisions / wall, concurrency / latency, cpu / decisions, cpu / wall
 
 
 def main() -> None:
@@ -77,10 +85,12 @@ def main() -> None:
     # process, not per decision, so they are kept out of the measured runs.
     measure(1, 0.001, 2, 1)
     print(f"latency L = {args.latency * 1000:.0f} ms, {args.steps} steps/episode, 2048 env")
-    print(f"{'C':>5} {'achieved/s':>12} {'ideal C/L':>10} {'ratio':>7}")
+    header = f"{'C':>5} {'achieved/s':>12} {'ideal C/L':>10} {'ratio':>7}"
+    print(f"{header} {'cpu/dec':>9} {'loop busy':>10}")
     for c in args.concurrency:
-        achieved, ideal = measure(c, args.latency, args.steps, args.rounds)
-        print(f"{c:>5} {achieved:>12.1f} {ideal:>10.1f} {achieved / ideal:>7.1%}")
+        achieved, ideal, cpu, busy = measure(c, args.latency, args.steps, args.rounds)
+        print(f"{c:>5} {achieved:>12.1f} {ideal:>10.1f} {achieved / ideal:>7.1%} "
+              f"{cpu * 1e3:>7.3f}ms {busy:>10.0%}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -18,6 +18,8 @@ from pathlib import Path
 
 from cosplay_agents.core.seeding import seeds_argument
 from cosplay_agents.explorer import cli as explorer_cli
+from cosplay_agents.harness import executor_flags
+from cosplay_agents.harness.aggregate import MissingStatsExtra
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import play, replay
 from cosplay_agents.harness.opponents import OpponentSpec
@@ -92,6 +94,7 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     _configure_report_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    executor_flags.add_executor_arguments(p)
 
 
 def _llm_transport_flags(group: argparse._ArgumentGroup, prefix: str) -> None:
@@ -194,8 +197,10 @@ def _run_bench(args: argparse.Namespace) -> int:
     run_dir = args.run_dir or f"runs/{suite.name}"
     progress = make_progress(quiet=True if args.quiet else None)
     try:
-        summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress)
-    except PreflightError as exc:  # the server is down or misconfigured: no episode started
+        summary = run_suite(suite, run_dir, retry_failed=args.retry_failed, progress=progress,
+                            executor=executor_flags.executor_from_args(args))  # fmt: skip
+    # the server is down or misconfigured, or Ray is missing or unreachable: no episode started
+    except (PreflightError, executor_flags.RayExecutorError) as exc:
         print(f"cosplay bench: {exc}", file=sys.stderr)
         return 2
     finally:
@@ -249,6 +254,11 @@ def _configure_report(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dir", help="a folder written by cosplay bench")
     p.add_argument("--format", choices=("md", "csv", "tex"), default="md", help="what to print")
     _configure_report_options(p)
+    p.add_argument(
+        "--aggregate",
+        action="store_true",
+        help="add the IQM across games and performance profiles (needs cosplay[stats])",
+    )
 
 
 def _run_report(args: argparse.Namespace) -> int:
@@ -258,8 +268,9 @@ def _run_report(args: argparse.Namespace) -> int:
             method="bootstrap" if args.bootstrap else "t",
             plots=not args.no_plots,
             banks=args.bank,
+            aggregate=args.aggregate,
         )
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, MissingStatsExtra) as exc:
         print(f"cosplay report: {exc}", file=sys.stderr)
         return 2
     for line in report.bad_records:

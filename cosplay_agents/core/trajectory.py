@@ -20,6 +20,7 @@ never leaves a truncated trajectory under the final name.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from collections.abc import Iterator, Mapping
@@ -38,10 +39,12 @@ __all__ = [
     "STEP_SCHEMA",
     "Step",
     "Trajectory",
+    "encode_mcap",
     "iter_trajectories",
     "read_mcap",
     "topic_for",
     "write_mcap",
+    "write_mcap_bytes",
 ]
 
 #: Name of the MCAP metadata record that carries the episode header.
@@ -176,50 +179,65 @@ class Trajectory:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
-def write_mcap(path: str | os.PathLike[str], trajectory: Trajectory) -> Path:
-    """Write ``trajectory`` to ``path`` atomically and return the path.
+def encode_mcap(trajectory: Trajectory) -> bytes:
+    """The MCAP file of ``trajectory``, as bytes (what :func:`write_mcap` writes).
+
+    Separate from the write so that a worker process can encode an episode where it played
+    and hand the bytes to whoever owns the run folder (the Ray executor does).
 
     Channels are registered in order of first appearance of each seat, then any seat listed in
     ``trajectory.agents`` that never acted, so every seat has a channel.
     """
-    target = Path(path)
-    with atomic_path(target) as tmp, open(tmp, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
-        writer.start(profile="", library="cosplay")
-        schema_id = writer.register_schema(
-            name="cosplay.Step",
-            encoding="jsonschema",
-            data=json.dumps(STEP_SCHEMA, sort_keys=True).encode(),
+    stream = io.BytesIO()
+    writer = Writer(stream, compression=CompressionType.ZSTD)
+    writer.start(profile="", library="cosplay")
+    schema_id = writer.register_schema(
+        name="cosplay.Step",
+        encoding="jsonschema",
+        data=json.dumps(STEP_SCHEMA, sort_keys=True).encode(),
+    )
+    seats = list(dict.fromkeys([s.agent for s in trajectory.steps]))
+    seats += [seat for seat in trajectory.agents if seat not in seats]
+    channels = {
+        seat: writer.register_channel(
+            topic=topic_for(seat),
+            message_encoding="json",
+            schema_id=schema_id,
+            metadata={"agent_name": trajectory.agents.get(seat, "")},
         )
-        seats = list(dict.fromkeys([s.agent for s in trajectory.steps]))
-        seats += [seat for seat in trajectory.agents if seat not in seats]
-        channels = {
-            seat: writer.register_channel(
-                topic=topic_for(seat),
-                message_encoding="json",
-                schema_id=schema_id,
-                metadata={"agent_name": trajectory.agents.get(seat, "")},
-            )
-            for seat in seats
-        }
-        for step in trajectory.steps:
-            writer.add_message(
-                channel_id=channels[step.agent],
-                log_time=int(step.t),
-                publish_time=int(step.t),
-                sequence=int(step.t),
-                data=json.dumps(step.to_json(), separators=(",", ":")).encode(),
-            )
-        header = {
-            "episode_id": json.dumps(trajectory.episode_id),
-            "game": json.dumps(trajectory.game),
-            "seed": json.dumps(int(trajectory.seed)),
-            "agents": json.dumps(json_safe(trajectory.agents), sort_keys=True),
-            "meta": json.dumps(json_safe(trajectory.meta), sort_keys=True),
-        }
-        writer.add_metadata(METADATA_NAME, header)
-        writer.finish()
+        for seat in seats
+    }
+    for step in trajectory.steps:
+        writer.add_message(
+            channel_id=channels[step.agent],
+            log_time=int(step.t),
+            publish_time=int(step.t),
+            sequence=int(step.t),
+            data=json.dumps(step.to_json(), separators=(",", ":")).encode(),
+        )
+    header = {
+        "episode_id": json.dumps(trajectory.episode_id),
+        "game": json.dumps(trajectory.game),
+        "seed": json.dumps(int(trajectory.seed)),
+        "agents": json.dumps(json_safe(trajectory.agents), sort_keys=True),
+        "meta": json.dumps(json_safe(trajectory.meta), sort_keys=True),
+    }
+    writer.add_metadata(METADATA_NAME, header)
+    writer.finish()
+    return stream.getvalue()
+
+
+def write_mcap_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write an encoded trajectory (:func:`encode_mcap`) to ``path`` atomically."""
+    target = Path(path)
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(data)
     return target
+
+
+def write_mcap(path: str | os.PathLike[str], trajectory: Trajectory) -> Path:
+    """Write ``trajectory`` to ``path`` atomically and return the path."""
+    return write_mcap_bytes(path, encode_mcap(trajectory))
 
 
 def read_mcap(path: str | os.PathLike[str]) -> Trajectory:

@@ -7,13 +7,18 @@ The one place in the project that runs episodes (training collects rollouts thro
     summary = run_suite(load_suite("smoke"), "runs/smoke")
     print(build_report("runs/smoke").markdown())
 
+    # the same episodes as Ray tasks on a cluster (pip install 'cosplay[ray]')
+    run_suite(load_suite("smoke"), "runs/smoke", executor=RayExecutor(address="auto"))
+
 Agents are named in suites; register new ones with :func:`register_agent`.
 """
 
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.harness.agents import make_agent, register_agent
+from cosplay_agents.harness.episode_run import without_timings
 from cosplay_agents.harness.games import GAMES, GameSpec, game_spec
 from cosplay_agents.harness.opponents import OpponentSpec
+from cosplay_agents.harness.ray_executor import RayExecutor
 from cosplay_agents.harness.report import Report, build_report, build_tables
 from cosplay_agents.harness.runner import RunSummary, arun_suite, run_episode, run_suite
 from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci, wilson_ci
@@ -24,6 +29,7 @@ __all__ = [
     "EpisodeSpec",
     "GameSpec",
     "OpponentSpec",
+    "RayExecutor",
     "Report",
     "RunSummary",
     "Suite",
@@ -44,4 +50,5 @@ __all__ = [
     "summarize",
     "t_ci",
     "wilson_ci",
+    "without_timings",
 ]

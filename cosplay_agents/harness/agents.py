@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-from collections.abc import Awaitable, Callable, Mapping
+from collections.abc import Awaitable, Callable, Iterable, Mapping
 from importlib import import_module
 from typing import Any
 
@@ -44,8 +44,10 @@ __all__ = [
     "check_agent_name",
     "check_agent_options",
     "derive_seed",
+    "install_factories",
     "make_agent",
     "register_agent",
+    "registered_factories",
 ]
 
 #: ``factory(game, seed, **options) -> Policy``; ``game`` is a harness game key.
@@ -108,6 +110,27 @@ def register_agent(
         table.pop(name, None)
         if hook is not None:
             table[name] = hook
+
+
+def registered_factories(names: Iterable[str]) -> dict[str, AgentFactory]:
+    """The factories registered under ``names`` (a ``module:Class`` name has none).
+
+    What another process needs to build these agents: an agent registered at run time by the
+    caller's own code (a benchmark's latency policy) exists only in this process's registry,
+    so the Ray executor ships the factories to its workers (:func:`install_factories`).
+    """
+    return {name: _REGISTRY[name] for name in dict.fromkeys(names) if name in _REGISTRY}
+
+
+def install_factories(factories: Mapping[str, AgentFactory]) -> None:
+    """Register ``factories`` in this process, replacing what differs (a worker's start).
+
+    Only the factory travels: option checks, availability and preflights run where the suite
+    is loaded, before any episode is sent anywhere.
+    """
+    for name, factory in factories.items():
+        if _REGISTRY.get(name) is not factory:
+            _REGISTRY[name] = factory
 
 
 def check_agent_name(name: str) -> None:

@@ -6,21 +6,17 @@ with another fingerprint (the suite changed under the same episode id) is rerun 
 overwritten. An episode whose policy or env raises gets a ``failed`` record with the error and
 the run goes on.
 
-LLM policies report their token usage and latency through ``drain_usage()``; the runner puts
-it into the record per seat (``usage``), never into env infos or trajectories, since
-latencies are clock readings. Opponents are agents with options too: the record names each
-one with its model (``opponent_agents``) and totals their fallbacks (``opponent_fallbacks``),
-so a result is never read without knowing whom it was measured against and whether that
-opponent really played or mostly fell back to its deterministic default. An agent that
-cannot run here (a local model without its extra) is skipped like a game without its extra:
-loudly, in ``skipped.json`` as ``agent <label>``; a game whose opponent cannot run here is
-skipped with that reason.
+What an episode's record holds, and how it is played and written, is
+:mod:`cosplay_agents.harness.episode_run`; this module decides which episodes run and hands
+them to an executor: the local one (asyncio tasks in this process, the default) or
+:class:`~cosplay_agents.harness.ray_executor.RayExecutor` (Ray actors on a cluster), which
+make the same records. An agent that cannot run here (a local model without its extra) is
+skipped like a game without its extra: loudly, in ``skipped.json`` as ``agent <label>``; a
+game whose opponent cannot run here is skipped with that reason.
 
 Before the first episode, each agent and opponent whose registration has a preflight (the
 decision agent on an ``openai:MODEL`` server) is checked once: a server that is down or
-serves another model is one error, not a run of failed episodes. Each record's ``llm`` says
-what every HTTP backend did for the episode (calls, requests, retries, faults by kind,
-constraint verdicts, fallbacks, model mismatches).
+serves another model is one error, not a run of failed episodes.
 
 Memory stays flat in the number of episodes: specs are generated lazily, results go straight
 to disk, and only per-(agent, game) running sums are kept.
@@ -31,22 +27,18 @@ from __future__ import annotations
 import asyncio
 import json
 import sys
-import time
-import traceback
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from cosplay_agents.core.loops import close_loop_resources
-from cosplay_agents.core.seeding import derive_seed
-from cosplay_agents.core.trajectory import Trajectory, write_mcap
-from cosplay_agents.harness.agents import agent_availability, agent_preflight, make_agent
-from cosplay_agents.harness.episode import make_env, play_aec, play_gym
+from cosplay_agents.harness.agents import agent_availability, agent_preflight
+from cosplay_agents.harness.episode_run import run_episode
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.progress import NullProgress, Progress
+from cosplay_agents.harness.ray_executor import RayExecutor
 from cosplay_agents.harness.records import (
-    RECORD_VERSION,
     BadRecord,
     check_trajectory,
     move_aside,
@@ -55,11 +47,21 @@ from cosplay_agents.harness.records import (
     trajectory_path,
     write_json_atomic,
 )
-from cosplay_agents.harness.secrets import public_options, redact_text
 from cosplay_agents.harness.suite import EpisodeSpec, Suite
-from cosplay_agents.llm.stats import close_ledger, open_ledger
 
-__all__ = ["RunSummary", "arun_suite", "run_episode", "run_suite"]
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "LocalExecutor",
+    "RunSummary",
+    "arun_suite",
+    "resolve_executor",
+    "run_episode",
+    "run_suite",
+]
+
+#: The executors a name selects (``cosplay bench --executor NAME``, ``run_suite(executor=)``).
+EXECUTORS = ("local", "ray")
 
 
 @dataclass
@@ -75,107 +77,71 @@ class RunSummary:
     skipped_agents: dict[str, str] = field(default_factory=dict)
 
 
-def _spec_header(spec: EpisodeSpec) -> dict[str, Any]:
-    return {
-        "version": RECORD_VERSION,
-        "episode_id": spec.episode_id,
-        "fingerprint": spec.fingerprint(),
-        "suite": spec.suite,
-        "agent": spec.agent,
-        "agent_name": spec.agent_name,
-        # refused at suite load; an agent built from Python code may still carry a key
-        "agent_options": public_options(spec.agent_options),
-        "game": spec.game,
-        "seat": spec.seat,
-        "seed": spec.seed,
-        "policy_seed": spec.policy_seed,
-        "opponents": {seat: o.name for seat, o in spec.opponents.items()},
-        "opponent_agents": {seat: o.describe() for seat, o in spec.opponents.items()},
-        "max_steps": spec.max_steps,
-    }
+class Executor(Protocol):
+    """Runs episodes: where and how many at once is its business; the records are not.
+
+    ``arun`` plays every spec of ``specs`` (``todo`` of them; a lazy iterator, so memory stays
+    flat), writes each one's trajectory and record into ``run_dir`` as it ends, and calls
+    ``finished(record)`` once per episode, in the driver's event loop.
+    """
+
+    async def arun(
+        self,
+        specs: Iterator[EpisodeSpec],
+        todo: int,
+        run_dir: Path,
+        suite: Suite,
+        finished: Callable[[dict[str, Any]], None],
+    ) -> None:
+        """Run ``specs`` into ``run_dir``; see the class docstring."""
+        ...
 
 
-async def run_episode(spec: EpisodeSpec, run_dir: str | Path, trajectories: bool = True) -> dict:
-    """Play one episode, write its trajectory then its record, and return the record."""
-    game = game_spec(spec.game)
-    record = _spec_header(spec)
-    started = time.perf_counter()
-    result = None
-    policies: dict[str, Any] = {}
-    ledger, token = open_ledger()  # what the HTTP backends did for this episode
-    try:
-        seat_policy = make_agent(spec.agent_name, spec.game, spec.policy_seed, spec.agent_options)
-        policies[spec.seat] = seat_policy
-        for seat, opponent in spec.opponents.items():
-            seed = derive_seed(spec.seed, seat)
-            policies[seat] = make_agent(opponent.name, spec.game, seed, opponent.options)
-        for seat, policy in policies.items():  # the seat under test: derive_seed == policy_seed
-            policy.reset(seed=derive_seed(spec.seed, seat))
-        env = make_env(game, spec.max_steps if game.kind == "gym" else None, spec.env_kwargs)
-        try:
-            if game.kind == "gym":
-                result = await play_gym(env, seat_policy, spec.seed, spec.seat)
-            else:
-                result = await play_aec(env, policies, spec.seed, spec.max_steps)
-        finally:
-            env.close()
-    except Exception as exc:  # a failing policy or env must not stop the run
-        record.update(
-            status="failed",
-            # an exception message may quote a URL or header; keys never reach the record
-            error=redact_text(f"{type(exc).__name__}: {exc}"),
-            traceback=redact_text("".join(traceback.format_exception(exc))[-4000:]),
+@dataclass(frozen=True)
+class LocalExecutor:
+    """The default: episodes as asyncio tasks in this process, ``suite.concurrency`` at once.
+
+    LLM calls overlap while one core plays the envs, which is what a run against a model
+    server needs; CPU-bound games gain from more cores only with :class:`RayExecutor`.
+    """
+
+    async def arun(
+        self,
+        specs: Iterator[EpisodeSpec],
+        todo: int,
+        run_dir: Path,
+        suite: Suite,
+        finished: Callable[[dict[str, Any]], None],
+    ) -> None:
+        """Run ``specs`` with ``suite.concurrency`` in flight (see :class:`Executor`)."""
+
+        async def worker() -> None:
+            for spec in specs:  # a shared generator: each spec goes to exactly one worker
+                finished(await run_episode(spec, run_dir, suite.trajectories))
+
+        await asyncio.gather(*(worker() for _ in range(min(suite.concurrency, max(todo, 1)))))
+
+
+def resolve_executor(executor: str | Executor) -> Executor:
+    """The executor ``executor`` names (``"local"``, ``"ray"``), or ``executor`` itself.
+
+    ``"ray"`` is a :class:`RayExecutor` with its defaults (the cluster in ``RAY_ADDRESS`` or a
+    new local one, one worker per CPU); build one yourself for another address or size.
+
+    Raises:
+        ValueError: an unknown name (the message lists the accepted ones).
+        ImportError: ``"ray"`` without Ray installed (the message says what to install).
+    """
+    if executor == "local":
+        return LocalExecutor()
+    if executor == "ray":
+        return RayExecutor()
+    if isinstance(executor, str) or not callable(getattr(executor, "arun", None)):
+        raise ValueError(
+            f"executor must be one of {', '.join(EXECUTORS)} or an object with an arun() "
+            f"method (such as RayExecutor(address=...)), got {executor!r}"
         )
-    else:
-        seat_return = result.returns[spec.seat]
-        final = result.final_info.get(spec.seat, {})
-        record.update(
-            status="ok",
-            error=None,
-            **{"return": seat_return},
-            returns=result.returns,
-            length=result.decisions[spec.seat],
-            total_steps=len(result.steps),
-            score=final.get("score"),
-            rewards=result.rewards[spec.seat],
-            terminated=result.terminated,
-            truncated=result.truncated,
-            illegal_actions=result.illegal.get(spec.seat, 0),
-            outcome=game.outcome(final, seat_return),
-        )
-        if game.multiplayer:
-            record["seat_outcomes"] = {
-                s: game.outcome(result.final_info.get(s, {}), r) for s, r in result.returns.items()
-            }
-    finally:
-        close_ledger(token)
-    for seat, opponent in spec.opponents.items():
-        record["opponent_agents"][seat] = opponent.describe(_model(policies.get(seat)))
-    usage = _drain_usage(policies)
-    if usage:
-        record["usage"] = usage
-    fallbacks = _opponent_fallbacks(usage, spec.opponents)
-    if fallbacks is not None:
-        record["opponent_fallbacks"] = fallbacks
-    llm = ledger.as_dict(_backend_fallbacks(policies, usage))
-    if llm:  # per backend: calls, requests, retries, faults, constraint verdicts, fallbacks
-        record["llm"] = llm
-    record["wall_seconds"] = round(time.perf_counter() - started, 6)
-    if trajectories and result is not None:
-        agents = {spec.seat: spec.agent, **{s: o.label for s, o in spec.opponents.items()}}
-        meta = {k: record[k] for k in ("suite", "seat", "status", "return", "outcome")}
-        # The state after each seat's last action (a step stores the state *before* its
-        # action), so the skill bank also sees what the final action changed.
-        meta["final_predicates"] = {
-            seat: dict(info.get("predicates", {}))
-            for seat, info in result.final_info.items()
-            if isinstance(info, Mapping)
-        }
-        trajectory = Trajectory(spec.episode_id, spec.game, spec.seed, agents, result.steps, meta)
-        path = write_mcap(trajectory_path(run_dir, spec.episode_id), trajectory)
-        record["trajectory"] = str(path.relative_to(run_dir))
-    write_json_atomic(record_path(run_dir, spec.episode_id), record)
-    return record
+    return executor
 
 
 def _existing_record(
@@ -212,27 +178,6 @@ def _existing_record(
     return None
 
 
-def _drain_usage(policies: Mapping[str, Any]) -> dict[str, Any]:
-    """Each LLM seat's usage of the episode (calls, tokens, latency, counters), by seat."""
-    usage = {}
-    for seat, policy in policies.items():
-        drain = getattr(policy, "drain_usage", None)
-        if callable(drain):
-            usage[seat] = drain()
-    return usage
-
-
-def _backend_fallbacks(policies: Mapping[str, Any], usage: Mapping[str, Any]) -> dict[str, int]:
-    """Fallbacks of the episode summed per backend name (seats sharing a backend add up)."""
-    out: dict[str, int] = {}
-    for seat, policy in policies.items():
-        name = _model(policy)
-        counts = usage.get(seat, {}).get("counts") if isinstance(usage.get(seat), Mapping) else None
-        if name is not None and isinstance(counts, Mapping):
-            out[name] = out.get(name, 0) + int(counts.get("fallbacks", 0))
-    return out
-
-
 async def _preflight(suite: Suite, summary: RunSummary, notify: Callable[[str], None]) -> None:
     """Check each distinct agent and opponent of the run once, before its first episode.
 
@@ -255,32 +200,6 @@ async def _preflight(suite: Suite, summary: RunSummary, notify: Callable[[str], 
                 notify(f"preflight: {line}")
 
 
-def _model(policy: Any) -> str | None:
-    """What the policy's chat backend calls itself (``openai:MODEL``), if it has one."""
-    name = getattr(getattr(policy, "backend", None), "name", None)
-    return name if isinstance(name, str) and name else None
-
-
-def _opponent_fallbacks(
-    usage: Mapping[str, Any], opponents: Mapping[str, Any]
-) -> dict[str, int] | None:
-    """Fallbacks and decisions summed over the opponent seats that count them, or None.
-
-    An LLM opponent whose replies never parse plays its deterministic fallback every turn;
-    a win rate against it is a win rate against that fallback, and this says so.
-    """
-    counts = [
-        usage[seat].get("counts") for seat in opponents if isinstance(usage.get(seat), Mapping)
-    ]
-    counts = [c for c in counts if isinstance(c, Mapping)]
-    if not counts:
-        return None
-    return {
-        "fallbacks": sum(int(c.get("fallbacks", 0)) for c in counts),
-        "decisions": sum(int(c.get("decisions", 0)) for c in counts),
-    }
-
-
 def _announce_skips(skipped: dict[str, str], notify: Callable[[str], None]) -> None:
     for game, reason in skipped.items():
         notify(f"SKIPPED {game}: {reason}")
@@ -293,6 +212,7 @@ async def arun_suite(
     retry_failed: bool = False,
     progress: Progress | None = None,
     notify: Callable[[str], None] | None = None,
+    executor: str | Executor = "local",
 ) -> RunSummary:
     """Run every missing episode of ``suite`` into ``run_dir`` with bounded concurrency.
 
@@ -302,7 +222,16 @@ async def arun_suite(
         retry_failed: rerun episodes whose record says ``failed`` (default: keep them).
         progress: where to report finished episodes (default: nothing).
         notify: where loud messages go (skipped games); default stderr.
+        executor: where episodes run: ``"local"`` (asyncio tasks in this process, the
+            default), ``"ray"`` (Ray actors; see :class:`RayExecutor`, which also takes an
+            address and a worker count), or any :class:`Executor`. Every executor makes the
+            same records, resumes and records failures the same way.
+
+    Raises:
+        ValueError: an unknown executor.
+        ImportError: the Ray executor without Ray installed (``pip install 'cosplay[ray]'``).
     """
+    runner = resolve_executor(executor)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     progress = progress or NullProgress()
@@ -357,15 +286,14 @@ async def arun_suite(
     queue = pending(repair=False)
     progress.start(summary.total, summary.resumed)
 
-    async def worker() -> None:
-        for spec in queue:  # a shared generator: each spec goes to exactly one worker
-            record = await run_episode(spec, run_dir, suite.trajectories)
-            summary.ran += 1
-            summary.failed += record["status"] == "failed"
-            progress.advance(record)
+    def finished(record: dict[str, Any]) -> None:
+        summary.ran += 1
+        summary.failed += record["status"] == "failed"
+        progress.advance(record)
 
     try:
-        await asyncio.gather(*(worker() for _ in range(min(suite.concurrency, max(todo, 1)))))
+        if todo:
+            await runner.arun(queue, todo, run_dir, suite, finished)
     finally:
         progress.close()
         await close_loop_resources()  # async HTTP clients of shared LLM backends die with the loop

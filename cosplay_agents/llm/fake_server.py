@@ -109,6 +109,9 @@ class FakeChatServer:
         self._stop = threading.Event()
         self._script = self._as_script(script)
         self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
+        # the stdlib's backlog of 5 drops SYNs when many clients connect at once (a second
+        # each to retry); listen() again only resizes it
+        self._httpd.socket.listen(1024)
         self._httpd.daemon_threads = True
         self._httpd.block_on_close = False  # a sleeping fault must not hold up close()
         self._thread = threading.Thread(
@@ -218,6 +221,9 @@ class FakeChatServer:
 
         class Handler(BaseHTTPRequestHandler):
             protocol_version = "HTTP/1.1"
+            # headers and body go out in two sends: without TCP_NODELAY each reply waits
+            # ~40 ms for the client's delayed ACK, on top of any injected latency
+            disable_nagle_algorithm = True
 
             def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
                 """Keep test output quiet; the request log is the record."""

@@ -255,7 +255,7 @@ class OpenAIBackend:
                 Request(route="models"),
             )  # fmt: skip
         finally:
-            self._account(tally)
+            self._account(tally, episode=False)
         return self._keep_models(page)
 
     async def alist_models(self) -> list[str]:
@@ -270,7 +270,7 @@ class OpenAIBackend:
         try:
             page = await self._retry.arun(send, tally, Request(route="models"))
         finally:
-            self._account(tally)
+            self._account(tally, episode=False)
         return self._keep_models(page)
 
     def close(self) -> None:
@@ -361,12 +361,12 @@ class OpenAIBackend:
         self._models = tuple(ids)
         return ids
 
-    def _account(self, tally: CallTally) -> None:
-        """Add a call's tally to the run's totals and to the episode's ledger."""
+    def _account(self, tally: CallTally, episode: bool = True) -> None:
+        """Count a call in the run's totals and (but a model listing) in the episode's ledger."""
         if not (tally.requests or tally.calls):
             return
         self.stats.add(tally)
-        ledger = current_ledger()
+        ledger = current_ledger() if episode else None
         if ledger is not None:
             ledger.add(self.name, tally)
 
@@ -381,8 +381,5 @@ def _request_headers(api_key: str | None, headers: Mapping[str, str]) -> dict[st
 
 def _deltas(chunk: Any) -> list[str]:
     """The text a stream chunk adds to sample 0."""
-    return [
-        str(c.delta.content)
-        for c in chunk.choices or []
-        if int(getattr(c, "index", 0) or 0) == 0 and c.delta is not None and c.delta.content
-    ]
+    first = [c for c in chunk.choices or [] if int(getattr(c, "index", 0) or 0) == 0]
+    return [str(c.delta.content) for c in first if c.delta is not None and c.delta.content]
