@@ -10,6 +10,7 @@ agent.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Generator, Mapping
 from typing import Any
 
@@ -22,7 +23,7 @@ __all__ = ["ChatDriven", "Decision"]
 Decision = Generator[ChatRequest, ChatResult, Any]
 
 
-class ChatDriven:
+class ChatDriven(ABC):
     """A policy whose decisions are :data:`Decision` generators, served over ``backend``.
 
     Subclasses set ``backend`` and ``meter`` and define :meth:`_decide` (the decision) and
@@ -32,11 +33,13 @@ class ChatDriven:
     backend: ChatBackend
     meter: UsageMeter
 
+    @abstractmethod
     def _decide(self, observation: Any, info: Mapping[str, Any]) -> Decision:
-        raise NotImplementedError
+        """The decision for ``observation``: yields requests, returns the action."""
 
+    @abstractmethod
     def _call(self, request: ChatRequest) -> dict[str, Any]:
-        raise NotImplementedError
+        """The ``chat``/``achat`` keyword arguments of ``request``."""
 
     def act(self, observation: Any, info: Mapping[str, Any]) -> Any:
         """Choose an action (blocking backend calls)."""
