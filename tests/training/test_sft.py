@@ -171,3 +171,28 @@ def test_the_sft_memory_benchmark_runs_every_configuration() -> None:
     ]  # fmt: skip
     assert len({round(float(loss), 3) for _, loss in rows}) == 1  # the same update in each
     assert "peak RSS old/default:" in out
+
+
+def test_minibatch_sets_the_examples_per_forward_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Four examples, batch 4: minibatch 1 runs four passes of one, minibatch 4 one of four."""
+    torch = pytest.importorskip("torch")
+    from cosplay_agents.training import sft
+    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.models import tiny_causal_lm
+
+    torch.set_num_threads(1)
+    widths: list[int] = []
+    real = sft._reply_loss
+
+    def counting(model, ids, attn, labels):  # noqa: ANN001, ANN202
+        widths.append(int(ids.shape[0]))
+        return real(model, ids, attn, labels)
+
+    monkeypatch.setattr(sft, "_reply_loss", counting)
+    examples = [sft.SFTExample("action_taking", f"Board {i}", "ACTION: up") for i in range(4)]
+    model, tok = tiny_causal_lm(seed=0)
+    am = AdapterModel(model, tok, settings=LoraSettings(r=4, alpha=8, dropout=0.0))
+    for minibatch, expected in ((1, [1, 1, 1, 1]), (4, [4]), (3, [3, 1])):
+        widths.clear()
+        sft.train_sft(am, examples, sft.SFTConfig(epochs=1, batch_size=4, minibatch=minibatch))
+        assert widths == expected, minibatch
