@@ -5,10 +5,16 @@ play. It yields the SFT examples of every adapter: the decision adapters' from t
 replies in the agent's format (plus any recorded teacher trajectories), the skill-bank
 adapters' from the deterministic bank pipeline run over the same episodes, and the bank that
 pipeline built, which seeds the run so its bank stages have skills from iteration 1.
+
+The retrieval adapter needs a second teacher pass: the first plays without a bank (the bank
+is built from its episodes), so it never chooses a skill. The second replays the same seeds
+with that bank, and at every skill choice the teacher answers with the retriever's top pick
+in the selection format, so all five adapters have cold-start data.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from cosplay_agents.baselines import make_baseline
@@ -54,11 +60,12 @@ def cold_start_data(cfg: CoevolveConfig, max_steps: int | None) -> ColdStartData
     """Play ``cfg.sft_episodes`` scripted-teacher episodes and turn them into SFT data."""
     seeds = teacher_seeds(cfg.sft_episodes)
 
-    def teacher(seed: int, k: int) -> TeacherAgent:
+    def teacher(seed: int, k: int, bank: SkillBank | None = None) -> TeacherAgent:
         agent = SkillAgent(
             TeacherBackend(cfg.adapters),
             cfg.game,
-            skills="none",
+            bank=bank,
+            skills="none" if bank is None else "bank",
             use_adapters=True,
             adapters=cfg.adapters,
             max_view_chars=cfg.max_view_chars,
@@ -85,4 +92,29 @@ def cold_start_data(cfg: CoevolveConfig, max_steps: int | None) -> ColdStartData
             env_kwargs=cfg.env_kwargs,
         )
         data.examples += bank_examples
+        data.examples += _retrieval_examples(cfg, teacher, seeds, max_steps, data.bank)
     return data
+
+
+def _retrieval_examples(
+    cfg: CoevolveConfig,
+    teacher: Callable[[int, int, SkillBank | None], TeacherAgent],
+    seeds: list[int],
+    max_steps: int | None,
+    bank: SkillBank | None,
+) -> list[SFTExample]:
+    """The retrieval adapter's examples: the teacher's episodes replayed with ``bank``.
+
+    Only the skill-selection calls are kept; the action calls of this pass repeat the first
+    pass's moves (the teacher is deterministic per seed) and would double the action
+    adapter's data for nothing but a skill block.
+    """
+    if bank is None or not bank.active_skills():
+        return []
+    episodes = play_episodes(
+        cfg.game, lambda s, k: teacher(s, k, bank), seeds, max_steps, env_kwargs=cfg.env_kwargs
+    )
+    trajectories = [
+        episode_trajectory(f"teacher-bank-{e.seed}", cfg.game, e, "scripted") for e in episodes
+    ]
+    return examples_from_trajectories(trajectories, adapters=cfg.adapters, functions=("retrieval",))

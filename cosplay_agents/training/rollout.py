@@ -284,7 +284,8 @@ class TeacherBackend:
 
     def chat(self, messages: Sequence[Mapping[str, str]], **options: Any) -> ChatResult:
         """The reply queued for this call's purpose (action by default)."""
-        text = messages[-1]["content"] if messages else ""
+        # The reply format is stated in the system message, so every message is read.
+        text = "\n".join(str(m.get("content", "")) for m in messages)
         purpose = "skill" if "SKILL:" in text and "ACTION:" not in text else "action"
         reply = self.replies.get(purpose, "")
         return ChatResult([reply], Usage(), self.name, options.get("adapter"))
@@ -302,7 +303,8 @@ class TeacherAgent:
 
     The teacher (a scripted baseline, or any stronger policy) picks the action; the reply the
     agent should have given is ``INTENTION: <rule intention>`` then ``ACTION: <its number>``
-    (and ``SKILL: 1``, the top-ranked skill, at a skill choice). ``last_extras`` is the
+    (and ``REASONING: <rule intention>`` then ``SKILL: 1``, the retriever's top-ranked
+    skill, at a skill choice). ``last_extras`` is the
     wrapped agent's, so trajectories look exactly like the agent's own.
     """
 
@@ -330,7 +332,7 @@ class TeacherAgent:
         intention = rule_intention(self.agent.game, dict(info.get("predicates") or {}))
         self.backend.replies = {
             "action": f"INTENTION: {intention}\nACTION: {answer}",
-            "skill": "SKILL: 1",
+            "skill": f"REASONING: {intention}\nSKILL: 1",
         }
         return self.agent.act(observation, info)
 

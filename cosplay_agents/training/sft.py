@@ -22,7 +22,7 @@ with four examples per pass and 4.3 GB with one (2.8 GB with ``activation_checkp
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Collection, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -150,6 +150,7 @@ def examples_from_trajectories(
     trajectories: Iterable[Trajectory],
     adapter: str = str(DEFAULT_ADAPTERS.action),
     adapters: AdapterMap = DEFAULT_ADAPTERS,
+    functions: Collection[str] | None = None,
 ) -> list[SFTExample]:
     """Every recorded (prompt, completion) of the trajectories, as SFT examples.
 
@@ -157,7 +158,8 @@ def examples_from_trajectories(
     one example per model call, for the adapter ``adapters`` names for the call's function
     (an ``action`` call trains the action adapter, a ``skill_selection`` call the retrieval
     adapter) with the exact chat messages; another step with a plain string ``prompt`` and
-    ``completion`` in its extras gives one example for ``adapter``.
+    ``completion`` in its extras gives one example for ``adapter``. ``functions`` keeps
+    only the calls serving those functions (and drops the plain-prompt steps).
     """
     out = []
     for traj in trajectories:
@@ -165,13 +167,15 @@ def examples_from_trajectories(
             record = DecisionRecord.from_extras(step.extras)
             if record is not None:
                 for call in record.calls:
+                    if functions is not None and call.function not in functions:
+                        continue
                     name = adapters.adapter_for(call.function) if call.function else None
                     if name and call.completion:
                         msgs = tuple((m["role"], m["content"]) for m in call.messages)
                         out.append(SFTExample(name, msgs[-1][1], call.completion, messages=msgs))
                 continue
             prompt, reply = step.extras.get("prompt"), step.extras.get("completion")
-            if isinstance(prompt, str) and isinstance(reply, str) and reply:
+            if functions is None and isinstance(prompt, str) and isinstance(reply, str) and reply:
                 out.append(SFTExample(adapter, prompt, reply))
     return out
 
