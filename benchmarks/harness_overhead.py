@@ -41,7 +41,10 @@ class LatencyPolicy:
             self.rng = np.random.default_rng(seed)
 
     def act(self, observation, info):
-        return int(self.rng.choice(legal_action_ids(observation)))
+        # rng.integers, not rng.choice: this stands in for a remote call, so its own CPU
+        # (choice costs ~20 us, a sizeable part of a decision here) should not be measured.
+        legal = legal_action_ids(observation)
+        return int(legal[int(self.rng.integers(len(legal)))])
 
     async def aact(self, observation, info):
         await asyncio.sleep(self.latency)

@@ -20,7 +20,7 @@ from cosplay_agents.core.adapters import (
     FUNCTIONS,
     AdapterMap,
 )
-from cosplay_agents.core.atomic import atomic_path, write_text_atomic
+from cosplay_agents.core.atomic import atomic_path, write_bytes_atomic, write_text_atomic
 from cosplay_agents.core.chat import (
     AuthenticationError,
     BackendError,
@@ -78,5 +78,6 @@ __all__ = [
     "parse_seeds",
     "read_mcap",
     "write_mcap",
+    "write_bytes_atomic",
     "write_text_atomic",
 ]

@@ -13,13 +13,14 @@ follows one policy. Nothing secret is written: the harness refuses or redacts ke
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["FILE_MODE", "atomic_path", "write_text_atomic"]
+__all__ = ["FILE_MODE", "atomic_path", "write_bytes_atomic", "write_text_atomic"]
 
 
 def _creation_mode() -> int:
@@ -54,16 +55,59 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
+#: Makes each temporary name of :func:`write_bytes_atomic` unique within this process.
+_TMP_NUMBERS = itertools.count()
+
+
+def _create_temporary(target: Path) -> tuple[int, str]:
+    """Open a new temporary file beside ``target`` (creating the folder if it is missing).
+
+    The name carries the process id and a per-process number, so no two writers share one;
+    ``O_EXCL`` skips any leftover of a killed process that had the same id.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    while True:
+        tmp = f"{target.parent}{os.sep}.{target.name}.{os.getpid()}-{next(_TMP_NUMBERS)}.tmp"
+        try:
+            return os.open(tmp, flags, 0o666), tmp  # the umask applies: FILE_MODE
+        except FileExistsError:
+            continue
+        except FileNotFoundError:
+            target.parent.mkdir(parents=True, exist_ok=True)
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes, *, fsync: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically and return the path.
+
+    The same guarantee as :func:`atomic_path` with the fewest system calls (open, write,
+    rename), since the harness writes two files per episode from its event loop: no
+    ``mkstemp`` and reopen, no ``chmod`` (the file is created with :data:`FILE_MODE`), and
+    the folder is created only when the first open finds it missing. ``fsync`` flushes the
+    data before the rename, so even a power cut cannot leave an empty file under the name.
+    """
+    target = Path(path)
+    fd, tmp = _create_temporary(target)
+    try:
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            if fsync:
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target
+
+
 def write_text_atomic(path: str | os.PathLike[str], text: str, *, fsync: bool = True) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically and return the path.
 
     ``fsync`` flushes the data to disk before the rename, so even a power cut cannot leave an
     empty file under the final name; records written by the thousand may skip it.
     """
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8") as stream:
-            stream.write(text)
-            if fsync:
-                stream.flush()
-                os.fsync(stream.fileno())
-    return Path(path)
+    return write_bytes_atomic(path, text.encode("utf-8"), fsync=fsync)

@@ -31,7 +31,7 @@ from typing import Any
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from cosplay_agents.core.atomic import atomic_path
+from cosplay_agents.core.atomic import write_bytes_atomic
 from cosplay_envs.core import json_safe
 
 __all__ = [
@@ -229,10 +229,8 @@ def encode_mcap(trajectory: Trajectory) -> bytes:
 
 def write_mcap_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write an encoded trajectory (:func:`encode_mcap`) to ``path`` atomically."""
-    target = Path(path)
-    with atomic_path(target) as tmp:
-        tmp.write_bytes(data)
-    return target
+    # No fsync, like the record written after it: a lost trajectory is simply rerun.
+    return write_bytes_atomic(path, data, fsync=False)
 
 
 def write_mcap(path: str | os.PathLike[str], trajectory: Trajectory) -> Path:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -150,14 +151,21 @@ def _existing_record(
     trajectories: bool,
     repair: bool,
     notify: Callable[[str], None],
+    present: frozenset[str],
 ) -> dict[str, Any] | None:
     """The episode's record if it can be trusted, else None (so the episode is rerun).
+
+    ``present`` names the record files the run folder held when the run started: an episode
+    without one is new and costs no file system call (a fresh run of thousands checks each
+    spec twice).
 
     A bad record (not UTF-8, truncated, missing a field) and the MCAP of an ``ok`` record that
     is missing or does not match it are reported one line each and, when ``repair``, moved
     into ``bad/`` so the rerun writes fresh files and the old ones stay for a look.
     """
     path = record_path(run_dir, spec.episode_id)
+    if path.name not in present:
+        return None
     try:
         record = read_record(path)
     except BadRecord as bad:
@@ -262,10 +270,13 @@ async def arun_suite(
             if s.game not in summary.skipped_games and s.agent not in summary.skipped_agents
         )
 
+    records = record_path(run_dir, "x").parent
+    present = frozenset(os.listdir(records) if records.is_dir() else ())
+
     def pending(repair: bool) -> Iterator[EpisodeSpec]:
         """Episodes to run; ``repair`` (the first pass) moves bad files aside and says so."""
         for spec in runnable():
-            existing = _existing_record(run_dir, spec, suite.trajectories, repair, notify)
+            existing = _existing_record(run_dir, spec, suite.trajectories, repair, notify, present)
             if existing is not None and existing.get("fingerprint") == spec.fingerprint():
                 if not (retry_failed and existing.get("status") == "failed"):
                     continue
