@@ -40,6 +40,7 @@ from functools import partial
 from typing import Any
 
 import openai
+from openai.types.chat import ChatCompletion
 
 from cosplay_agents.core.chat import (
     BackendError,
@@ -52,9 +53,15 @@ from cosplay_agents.core.chat import (
 )
 from cosplay_agents.core.loops import on_loop_close
 from cosplay_agents.llm.planning import CallPlanner, ModelMismatchWarning
+from cosplay_agents.llm.sdk_clients import (
+    REQUESTS_PER_CLIENT,
+    LoopClients,
+    deltas,
+    request_headers,
+)
 from cosplay_agents.llm.stats import BackendStats, CallTally, current_ledger
 from cosplay_agents.llm.transport import Rejected, Request, RetryLoop, classify
-from cosplay_agents.llm.wire import STRUCTURED_MODES, request_params
+from cosplay_agents.llm.wire import STRUCTURED_MODES, request_params, wire_body
 
 __all__ = ["GENERIC_HTTP_OPTIONS", "ModelMismatchWarning", "OpenAIBackend"]
 
@@ -129,7 +136,7 @@ class OpenAIBackend:
         self._retry = RetryLoop(self.base_url, max_retries, backoff_base, backoff_max, seed)
         self._models: tuple[str, ...] | None = None
         self._closers = list(close_hooks)
-        self._headers = _request_headers(api_key, headers or {})
+        self._headers = request_headers(api_key, headers or {})
         self._sdk_args: dict[str, Any] = {
             "base_url": self.base_url,
             "api_key": api_key or "no-key",  # the header itself is removed when there is none
@@ -139,9 +146,9 @@ class OpenAIBackend:
         }
         self._client = openai.OpenAI(**self._sdk_args)
         self._sem = threading.BoundedSemaphore(max_concurrency)
-        self._async: weakref.WeakKeyDictionary[
-            asyncio.AbstractEventLoop, tuple[openai.AsyncOpenAI, asyncio.Semaphore]
-        ] = weakref.WeakKeyDictionary()
+        self._async: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, LoopClients] = (
+            weakref.WeakKeyDictionary()
+        )
 
     # -- public API ---------------------------------------------------------------------
 
@@ -218,7 +225,7 @@ class OpenAIBackend:
                     try:
                         for chunk in chunks:
                             usage = chunk.usage or usage
-                            yield from _deltas(chunk)
+                            yield from deltas(chunk)
                     except openai.OpenAIError as exc:
                         raise self._broken(exc, tally) from exc
             self._meter(usage, options.get("adapter"), start, tally)
@@ -238,7 +245,7 @@ class OpenAIBackend:
                     try:
                         async for chunk in chunks:
                             usage = chunk.usage or usage
-                            for text in _deltas(chunk):
+                            for text in deltas(chunk):
                                 yield text
                     except openai.OpenAIError as exc:
                         raise self._broken(exc, tally) from exc
@@ -303,27 +310,45 @@ class OpenAIBackend:
         async with sem:
             return await self._araw_create(client, params)
 
+    # A plain request goes through the SDK's documented ``client.post`` with the JSON body as
+    # built: ``chat.completions.create`` first re-walks every argument against its TypedDicts,
+    # which cost a third of the driver's CPU per decision at 32 requests in flight. Streams
+    # keep ``create`` for its stream handling.
+
     def _raw_create(self, client: openai.OpenAI, params: dict[str, Any]) -> Any:
-        return client.chat.completions.create(**params, extra_headers=self._headers)
+        if params.get("stream"):
+            return client.chat.completions.create(**params, extra_headers=self._headers)
+        return client.post(
+            "/chat/completions", body=wire_body(params), cast_to=ChatCompletion,
+            options={"headers": self._headers},
+        )  # fmt: skip
 
     async def _araw_create(self, client: openai.AsyncOpenAI, params: dict[str, Any]) -> Any:
-        return await client.chat.completions.create(**params, extra_headers=self._headers)
+        if params.get("stream"):
+            return await client.chat.completions.create(**params, extra_headers=self._headers)
+        return await client.post(
+            "/chat/completions", body=wire_body(params), cast_to=ChatCompletion,
+            options={"headers": self._headers},
+        )  # fmt: skip
 
     def _loop_state(self) -> tuple[openai.AsyncOpenAI, asyncio.Semaphore]:
-        """Return the running loop's client and semaphore (both are bound to their loop)."""
+        """The running loop's next client (round robin) and its semaphore (bound to the loop)."""
         loop = asyncio.get_running_loop()
         state = self._async.get(loop)
         if state is None:
-            client = openai.AsyncOpenAI(**self._sdk_args)
-            state = self._async[loop] = (client, asyncio.Semaphore(self.max_concurrency))
+            count = -(-self.max_concurrency // REQUESTS_PER_CLIENT)
+            clients = [openai.AsyncOpenAI(**self._sdk_args) for _ in range(count)]
+            state = self._async[loop] = LoopClients(
+                clients, asyncio.Semaphore(self.max_concurrency)
+            )
             on_loop_close(self._close_loop_client)
-        return state
+        return state.next_client(), state.semaphore
 
     async def _close_loop_client(self) -> None:
-        """Close the running loop's async client (registered with :func:`on_loop_close`)."""
+        """Close the running loop's async clients (registered with :func:`on_loop_close`)."""
         state = self._async.pop(asyncio.get_running_loop(), None)
-        if state is not None:
-            await state[0].close()
+        for client in state.clients if state is not None else ():
+            await client.close()
 
     def _stream_start(
         self, messages: Sequence[Message], options: Mapping[str, Any]
@@ -369,17 +394,3 @@ class OpenAIBackend:
         ledger = current_ledger() if episode else None
         if ledger is not None:
             ledger.add(self.name, tally)
-
-
-def _request_headers(api_key: str | None, headers: Mapping[str, str]) -> dict[str, Any]:
-    """Per-request headers: our key or none, and no organisation or project from the env."""
-    out: dict[str, Any] = {"OpenAI-Organization": openai.Omit(), "OpenAI-Project": openai.Omit()}
-    if not any(k.lower() == "authorization" for k in headers):
-        out["Authorization"] = f"Bearer {api_key}" if api_key else openai.Omit()
-    return out
-
-
-def _deltas(chunk: Any) -> list[str]:
-    """The text a stream chunk adds to sample 0."""
-    first = [c for c in chunk.choices or [] if int(getattr(c, "index", 0) or 0) == 0]
-    return [str(c.delta.content) for c in first if c.delta is not None and c.delta.content]

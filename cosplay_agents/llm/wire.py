@@ -26,6 +26,7 @@ __all__ = [
     "model_matches",
     "names_missing_model",
     "request_params",
+    "wire_body",
 ]
 
 #: Constraint modes a backend can be configured with (``"none"``: always parse).
@@ -105,6 +106,16 @@ def request_params(
             messages.append({"role": "user", "content": note.strip()})
     if extra:
         body["extra_body"] = extra
+    return body
+
+
+def wire_body(params: Mapping[str, Any]) -> dict[str, Any]:
+    """The JSON body a request of :func:`request_params` sends: ``extra_body`` merged in.
+
+    What the SDK's ``create`` would put on the wire, for callers that post the body directly.
+    """
+    body = {k: v for k, v in params.items() if k != "extra_body"}
+    body.update(params.get("extra_body") or {})
     return body
 
 

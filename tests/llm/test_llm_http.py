@@ -204,19 +204,41 @@ def test_async_concurrency_limit_and_achat(profile):
         assert s.max_in_flight == 3
 
 
+def test_a_wide_backend_spreads_its_requests_over_one_client_per_32(server):
+    backend = OpenAIBackend("m", base_url=server.base_url, max_concurrency=65)
+
+    async def run():
+        replies = await asyncio.gather(*(backend.achat(MSG) for _ in range(6)))
+        (state,) = backend._async.values()
+        return [r.text for r in replies], state.clients, state.turn
+
+    texts, clients, turns = run_owning_loop(run())
+    assert len(texts) == 6 and turns == 6
+    assert len(clients) == 3 and all(c.is_closed() for c in clients)
+    assert len({id(c) for c in clients}) == 3
+
+
+def test_loop_clients_take_turns() -> None:
+    from cosplay_agents.llm.sdk_clients import LoopClients
+
+    clients = LoopClients(["a", "b", "c"], asyncio.Semaphore(1))  # type: ignore[list-item]
+    assert [clients.next_client() for _ in range(7)] == ["a", "b", "c", "a", "b", "c", "a"]
+
+
 def test_async_retries_and_the_loops_client_is_closed(server):
     server.fail_next(502, 2)
     backend = client(server)
 
     async def two_calls():
         first = await backend.achat(MSG)
-        ((sdk, _sem),) = backend._async.values()
-        return first.text, (await backend.achat(MSG)).text, sdk
+        (state,) = backend._async.values()
+        return first.text, (await backend.achat(MSG)).text, state.clients
 
-    first, second, sdk = run_owning_loop(two_calls())
+    first, second, clients = run_owning_loop(two_calls())
     assert (first, second) == ("one", "two two")
     assert len(server.requests) == 4
-    assert sdk.is_closed() and backend._async == {}  # closed before the loop ended
+    assert len(clients) == 1  # max_concurrency 8: one client per 32 requests in flight
+    assert all(c.is_closed() for c in clients) and backend._async == {}  # before the loop ended
     backend.close()
 
 
