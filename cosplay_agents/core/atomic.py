@@ -66,6 +66,7 @@ def _create_temporary(target: Path) -> tuple[int, str]:
     ``O_EXCL`` skips any leftover of a killed process that had the same id.
     """
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    made_folder = False
     while True:
         tmp = f"{target.parent}{os.sep}.{target.name}.{os.getpid()}-{next(_TMP_NUMBERS)}.tmp"
         try:
@@ -73,7 +74,10 @@ def _create_temporary(target: Path) -> tuple[int, str]:
         except FileExistsError:
             continue
         except FileNotFoundError:
+            if made_folder:  # the folder vanished again: say so rather than loop
+                raise
             target.parent.mkdir(parents=True, exist_ok=True)
+            made_folder = True
 
 
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes, *, fsync: bool = True) -> Path:
