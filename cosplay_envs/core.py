@@ -189,6 +189,13 @@ def json_safe(value: Any) -> Any:
     Infos are compared by seed checkers and written into episode records, so they must hold
     only ``dict``/``list``/``str``/``int``/``float``/``bool``/``None``.
     """
+    kind = type(value)
+    if kind is str or kind is int or kind is float or kind is bool or value is None:
+        return value  # exact types first: the ABC check below costs more than the whole walk
+    if kind is dict:
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if kind is list:
+        return [json_safe(v) for v in value]
     if isinstance(value, Mapping):
         return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
