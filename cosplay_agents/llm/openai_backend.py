@@ -137,6 +137,7 @@ class OpenAIBackend:
         self._models: tuple[str, ...] | None = None
         self._closers = list(close_hooks)
         self._headers = request_headers(api_key, headers or {})
+        self._post_options: openai.RequestOptions = {"headers": self._headers}
         self._sdk_args: dict[str, Any] = {
             "base_url": self.base_url,
             "api_key": api_key or "no-key",  # the header itself is removed when there is none
@@ -310,17 +311,19 @@ class OpenAIBackend:
         async with sem:
             return await self._araw_create(client, params)
 
-    # A plain request goes through the SDK's documented ``client.post`` with the JSON body as
-    # built: ``chat.completions.create`` first re-walks every argument against its TypedDicts,
-    # which cost a third of the driver's CPU per decision at 32 requests in flight. Streams
-    # keep ``create`` for its stream handling.
+    # A plain request goes through ``client.post`` (the SDK README's way to send a request
+    # itself; ``openai.RequestOptions`` carries the headers) with the JSON body as built:
+    # ``chat.completions.create`` first re-walks every argument against its TypedDicts, which
+    # cost a third of the driver's CPU per decision at 32 requests in flight and adds nothing
+    # to a body that is already plain JSON (``tests/llm`` checks the bodies on the wire).
+    # Streams keep ``create`` for its stream handling.
 
     def _raw_create(self, client: openai.OpenAI, params: dict[str, Any]) -> Any:
         if params.get("stream"):
             return client.chat.completions.create(**params, extra_headers=self._headers)
         return client.post(
             "/chat/completions", body=wire_body(params), cast_to=ChatCompletion,
-            options={"headers": self._headers},
+            options=self._post_options,
         )  # fmt: skip
 
     async def _araw_create(self, client: openai.AsyncOpenAI, params: dict[str, Any]) -> Any:
@@ -328,7 +331,7 @@ class OpenAIBackend:
             return await client.chat.completions.create(**params, extra_headers=self._headers)
         return await client.post(
             "/chat/completions", body=wire_body(params), cast_to=ChatCompletion,
-            options={"headers": self._headers},
+            options=self._post_options,
         )  # fmt: skip
 
     def _loop_state(self) -> tuple[openai.AsyncOpenAI, asyncio.Semaphore]:
