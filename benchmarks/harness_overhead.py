@@ -22,11 +22,15 @@ import tempfile
 import time
 
 import numpy as np
+from scaling import steady_rate
 
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.harness.agents import register_agent
 from cosplay_agents.harness.runner import arun_suite
 from cosplay_agents.harness.suite import parse_suite
+
+#: When each decision's wait ended, in the run being measured (for the steady rate).
+DECISION_TIMES: list[float] = []
 
 
 class LatencyPolicy:
@@ -48,13 +52,16 @@ class LatencyPolicy:
 
     async def aact(self, observation, info):
         await asyncio.sleep(self.latency)
+        DECISION_TIMES.append(time.perf_counter())
         return self.act(observation, info)
 
 
 def measure(
     concurrency: int, latency: float, steps: int, rounds: int
-) -> tuple[float, float, float, float]:
-    """Return (achieved decisions/s, ideal decisions/s, CPU s per decision, CPU s / wall s)."""
+) -> tuple[float, float, float, float, float]:
+    """Return decisions/s (whole run), ideal decisions/s, CPU s per decision, CPU s / wall s,
+    and the steady decisions/s (middle 80% of the decisions, as ``scaling.py`` measures)."""
+    DECISION_TIMES.clear()
     episodes = concurrency * rounds
     suite = parse_suite(
         {
@@ -73,7 +80,8 @@ def measure(
 
         decisions = sum(r["length"] for r in iter_records(run_dir))
     # Episodes can end early (a full board); the ideal counts the same decisions at C / L.
-    return decisions / wall, concurrency / latency, cpu / decisions, cpu / wall
+    steady = steady_rate(DECISION_TIMES)
+    return decisions / wall, concurrency / latency, cpu / decisions, cpu / wall, steady
 
 
 def main() -> None:
@@ -89,11 +97,11 @@ def main() -> None:
     measure(1, 0.001, 2, 1)
     print(f"latency L = {args.latency * 1000:.0f} ms, {args.steps} steps/episode, 2048 env")
     header = f"{'C':>5} {'achieved/s':>12} {'ideal C/L':>10} {'ratio':>7}"
-    print(f"{header} {'cpu/dec':>9} {'loop busy':>10}")
+    print(f"{header} {'cpu/dec':>9} {'loop busy':>10} {'steady ratio':>13}")
     for c in args.concurrency:
-        achieved, ideal, cpu, busy = measure(c, args.latency, args.steps, args.rounds)
+        achieved, ideal, cpu, busy, steady = measure(c, args.latency, args.steps, args.rounds)
         print(f"{c:>5} {achieved:>12.1f} {ideal:>10.1f} {achieved / ideal:>7.1%} "
-              f"{cpu * 1e3:>7.3f}ms {busy:>10.0%}")  # fmt: skip
+              f"{cpu * 1e3:>7.3f}ms {busy:>10.0%} {steady / ideal:>13.1%}")  # fmt: skip
 
 
 if __name__ == "__main__":
