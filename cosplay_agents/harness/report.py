@@ -30,26 +30,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cosplay_agents.harness import aggregate as _aggregate
 from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, GAMES
 from cosplay_agents.harness.plots import plot_tables
 from cosplay_agents.harness.records import iter_records
+from cosplay_agents.harness.report_tables import (
+    Values,
+    fallback_table,
+    keyed_table,
+    main_table,
+    summary_table,
+)
 from cosplay_agents.harness.skills_report import find_banks, skill_tables
 from cosplay_agents.harness.stats import Bounds, Summary, summarize
-from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
+from cosplay_agents.harness.tables import Table, to_csv, to_latex, to_markdown
 
 __all__ = ["Report", "build_report", "build_tables", "own_counts"]
 
-_SINGLE = ("2048", "tetris", "candy", "mario")
-#: The row whose per-game means "Norm." divides by.
-_BASELINE = "scripted"
-_MAIN_CAPTION = (
-    "Performance across game categories (mean ± 95% CI, n episodes). Avg. is the paper's raw "
-    "mean of the single-player rewards; Norm. is the mean over those games of the reward as % "
-    f"of the {_BASELINE} baseline's in this run."
-)
 _RENDERERS = {"md": to_markdown, "csv": to_csv, "tex": to_latex}
 
 
@@ -124,19 +121,9 @@ class _Against:
         return f"Opponents: {'; '.join(rows)}."
 
 
-class _Values:
-    """Values per (agent, key), in agent first-seen order."""
-
-    def __init__(self) -> None:
-        self.data: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-
-    def add(self, agent: str, key: str, value: float) -> None:
-        self.data[agent][key].append(value)
-
-
 def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tuple[dict, int]:
     """Aggregate records into the tables; returns ``(tables, n_failed)``."""
-    main, avalon, diplomacy, summary = _Values(), _Values(), _Values(), _Values()
+    main, avalon, diplomacy, summary = Values(), Values(), Values(), Values()
     against = {"avalon": _Against(), "diplomacy": _Against()}
     fallbacks: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     failed = 0
@@ -177,8 +164,8 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
 
     win, centres = GAMES["avalon"].bounds, GAMES["diplomacy"].bounds
     tables = {
-        "main": _main_table(main, cell),
-        "avalon": _keyed_table(
+        "main": main_table(main, cell),
+        "avalon": keyed_table(
             "avalon",
             "Per-role win rates for Avalon (%), 95% CI.",
             [(r, r.capitalize(), "Win Rate", side.capitalize()) for r, side in AVALON_ROLES.items()]
@@ -190,7 +177,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             supergroups=(("Avalon", 6), ("Overall", 1)),
             note=against["avalon"].note(),
         ),
-        "diplomacy": _keyed_table(
+        "diplomacy": keyed_table(
             "diplomacy",
             "Per-power mean supply centers (SC) for Diplomacy, 95% CI.",
             [(p, p.capitalize(), "Mean SC", "Diplomacy") for p in DIPLOMACY_POWERS]
@@ -200,8 +187,8 @@ def build_tables(records: Iterable[Mapping[str, Any]], method: str = "t") -> tup
             decimals=2,
             note=against["diplomacy"].note(),
         ),
-        "summary": _summary_table(summary, cell),
-        "fallbacks": _fallback_table(fallbacks),
+        "summary": summary_table(summary, cell),
+        "fallbacks": fallback_table(fallbacks),
     }
     return tables, failed
 
@@ -212,128 +199,6 @@ def own_counts(record: Mapping[str, Any]) -> Mapping[str, Any] | None:
     seat = usage.get(str(record.get("seat"))) if isinstance(usage, Mapping) else None
     counts = seat.get("counts") if isinstance(seat, Mapping) else None
     return counts if isinstance(counts, Mapping) and "decisions" in counts else None
-
-
-def _fallback_table(counts: Mapping[str, list[int]]) -> Table:
-    """Per LLM row and game: decisions, fallbacks and their rate, pooled over episodes."""
-    columns = [
-        Column("decisions", "Decisions", "", decimals=0),
-        Column("fallbacks", "Fallbacks", "", decimals=0),
-        Column("rate", "Fallback", "Rate (%)"),
-    ]
-    caption = (
-        "Decisions whose reply was replaced by the rule-based fallback (the agent's own seats, "
-        "pooled over episodes): a high rate means the fallback, not the model, played."
-    )
-    table = Table("fallbacks", caption, columns, highlight=False, show_n=False)
-    for label, (fell_back, decisions) in counts.items():
-        rate = 100.0 * fell_back / decisions if decisions else None
-        cells = {"decisions": float(decisions), "fallbacks": float(fell_back), "rate": rate}
-        table.rows.append((label, cells))
-    return table
-
-
-def _main_table(values: _Values, cell: Any) -> Table:
-    columns = [
-        Column(g, GAMES[g].title, "Reward", "Single-Player") for g in ("2048", "tetris", "candy")
-    ]
-    columns += [
-        Column("mario", "Super Mario Bros", "Reward", "Single-Player"),
-        Column("avg", "Avg.", "Reward", "Single-Player"),
-        Column("norm", "Norm.", f"% {_BASELINE.capitalize()}", "Single-Player"),
-        Column("avalon", "Avalon", "Win Rate", "Multi-Player"),
-        Column("diplomacy", "Diplomacy", "Mean SC", "Multi-Player", decimals=2),
-    ]
-    table = Table("main", _MAIN_CAPTION, columns)
-    # "Avg." and "Norm." are over the single-player games of the run; a row that skipped one
-    # of them (an LLM agent on a reduced budget) shows "-" rather than an average over fewer.
-    played = [g for g in _SINGLE if any(per_game.get(g) for per_game in values.data.values())]
-    rows = {
-        agent: {
-            key: cell(per_game.get(key), GAMES[key].bounds, GAMES[key].metric == "Win Rate")
-            for key in GAMES
-        }
-        for agent, per_game in values.data.items()
-    }
-    baseline = rows.get(_BASELINE, {})
-    for agent, cells in rows.items():
-        singles = [cells[g].mean for g in played if cells.get(g) is not None]
-        complete = bool(singles) and len(singles) == len(played)
-        cells["avg"] = float(np.mean(singles)) if complete else None
-        cells["norm"] = _normalised(cells, baseline, played) if complete else None
-        table.rows.append((agent, cells))
-    return table
-
-
-def _normalised(
-    cells: Mapping[str, Any], baseline: Mapping[str, Any], games: list[str]
-) -> float | None:
-    """Mean over ``games`` of ``100 * mean / baseline mean``; None without a positive baseline.
-
-    A ratio to a baseline of 0 or below (Mario's reward can be negative) has no meaning, so
-    such a game leaves the cell empty rather than averaged over fewer games.
-    """
-    ratios = []
-    for game in games:
-        base = baseline.get(game)
-        if base is None or base.mean <= 0:
-            return None
-        ratios.append(100.0 * cells[game].mean / base.mean)
-    return float(np.mean(ratios)) if ratios else None
-
-
-def _keyed_table(
-    name: str,
-    caption: str,
-    spec: list[tuple[str, str, str, str]],
-    values: _Values,
-    cell: Any,
-    order: list[str] | None = None,
-    decimals: int = 1,
-    supergroups: tuple[tuple[str, int], ...] = (),
-    note: str = "",
-) -> Table:
-    by_key = {
-        key: Column(key, title, metric, group, decimals) for key, title, metric, group in spec
-    }
-    keys = order or [key for key, *_ in spec]
-    columns = [by_key[k] for k in keys]
-    table = Table(name, caption, columns, supergroups=supergroups, note=note)
-    for agent, per_key in values.data.items():
-        table.rows.append((agent, {k: cell(per_key.get(k)) for k in keys}))
-    return table
-
-
-def _summary_table(values: _Values, cell: Any) -> Table:
-    columns = [
-        Column("episodes", "Episodes", "", decimals=0),
-        Column("failed", "Failed", "", decimals=0),
-        Column("return", "Return", ""),
-        Column("score", "Score", ""),
-        Column("length", "Length", ""),
-    ]
-    table = Table(
-        "summary",
-        "Episodes per agent and game (mean ± 95% CI).",
-        columns,
-        highlight=False,
-        show_n=False,  # the Episodes column is the n
-    )
-    for agent, per_key in values.data.items():
-        for game in GAMES:
-            returns = per_key.get(f"{game}:return", [])
-            n_failed = len(per_key.get(f"{game}:failed", []))
-            if not returns and not n_failed:
-                continue
-            cells = {
-                "episodes": float(len(returns)),
-                "failed": float(n_failed),
-                "return": cell(returns),
-                "score": cell(per_key.get(f"{game}:score")),
-                "length": cell(per_key.get(f"{game}:length"), (0.0, None)),
-            }
-            table.rows.append((f"{agent} / {game}", cells))
-    return table
 
 
 def _read_skipped(path: Path, bad: list[str]) -> dict[str, str]:

@@ -31,12 +31,13 @@ import itertools
 import json
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 from cosplay_agents.llm.fake_lora import LORA_ROUTES, LoraRegistry
 from cosplay_agents.llm.fake_profiles import PROFILES, ServerProfile, profile_named
+from cosplay_agents.llm.fake_wire import send_json, send_stream, send_text, structured_options
 
 __all__ = ["PROFILES", "FakeChatServer", "Script", "ServerProfile"]
 
@@ -201,7 +202,7 @@ class FakeChatServer:
     def _replies(self, body: dict[str, Any]) -> list[tuple[str, str]]:
         """``(text, finish_reason)`` per sample, as the profile would answer."""
         messages = list(body.get("messages") or [])
-        options = _structured_options(body)
+        options = structured_options(body)
         if options is not None and options[0] not in self.profile.honours:
             options = None  # ignored: the model's own words come back
         samples = int(body.get("n") or 1) if self.profile.n else 1
@@ -275,39 +276,39 @@ class FakeChatServer:
             if fault.retry_after is not None:
                 headers["Retry-After"] = str(fault.retry_after)
             payload = fault.body or profile.error(f"injected fault {fault.status}", fault.status)
-            return _send_json(handler, fault.status, payload, headers)
+            return send_json(handler, fault.status, payload, headers)
         if self.api_key is not None:
             if handler.headers.get("Authorization") != f"Bearer {self.api_key}":
-                return _send_json(handler, 401, profile.error("Incorrect API key provided", 401))
+                return send_json(handler, 401, profile.error("Incorrect API key provided", 401))
         path = handler.path.split("?")[0].rstrip("/")
         served = self.models[:1] if profile.pinned else self.models + self.loras.names()
         if body is None:
             if path == "/v1/models":
                 data = [{"id": m, "object": "model", "owned_by": "cosplay"} for m in self.models]
                 data = data[:1] if profile.pinned else data + self.loras.cards(self.models[0])
-                return _send_json(handler, 200, {"object": "list", "data": data})
-            return _send_json(handler, 404, profile.error(f"no route GET {path}", 404))
+                return send_json(handler, 200, {"object": "list", "data": data})
+            return send_json(handler, 404, profile.error(f"no route GET {path}", 404))
         if path in LORA_ROUTES:
             status, answer = self.loras.handle(path, body)
             if isinstance(answer, str):
-                return _send_text(handler, status, answer)
-            return _send_json(handler, status, answer)
+                return send_text(handler, status, answer)
+            return send_json(handler, status, answer)
         if path != "/v1/chat/completions":
-            return _send_json(handler, 404, profile.error(f"no route POST {path}", 404))
+            return send_json(handler, 404, profile.error(f"no route POST {path}", 404))
         if body.get("_invalid") or not isinstance(body.get("messages"), list):
-            return _send_json(handler, 400, profile.error("body must be JSON with 'messages'", 400))
+            return send_json(handler, 400, profile.error("body must be JSON with 'messages'", 400))
         unexpected = profile.unexpected(body)
         if unexpected:
             message = f"Unexpected fields in the request: {set(unexpected)}"
-            return _send_json(handler, 422, profile.error(message, 422))
+            return send_json(handler, 422, profile.error(message, 422))
         model = str(body.get("model"))
         if model not in served:
             status, text = profile.missing_model
             message = text.format(model=model, served=served[0] if served else "")
-            return _send_json(handler, status, profile.error(message, status))
-        if self.reject_structured and _structured_options(body) is not None:
+            return send_json(handler, status, profile.error(message, status))
+        if self.reject_structured and structured_options(body) is not None:
             message = "structured output is not supported"
-            return _send_json(handler, 400, profile.error(message, 400))
+            return send_json(handler, 400, profile.error(message, 400))
         replies = self._replies(body)
         prompt = profile.prompt_tokens(body["messages"])
         written = sum(profile.count(text) for text, _ in replies)
@@ -315,7 +316,7 @@ class FakeChatServer:
                  "total_tokens": prompt + written}  # fmt: skip
         model = self._answer_model(model)
         if body.get("stream"):
-            return _send_stream(handler, model, replies, usage, body, profile.done)
+            return send_stream(handler, model, replies, usage, body, profile.done)
         choices = [
             {"index": i, "message": {"role": "assistant", "content": text}, "finish_reason": why}
             for i, (text, why) in enumerate(replies)
@@ -328,84 +329,4 @@ class FakeChatServer:
             "choices": choices,
             "usage": usage,
         }
-        _send_json(handler, 200, completion)
-
-
-def _structured_options(body: Mapping[str, Any]) -> tuple[str, list[str]] | None:
-    """``("json_schema" | "guided_choice", allowed)`` if the body asks for constrained output."""
-    guided = body.get("guided_choice")
-    if isinstance(guided, list) and guided:
-        return "guided_choice", [str(g) for g in guided]
-    fmt = body.get("response_format")
-    if isinstance(fmt, Mapping) and fmt.get("type") == "json_schema":
-        schema = (fmt.get("json_schema") or {}).get("schema") or {}
-        enum = ((schema.get("properties") or {}).get("choice") or {}).get("enum")
-        if isinstance(enum, list) and enum:
-            return "json_schema", [str(e) for e in enum]
-    return None
-
-
-def _send_json(
-    handler: BaseHTTPRequestHandler,
-    status: int,
-    payload: Any,
-    headers: Mapping[str, str] | None = None,
-) -> None:
-    data = json.dumps(payload).encode()
-    handler.send_response(status)
-    handler.send_header("Content-Type", "application/json")
-    handler.send_header("Content-Length", str(len(data)))
-    for key, value in (headers or {}).items():
-        handler.send_header(key, value)
-    handler.end_headers()
-    handler.wfile.write(data)
-
-
-def _send_text(handler: BaseHTTPRequestHandler, status: int, text: str) -> None:
-    """A plain-text answer (vLLM's LoRA routes answer success this way)."""
-    data = text.encode()
-    handler.send_response(status)
-    handler.send_header("Content-Type", "text/plain; charset=utf-8")
-    handler.send_header("Content-Length", str(len(data)))
-    handler.end_headers()
-    handler.wfile.write(data)
-
-
-def _send_stream(
-    handler: BaseHTTPRequestHandler,
-    model: str,
-    replies: list[tuple[str, str]],
-    usage: dict[str, int],
-    body: Mapping[str, Any],
-    done: bool,
-) -> None:
-    """Server-sent events: word-sized deltas per sample, finish chunks, usage, ``[DONE]``.
-
-    Without ``done`` the stream just ends after the usage chunk, as ``transformers serve``'s.
-    """
-    handler.send_response(200)
-    handler.send_header("Content-Type", "text/event-stream")
-    handler.send_header("Cache-Control", "no-cache")
-    handler.send_header("Connection", "close")
-    handler.end_headers()
-    handler.close_connection = True
-
-    def event(choices: list[dict[str, Any]], extra: Mapping[str, Any] | None = None) -> None:
-        chunk = {"id": "chatcmpl-fake", "object": "chat.completion.chunk", "model": model}
-        chunk["choices"] = choices
-        chunk.update(extra or {})
-        handler.wfile.write(f"data: {json.dumps(chunk)}\n\n".encode())
-        handler.wfile.flush()
-
-    for i, (reply, why) in enumerate(replies):
-        event([{"index": i, "delta": {"role": "assistant", "content": ""}}])
-        pieces = reply.split(" ")
-        for j, piece in enumerate(pieces):
-            text = piece if j == len(pieces) - 1 else piece + " "
-            event([{"index": i, "delta": {"content": text}, "finish_reason": None}])
-        event([{"index": i, "delta": {}, "finish_reason": why}])
-    if (body.get("stream_options") or {}).get("include_usage"):
-        event([], {"usage": usage})
-    if done:
-        handler.wfile.write(b"data: [DONE]\n\n")
-        handler.wfile.flush()
+        send_json(handler, 200, completion)
