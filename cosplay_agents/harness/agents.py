@@ -123,14 +123,12 @@ def registered_factories(names: Iterable[str]) -> dict[str, AgentFactory]:
 
 
 def install_factories(factories: Mapping[str, AgentFactory]) -> None:
-    """Register ``factories`` in this process, replacing what differs (a worker's start).
+    """Register ``factories`` in this process, replacing any of the same name (a worker's start).
 
     Only the factory travels: option checks, availability and preflights run where the suite
     is loaded, before any episode is sent anywhere.
     """
-    for name, factory in factories.items():
-        if _REGISTRY.get(name) is not factory:
-            _REGISTRY[name] = factory
+    _REGISTRY.update(factories)
 
 
 def check_agent_name(name: str) -> None:

@@ -40,6 +40,7 @@ __all__ = [
     "move_aside",
     "read_record",
     "record_path",
+    "records_dir",
     "trajectory_path",
     "write_json_atomic",
 ]
@@ -50,7 +51,12 @@ RECORD_VERSION = 1
 
 def record_path(run_dir: str | os.PathLike[str], episode_id: str) -> Path:
     """Where the record of ``episode_id`` lives."""
-    return Path(run_dir) / "records" / f"{episode_id}.json"
+    return records_dir(run_dir) / f"{episode_id}.json"
+
+
+def records_dir(run_dir: str | os.PathLike[str]) -> Path:
+    """The folder of a run's records (one JSON file per episode)."""
+    return Path(run_dir) / "records"
 
 
 def trajectory_path(run_dir: str | os.PathLike[str], episode_id: str) -> Path:
@@ -167,7 +173,7 @@ def iter_records(
     A bad record is passed to ``on_bad`` (the report lists them; default: skipped) and never
     stops the others.
     """
-    folder = Path(run_dir) / "records"
+    folder = records_dir(run_dir)
     if not folder.is_dir():
         return
     for path in sorted(folder.glob("*.json")):

@@ -45,6 +45,7 @@ from cosplay_agents.harness.records import (
     move_aside,
     read_record,
     record_path,
+    records_dir,
     trajectory_path,
     write_json_atomic,
 )
@@ -270,7 +271,7 @@ async def arun_suite(
             if s.game not in summary.skipped_games and s.agent not in summary.skipped_agents
         )
 
-    records = record_path(run_dir, "x").parent
+    records = records_dir(run_dir)
     present = frozenset(os.listdir(records) if records.is_dir() else ())
 
     def pending(repair: bool) -> Iterator[EpisodeSpec]:
