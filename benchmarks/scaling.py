@@ -94,8 +94,8 @@ def serve(latency_s: float) -> None:
         for _command in sys.stdin:
             server.reset_log()  # the log holds every prompt: keep it from growing
             arrivals, server.arrivals = server.arrivals, []
-            times = os.times()
-            print(json.dumps({"cpu_s": times.user + times.system, "arrivals": arrivals,
+            # process_time, not os.times: clock ticks (10 ms) read a short run's CPU as 0
+            print(json.dumps({"cpu_s": time.process_time(), "arrivals": arrivals,
                               "connections": server.connections}), flush=True)  # fmt: skip
 
 

@@ -45,7 +45,9 @@ from cosplay_agents.llm.stats import close_ledger, open_ledger
 __all__ = [
     "TIMING_FIELDS",
     "EpisodeOutput",
+    "PlayedEpisode",
     "failed_record",
+    "play",
     "play_episode",
     "run_episode",
     "without_timings",
@@ -64,6 +66,24 @@ class EpisodeOutput:
 
     record: dict[str, Any]
     mcap: bytes | None = None
+
+
+@dataclass(frozen=True)
+class PlayedEpisode:
+    """An episode just played: its record and trajectory, the trajectory not yet encoded.
+
+    Encoding is a separate step (:meth:`output`) so that an executor can start a slot's next
+    episode first and encode when its event loop has a moment (the local executor does); the
+    record is final either way.
+    """
+
+    record: dict[str, Any]
+    trajectory: Trajectory | None = None
+
+    def output(self) -> EpisodeOutput:
+        """The record and the trajectory's MCAP bytes (:func:`encode_mcap`), ready to write."""
+        mcap = None if self.trajectory is None else encode_mcap(self.trajectory)
+        return EpisodeOutput(self.record, mcap)
 
 
 def spec_header(spec: EpisodeSpec) -> dict[str, Any]:
@@ -103,10 +123,16 @@ def failed_record(spec: EpisodeSpec, exc: BaseException) -> dict[str, Any]:
 
 
 async def play_episode(spec: EpisodeSpec, trajectories: bool = True) -> EpisodeOutput:
-    """Play one episode and return its record and trajectory (nothing is written).
+    """Play one episode and return its record and encoded trajectory (nothing is written)."""
+    return (await play(spec, trajectories)).output()
+
+
+async def play(spec: EpisodeSpec, trajectories: bool = True) -> PlayedEpisode:
+    """Play one episode and return its record and trajectory, unencoded (nothing is written).
 
     A policy or env that raises makes a ``failed`` record (see :func:`failed_record`); it
-    never propagates, so one broken episode cannot stop a run.
+    never propagates, so one broken episode cannot stop a run. ``wall_seconds`` is the play
+    alone, whoever encodes and writes the episode afterwards.
     """
     game = game_spec(spec.game)
     started = time.perf_counter()
@@ -166,12 +192,12 @@ async def play_episode(spec: EpisodeSpec, trajectories: bool = True) -> EpisodeO
     llm = ledger.as_dict(_backend_fallbacks(policies, usage))
     if llm:  # per backend: calls, requests, retries, faults, constraint verdicts, fallbacks
         record["llm"] = llm
-    mcap = None
+    trajectory = None
     if trajectories and result is not None:
-        mcap = encode_mcap(_trajectory(spec, record, result))
+        trajectory = _trajectory(spec, record, result)
         record["trajectory"] = trajectory_path(".", spec.episode_id).as_posix()
     record["wall_seconds"] = round(time.perf_counter() - started, 6)
-    return EpisodeOutput(record, mcap)
+    return PlayedEpisode(record, trajectory)
 
 
 def write_episode(run_dir: str | Path, output: EpisodeOutput) -> dict[str, Any]:

@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 from cosplay_agents.core.loops import close_loop_resources
 from cosplay_agents.harness.agents import agent_availability, agent_preflight
-from cosplay_agents.harness.episode_run import run_episode
+from cosplay_agents.harness.episode_run import PlayedEpisode, play, run_episode, write_episode
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.progress import NullProgress, Progress
 from cosplay_agents.harness.ray_executor import RayExecutor
@@ -61,6 +61,10 @@ __all__ = [
     "run_episode",
     "run_suite",
 ]
+
+#: What the local executor's writer waits after each episode it writes: 0 is one pass of the
+#: event loop, so replies that arrived meanwhile are handled before the next episode's write.
+WRITER_PAUSE_S = 0.0
 
 #: The executors a name selects (``cosplay bench --executor NAME``, ``run_suite(executor=)``).
 EXECUTORS = ("local", "ray")
@@ -105,6 +109,15 @@ class LocalExecutor:
 
     LLM calls overlap while one core plays the envs, which is what a run against a model
     server needs; CPU-bound games gain from more cores only with :class:`RayExecutor`.
+
+    A slot that finishes an episode starts its next one at once and hands the finished one to
+    a writer task, which encodes and writes one episode per pass of the event loop. Slots
+    that wait on a model tend to finish together (they started together and the server
+    answers them alike); encoding and writing each one inline made every slot's next request
+    wait for all of that work in one burst, while with the writer it fills the loop's idle
+    time between replies. At most ``concurrency`` played episodes wait for the writer (memory
+    stays flat), and on cancellation (Ctrl-C) those are written before the error propagates,
+    so nothing played is lost.
     """
 
     async def arun(
@@ -116,12 +129,41 @@ class LocalExecutor:
         finished: Callable[[dict[str, Any]], None],
     ) -> None:
         """Run ``specs`` with ``suite.concurrency`` in flight (see :class:`Executor`)."""
+        slots = min(suite.concurrency, max(todo, 1))
+        played: asyncio.Queue[PlayedEpisode | None] = asyncio.Queue(maxsize=slots)
+
+        def write(episode: PlayedEpisode) -> None:
+            finished(write_episode(run_dir, episode.output()))
 
         async def worker() -> None:
             for spec in specs:  # a shared generator: each spec goes to exactly one worker
-                finished(await run_episode(spec, run_dir, suite.trajectories))
+                episode = await play(spec, suite.trajectories)
+                try:
+                    await played.put(episode)
+                except asyncio.CancelledError:  # waiting for room in the queue: write it now
+                    write(episode)
+                    raise
 
-        await asyncio.gather(*(worker() for _ in range(min(suite.concurrency, max(todo, 1)))))
+        async def writer() -> None:
+            while (episode := await played.get()) is not None:
+                write(episode)
+                await asyncio.sleep(WRITER_PAUSE_S)  # one episode a pass: replies go first
+
+        async def run_all() -> None:
+            async with asyncio.TaskGroup() as group:
+                group.create_task(writer())
+                await asyncio.gather(*(group.create_task(worker()) for _ in range(slots)))
+                await played.put(None)
+
+        try:
+            await run_all()
+        except asyncio.CancelledError:
+            while not played.empty():
+                if (episode := played.get_nowait()) is not None:
+                    write(episode)
+            raise
+        except BaseExceptionGroup as errors:  # the writer failed (a full disk): say what
+            raise errors.exceptions[0] from None
 
 
 def resolve_executor(executor: str | Executor) -> Executor:

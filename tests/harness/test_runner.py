@@ -151,3 +151,54 @@ def test_deterministic_across_processes(tmp_path):
         rel = record_path("", record["episode_id"]).name.replace(".json", ".mcap")
         first = (tmp_path / "p1" / "trajectories" / rel).read_bytes()
         assert first == (tmp_path / "p2" / "trajectories" / rel).read_bytes()
+
+
+def test_cancelled_run_writes_every_episode_it_played(tmp_path, monkeypatch):
+    """Ctrl-C while played episodes wait for the writer: each one still gets its record.
+
+    A slow writer (50 ms a record) lets the four slots fill its queue and then wait to enter
+    it; the second record cancels the run, so all the others are written on the way out.
+    """
+    from cosplay_agents.harness import runner
+
+    played = []
+    real_play = runner.play
+
+    async def counting_play(spec, trajectories=True):
+        episode = await real_play(spec, trajectories)
+        played.append(spec.episode_id)
+        return episode
+
+    monkeypatch.setattr(runner, "play", counting_play)
+    monkeypatch.setattr(runner, "WRITER_PAUSE_S", 0.05)
+    suite = _suite(n=40, agents=("random",), concurrency=4)
+
+    async def main():
+        task = asyncio.current_task()
+        await asyncio.sleep(0.2)  # (the run below starts on a loop that has settled)
+        executor = runner.LocalExecutor()
+        records = []
+
+        def finished(record):
+            records.append(record)
+            if len(records) == 2:
+                task.cancel()
+
+        await executor.arun(iter(suite.episodes()), 40, tmp_path, suite, finished)
+
+    with pytest.raises(asyncio.CancelledError):
+        asyncio.run(main())
+    written = sorted(r["episode_id"] for r in iter_records(tmp_path))
+    assert len(played) > 2 + 4  # two written, a full queue, and slots waiting to enter it
+    assert written == sorted(played)
+
+
+def test_writer_failure_stops_the_run_with_its_error(tmp_path, monkeypatch):
+    from cosplay_agents.harness import runner
+
+    def full_disk(run_dir, output):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runner, "write_episode", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        run_suite(_suite(n=12, agents=("random",), concurrency=3), tmp_path)
