@@ -6,8 +6,8 @@ Three measurements, in one run:
    with the local executor (one process) and with Ray at 1 and 2 workers. Ideal for Ray at 2
    workers: 2x one worker (target >= 1.6x).
 2. **Ray's per-episode overhead** on Diplomacy (the default suite's entry, 6 phases against
-   scripted opponents; the smoke entry with ``--quick``; one episode in flight): what Ray
-   adds around each episode beyond what the local executor adds (:func:`measure_diplomacy`),
+   scripted opponents; the smoke entry with ``--quick``; one episode in flight): how much
+   longer an episode takes end to end under Ray than locally (:func:`measure_diplomacy`),
    as a share of a local episode (target <= 10%).
 3. **Decisions/s of the LLM agent** (``cosplay`` on 2048, constrained choice) against the
    fake OpenAI-compatible server with a fixed injected latency L, at C episodes in flight,
@@ -47,7 +47,7 @@ from cosplay_agents.harness.suite import Suite, load_suite, parse_suite
 #: What the fake model answers: action 1, and the intention the agent keeps (one call each).
 SCRIPT = "ACTION: 1\nINTENTION: [EXECUTE] follow the plan"
 #: Episodes per game (throughput), Diplomacy seeds, LLM steps per episode and C values.
-FULL = {"episodes": 16, "diplomacy": 6, "diplomacy_suite": "default", "steps": 10,
+FULL = {"episodes": 16, "diplomacy": 24, "diplomacy_suite": "default", "steps": 10,
         "concurrency": [1, 8, 32, 128, 512]}  # fmt: skip
 #: Seconds each Ray run took to start its workers (reported, not counted in any rate).
 WORKER_STARTS: list[float] = []
@@ -221,13 +221,14 @@ def measure_episodes(cfg: dict[str, Any], names: list[str]) -> list[dict[str, An
 
 
 def measure_diplomacy(cfg: dict[str, Any], names: list[str]) -> list[dict[str, Any]]:
-    """Seconds per Diplomacy episode, one in flight, and what each executor adds around one.
+    """Seconds per Diplomacy episode, one in flight, and what Ray adds to each.
 
     With one episode in flight, the time between two records reaching the driver is one
-    episode's whole cost there; less the episode's own ``wall_seconds`` (timed where it
-    played: agents, env, play, MCAP encoding) it is what the executor adds around it
-    (dispatch, transfer, writing the files). Medians over the run's episodes after the
-    first, so neither start-up nor a busy spell on a shared machine counts.
+    episode's whole cost, end to end: play, MCAP encoding, the file writes and, under Ray,
+    the dispatch, the transfers and the worker's own pace. Ray's overhead is its median
+    gap less the local executor's, over the same episodes (medians over the run's episodes
+    after the first, so neither start-up nor a busy spell on a shared machine counts).
+    ``played`` (the median ``wall_seconds``: play and encoding where they ran) is beside it.
     """
     suite = load_suite(cfg["diplomacy_suite"]).override(
         agents=["random"], games=["diplomacy"], concurrency=1, episodes=cfg["diplomacy"]
@@ -237,14 +238,15 @@ def measure_diplomacy(cfg: dict[str, Any], names: list[str]) -> list[dict[str, A
         stamps = Stamps()
         run(suite, executor, progress=stamps)
         pairs = zip(stamps.finished, stamps.finished[1:], strict=False)
-        gaps = [(t1 - t0, rec["wall_seconds"]) for (t0, _), (t1, rec) in pairs]
+        gaps = [t1 - t0 for (t0, _), (t1, _) in pairs]
         rows.append({"executor": label, "episodes": len(gaps),
-                     "seconds_per_episode": statistics.median(g for g, _ in gaps),
-                     "outside_s": statistics.median(g - w for g, w in gaps)})  # fmt: skip
+                     "seconds_per_episode": statistics.median(gaps),
+                     "played_s": statistics.median(r["wall_seconds"]
+                                                   for _, r in stamps.finished[1:])})  # fmt: skip
     local = next((r for r in rows if r["executor"] == "local"), None)
     for row in rows:
         if local and row is not local:
-            row["overhead_s"] = row["outside_s"] - local["outside_s"]
+            row["overhead_s"] = row["seconds_per_episode"] - local["seconds_per_episode"]
             row["overhead_share"] = row["overhead_s"] / local["seconds_per_episode"]
     return rows
 
@@ -305,7 +307,7 @@ def report(results: dict[str, Any]) -> str:
         "",
         f"Diplomacy ({results['diplomacy_suite']} suite's entry, random agent), "
         "one episode in flight",
-        f"{'executor':<10}{'episodes':>9}{'s/episode':>11}{'outside':>9}{'overhead':>10}"
+        f"{'executor':<10}{'episodes':>9}{'s/episode':>11}{'played':>9}{'overhead':>10}"
         f"{'share':>8}",
     ]
     for r in results["diplomacy"]:
@@ -313,7 +315,7 @@ def report(results: dict[str, Any]) -> str:
         share = f"{r['overhead_share']:.1%}" if "overhead_share" in r else ""
         lines.append(
             f"{r['executor']:<10}{r['episodes']:>9}{r['seconds_per_episode']:>11.3f}"
-            f"{r['outside_s'] * 1e3:>7.1f}ms{over:>10}{share:>8}"
+            f"{r['played_s']:>9.3f}{over:>10}{share:>8}"
         )
     if results["worker_starts"]:
         starts = results["worker_starts"]

@@ -81,9 +81,18 @@ class PlayedEpisode:
     trajectory: Trajectory | None = None
 
     def output(self) -> EpisodeOutput:
-        """The record and the trajectory's MCAP bytes (:func:`encode_mcap`), ready to write."""
-        mcap = None if self.trajectory is None else encode_mcap(self.trajectory)
-        return EpisodeOutput(self.record, mcap)
+        """The record and the trajectory's MCAP bytes (:func:`encode_mcap`), ready to write.
+
+        The encoding's time is added to the record's ``wall_seconds``, which so means play
+        and encoding whoever encodes, as it did when both were one step.
+        """
+        if self.trajectory is None:
+            return EpisodeOutput(self.record)
+        started = time.perf_counter()
+        mcap = encode_mcap(self.trajectory)
+        record = dict(self.record)
+        record["wall_seconds"] = round(record["wall_seconds"] + time.perf_counter() - started, 6)
+        return EpisodeOutput(record, mcap)
 
 
 def spec_header(spec: EpisodeSpec) -> dict[str, Any]:
@@ -132,7 +141,7 @@ async def play(spec: EpisodeSpec, trajectories: bool = True) -> PlayedEpisode:
 
     A policy or env that raises makes a ``failed`` record (see :func:`failed_record`); it
     never propagates, so one broken episode cannot stop a run. ``wall_seconds`` is the play
-    alone, whoever encodes and writes the episode afterwards.
+    so far; :meth:`PlayedEpisode.output` adds the encoding's.
     """
     game = game_spec(spec.game)
     started = time.perf_counter()

@@ -4,14 +4,17 @@
 ``run_suite(suite, run_dir, executor=RayExecutor(address="auto", workers=8))``.
 
 How it runs: ``workers`` Ray actors (one CPU each by default, spread over the cluster's
-nodes) each own an event loop that plays the episodes sent to it, several at once, through
-:func:`~cosplay_agents.harness.episode_run.play_episode`, the function the local executor
-uses. The driver (the process that called ``run_suite``) decides what runs, as the local
-executor does (resume, repair, preflight), keeps at most ``suite.concurrency`` episodes in
-flight, sends each to the least busy worker, and writes every returned record and MCAP
-trajectory into the run folder, atomically, as it arrives. The run folder therefore need not
-be shared with the workers, and the records are the local executor's, bit for bit except the
-timing fields (:data:`~cosplay_agents.harness.episode_run.TIMING_FIELDS`).
+nodes) each own an event loop that plays the episodes sent to it (several at once when the
+run's concurrency exceeds the workers, one at a time otherwise), through
+:func:`~cosplay_agents.harness.episode_run.play_episode` (the local executor's play and
+encoding in one call). The driver (the process that called ``run_suite``) decides what
+runs, as the local executor does (resume, repair, preflight), keeps at most
+``suite.concurrency`` episodes playing (a worker that plays one at a time has the next one
+queued behind it, so Ray's dispatch overlaps play), sends each to the least busy worker,
+and writes every returned record and MCAP trajectory into the run folder, atomically, as it
+arrives. The run folder therefore need not be shared with the workers, and the records are
+the local executor's, bit for bit except the timing fields
+(:data:`~cosplay_agents.harness.episode_run.TIMING_FIELDS`).
 
 Failures: a policy or env that raises makes a ``failed`` record in the worker, exactly as
 locally. A worker that dies (killed, out of memory, a crashing extension) fails only the
@@ -32,26 +35,25 @@ Ray is an optional extra, imported only when this executor is built:
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
-import os
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
-from cosplay_agents.core.loops import close_loop_resources
-from cosplay_agents.decision.factory import close_shared_backends
-from cosplay_agents.harness.agents import AgentFactory, install_factories, registered_factories
-from cosplay_agents.harness.episode import make_env
-from cosplay_agents.harness.episode_run import (
-    EpisodeOutput,
-    failed_record,
-    play_episode,
-    write_episode,
-)
+from cosplay_agents.harness.agents import registered_factories
+from cosplay_agents.harness.episode_run import EpisodeOutput, failed_record, write_episode
 from cosplay_agents.harness.games import availability, game_spec
+from cosplay_agents.harness.ray_workers import (
+    RAY_MISSING,
+    EpisodeWorker,
+    SerialEpisodeWorker,
+    import_ray,
+)
 
 if TYPE_CHECKING:
     from cosplay_agents.harness.suite import EpisodeSpec, Suite
@@ -59,72 +61,18 @@ if TYPE_CHECKING:
 __all__ = [
     "RAY_MISSING",
     "EpisodeWorker",
+    "SerialEpisodeWorker",
     "RayExecutor",
     "RayExecutorError",
     "import_ray",
 ]
 
-#: What a user without Ray is told to run.
-RAY_MISSING = "the Ray executor needs Ray, an optional extra: pip install 'cosplay[ray]'"
 #: Seconds a worker gets to close its HTTP clients and servers at the end of a run.
 _CLOSE_TIMEOUT_S = 30.0
 
 
 class RayExecutorError(RuntimeError):
     """The Ray cluster cannot run this suite (unreachable, or too small for the workers asked)."""
-
-
-def import_ray() -> ModuleType:
-    """Import Ray, or raise an ImportError that says how to install it."""
-    try:
-        import ray  # the optional extra, imported only when the Ray executor is chosen
-    except ImportError as exc:
-        raise ImportError(RAY_MISSING) from exc
-    return ray
-
-
-class EpisodeWorker:
-    """One Ray actor: plays the episodes it is sent, concurrently, on its own event loop.
-
-    Args:
-        factories: the agent factories registered in the driver (see
-            :func:`~cosplay_agents.harness.agents.registered_factories`), pickled there.
-        import_path: the driver's ``sys.path``. Its folders that exist here are appended to
-            this process's, before the factories are unpickled, so an agent defined in a
-            module of the caller's own (a test, a benchmark) imports on a local cluster or one
-            with a shared file system; elsewhere the worker fails to start, saying which
-            module it could not import.
-        games: ``(game, env_kwargs)`` of each game of the run; one env of each is built and
-            closed here, so the imports and registrations a game's first env pays are part
-            of the worker's start, not of an episode. An env that cannot be built is left to
-            fail its episodes, each with a ``failed`` record, as it would locally.
-    """
-
-    def __init__(
-        self, factories: bytes, import_path: list[str], games: list[tuple[str, dict]]
-    ) -> None:
-        known = set(sys.path)
-        sys.path.extend(p for p in import_path if p not in known and os.path.isdir(p))
-        loaded: Mapping[str, AgentFactory] = import_ray().cloudpickle.loads(factories)
-        install_factories(loaded)
-        for game, env_kwargs in games:
-            try:
-                make_env(game_spec(game), None, env_kwargs).close()
-            except Exception:  # each episode of the game fails with it and records it
-                continue
-
-    def ready(self) -> int:
-        """The worker's process id, once it has started (the driver waits for every one)."""
-        return os.getpid()
-
-    async def play(self, spec: EpisodeSpec, trajectories: bool) -> EpisodeOutput:
-        """Play one episode; the driver writes what comes back."""
-        return await play_episode(spec, trajectories)
-
-    async def close(self) -> None:
-        """Close this loop's HTTP clients and the process's shared backends (end of a run)."""
-        await close_loop_resources()
-        close_shared_backends()
 
 
 class RayExecutor:
@@ -135,7 +83,8 @@ class RayExecutor:
             ``"HOST:PORT"`` or ``"ray://HOST:10001"``; ``None`` connects to ``RAY_ADDRESS``
             if set, else starts a local Ray for the run and stops it afterwards. A Ray
             already initialised in this process (``ray.init`` in your code) is used as is.
-        workers: how many worker actors (default: one per CPU of the cluster).
+        workers: how many worker actors (default: one per CPU of the cluster). A run with
+            fewer episodes in flight than workers starts one worker per episode in flight.
         cpus_per_worker: CPUs Ray reserves for each worker (below 1 to place more workers
             than CPUs, for I/O-bound LLM runs).
         init_options: more keywords for ``ray.init`` (``runtime_env``, ``namespace``...).
@@ -184,16 +133,25 @@ class RayExecutor:
         try:
             count = min(self._worker_count(), max(todo, 1))
             in_flight_max = max(1, min(suite.concurrency, todo))
+            per_worker = math.ceil(in_flight_max / count)
+            submitted_max = in_flight_max
+            if per_worker == 1:
+                # Serial workers, one per episode in flight, each with the next episode
+                # already queued behind its current one: Ray's dispatch of an episode then
+                # overlaps the play of the one before, and still one at a time plays there.
+                count = in_flight_max
+                submitted_max = 2 * in_flight_max
             begun = time.perf_counter()
-            pool = _Pool(ray, self._worker_options(math.ceil(in_flight_max / count)), count,
+            pool = _Pool(ray, self._worker_options(per_worker), count,
                          registered_factories(_agent_names(suite)), _games(suite))  # fmt: skip
             try:
                 await pool.started()
                 started_at = time.perf_counter()
-                await _dispatch(ray, pool, specs, in_flight_max, run_dir, suite, finished)
+                await _dispatch(ray, pool, specs, submitted_max, run_dir, suite, finished,
+                                serial=per_worker == 1)  # fmt: skip
                 self.last_timings = {"workers_start_s": started_at - begun,
                                      "episodes_s": time.perf_counter() - started_at}  # fmt: skip
-            except BaseException:  # interrupted: what is in flight is lost, as locally
+            except BaseException:  # interrupted: what the workers still hold is rerun later
                 pool.kill()
                 raise
             await pool.close()
@@ -249,7 +207,9 @@ class _Pool:
         factories: dict[str, Any],
         games: list[tuple[str, dict]],
     ) -> None:
-        self._cls = ray.remote(EpisodeWorker).options(**options)
+        serial = options.get("max_concurrency") == 1
+        worker = SerialEpisodeWorker if serial else EpisodeWorker
+        self._cls = ray.remote(worker).options(**options)
         self._args = (ray.cloudpickle.dumps(factories), list(sys.path), games)
         self._ray = ray
         self.actors = [self._cls.remote(*self._args) for _ in range(count)]
@@ -292,6 +252,16 @@ class _Pool:
             self._ray.kill(actor, no_restart=True)
 
 
+@dataclass(frozen=True)
+class _Submitted:
+    """An episode sent to a worker: which one, where, and in what order."""
+
+    spec: EpisodeSpec
+    slot: int
+    actor: Any
+    seq: int
+
+
 async def _dispatch(
     ray: ModuleType,
     pool: _Pool,
@@ -300,37 +270,69 @@ async def _dispatch(
     run_dir: Path,
     suite: Suite,
     finished: Callable[[dict[str, Any]], None],
+    *,
+    serial: bool = False,
 ) -> None:
-    """Keep ``limit`` episodes in flight; write each result as it arrives."""
-    in_flight: dict[asyncio.Future[Any], tuple[EpisodeSpec, int, Any]] = {}
+    """Keep ``limit`` episodes submitted; write each result as it arrives.
+
+    Submitted means playing or queued at a worker. A worker that dies fails the episodes it
+    was playing. A ``serial`` worker plays its episodes in the order they were sent, so of
+    those it held, only the oldest still outstanding was playing: that one gets the
+    ``failed`` record, and the ones queued behind it, which never started, are sent again.
+    (Should an earlier episode's result still be on its way, the one that crashed is sent
+    again too, and fails on its second worker.)
+    """
+    in_flight: dict[asyncio.Future[Any], _Submitted] = {}
+    again: list[EpisodeSpec] = []  # queued on a serial worker that died before playing them
+    blamed: list[Any] = []  # dead serial workers whose playing episode has been recorded
+    order = itertools.count()
     pending = iter(specs)
     more = True
     while True:
-        while more and len(in_flight) < limit:
-            spec = next(pending, None)
+        while len(in_flight) < limit and (again or more):
+            spec = again.pop(0) if again else next(pending, None)
             if spec is None:
                 more = False
                 break
             slot = pool.least_busy()
             actor = pool.actors[slot]
             ref = actor.play.remote(spec, suite.trajectories)
-            in_flight[asyncio.wrap_future(ref.future())] = (spec, slot, actor)
+            in_flight[asyncio.wrap_future(ref.future())] = _Submitted(
+                spec, slot, actor, next(order)
+            )
             pool.load[slot] += 1
         if not in_flight:
             return
         done, _ = await asyncio.wait(in_flight, return_when=asyncio.FIRST_COMPLETED)
-        for future in done:
-            spec, slot, actor = in_flight.pop(future)
-            pool.load[slot] -= 1
+        for future in sorted(done, key=lambda f: in_flight[f].seq):
+            task = in_flight.pop(future)
+            pool.load[task.slot] -= 1
             try:
                 output = future.result()
             except ray.exceptions.RayActorError as exc:  # the worker died with it in flight
-                output = EpisodeOutput(failed_record(spec, exc))
-                pool.replace(slot, actor)
+                pool.replace(task.slot, task.actor)
+                if serial and _was_queued(task, in_flight.values(), blamed):
+                    again.append(task.spec)
+                    continue
+                output = EpisodeOutput(failed_record(task.spec, exc))
             except ray.exceptions.RayError as exc:  # raised outside the policy and env
                 cause = getattr(exc, "cause", None)
-                output = EpisodeOutput(failed_record(spec, cause or exc))
+                output = EpisodeOutput(failed_record(task.spec, cause or exc))
             finished(write_episode(run_dir, output))
+
+
+def _was_queued(task: _Submitted, outstanding: Iterable[_Submitted], blamed: list[Any]) -> bool:
+    """Whether ``task``, lost with its dead serial worker, was waiting rather than playing.
+
+    The worker's playing episode is the oldest one it still held; once that one is known
+    (``blamed`` holds the worker), every other one it held was waiting.
+    """
+    if any(dead is task.actor for dead in blamed):
+        return True
+    if any(o.actor is task.actor and o.seq < task.seq for o in outstanding):
+        return True
+    blamed.append(task.actor)
+    return False
 
 
 def _first_line(exc: BaseException) -> str:

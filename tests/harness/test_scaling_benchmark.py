@@ -70,6 +70,7 @@ def _check_common(results: dict, stdout: str, labels: list[str]) -> None:
     # the smoke entry seats austria and france, two seeds: 4 episodes, 3 gaps between them
     assert all(r["episodes"] == 3 for r in results["diplomacy"])
     assert all(0 < r["seconds_per_episode"] for r in results["diplomacy"])
+    assert all(0 < r["played_s"] for r in results["diplomacy"])
     llm_labels = [label for label in labels if label != "ray x1"]
     rows = results["llm"]
     assert [(r["executor"], r["concurrency"]) for r in rows] == [
@@ -107,7 +108,9 @@ def test_quick_mode_with_ray(tmp_path: Path) -> None:
     ray_row = results["diplomacy"][1]
     assert ray_row["executor"] == "ray x1"
     local_row = results["diplomacy"][0]
-    assert ray_row["overhead_s"] == pytest.approx(ray_row["outside_s"] - local_row["outside_s"])
+    assert ray_row["overhead_s"] == pytest.approx(
+        ray_row["seconds_per_episode"] - local_row["seconds_per_episode"]
+    )
     assert ray_row["overhead_share"] == pytest.approx(
         ray_row["overhead_s"] / local_row["seconds_per_episode"]
     )
