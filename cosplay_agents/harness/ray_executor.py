@@ -18,8 +18,9 @@ the local executor's, bit for bit except the timing fields
 
 Failures: a policy or env that raises makes a ``failed`` record in the worker, exactly as
 locally. A worker that dies (killed, out of memory, a crashing extension) fails only the
-episodes it had in flight, each recorded as ``failed`` with the Ray error, and is replaced;
-the run goes on, and ``--retry-failed`` reruns them. Every record written before stays.
+episodes it was playing, each recorded as ``failed`` with the Ray error (one queued behind
+them is sent again), and is replaced; the run goes on, and ``--retry-failed`` reruns the
+failed ones. Every record written before stays.
 
 Agents registered at run time with :func:`~cosplay_agents.harness.agents.register_agent`
 travel to the workers with the run (Ray's cloudpickle); ``module:Class`` agents and every
