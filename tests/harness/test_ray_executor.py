@@ -187,6 +187,20 @@ def test_a_worker_that_dies_fails_its_episode_and_the_run_goes_on(ray_cluster, t
 
 
 @pytest.mark.slow
+def test_serial_workers_make_the_local_records(ray_cluster, tmp_path):
+    """As many workers as episodes in flight: plain actors, each with one episode queued."""
+    suite = _flaky_suite(concurrency=2)  # the episode of seed 1 raises: a failed record
+    by_local = run_suite(suite, tmp_path / "local")
+    by_ray = run_suite(suite, tmp_path / "ray", executor=RayExecutor(workers=2))
+    assert (by_ray.ran, by_ray.failed) == (by_local.ran, by_local.failed) == (4, 1)
+    mine, theirs = _records(tmp_path / "local"), _records(tmp_path / "ray")
+    assert {k: without_timings(v) for k, v in theirs.items()} == {
+        k: without_timings(v) for k, v in mine.items()
+    }
+    assert _mcaps(tmp_path / "ray") == _mcaps(tmp_path / "local")
+
+
+@pytest.mark.slow
 def test_cli_bench_runs_on_ray_and_checks_its_flags(ray_cluster, tmp_path, capsys):
     argv = ["bench", "--suite", "smoke", "--agents", "random", "--games", "2048,candy",
             "--run-dir", str(tmp_path), "--quiet", "--no-plots"]  # fmt: skip
