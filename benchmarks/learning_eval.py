@@ -113,7 +113,7 @@ class Condition:
     def agent(self, tokens: int, limit: int, seed: int, history: int) -> SkillAgent:
         """The decision agent of this condition, with the full agent prompt."""
         return SkillAgent(
-            TrainerChatBackend(self.trainer, max_prompt_tokens=limit),
+            TrainerChatBackend(self.trainer, max_prompt_tokens=limit, greedy=True),
             "2048",
             bank=self.bank,
             skills="bank" if self.bank is not None else "none",

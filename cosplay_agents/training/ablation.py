@@ -114,7 +114,8 @@ def trained_agent(
     skill_bank = None
     if bank is not None and (Path(bank) / "bank.json").is_file():
         skill_bank = SkillBank.from_dict(json.loads((Path(bank) / "bank.json").read_text()))
-    backend = TrainerChatBackend(trainer, max_prompt_tokens=int(cfg["max_prompt_tokens"]))
+    budget = int(cfg["max_prompt_tokens"])
+    backend = TrainerChatBackend(trainer, max_prompt_tokens=budget, greedy=True)
     return SkillAgent(
         backend,
         game,

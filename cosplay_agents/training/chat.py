@@ -18,7 +18,8 @@ The real agents run unchanged during training; only their backend is the trainer
 
 Per-call ``temperature`` is ignored on purpose: log-probabilities must come from the
 distribution the trainer samples from (the GRPO config's temperature), or the PPO ratio would
-compare unlike things.
+compare unlike things. Evaluation builds the backend with ``greedy=True`` instead, so a
+trained policy is measured as it plays (the agent's temperature 0), not as it explores.
 """
 
 from __future__ import annotations
@@ -85,13 +86,15 @@ def _draw(
     n: int,
     seed: int | None,
     max_tokens: int | None,
+    greedy: bool = False,
 ) -> list[Sample]:
     """Sample with ``adapter``, or with the base model (every adapter off) for ``None``."""
     model = trainer.model
+    options = {"n": n, "seed": seed, "max_new_tokens": max_tokens, "greedy": greedy}
     if adapter is None:
         with model.reference():
-            return trainer.sample(model.names[0], ids, n=n, seed=seed, max_new_tokens=max_tokens)
-    return trainer.sample(adapter, ids, n=n, seed=seed, max_new_tokens=max_tokens)
+            return trainer.sample(model.names[0], ids, **options)
+    return trainer.sample(adapter, ids, **options)
 
 
 class TrainerChatBackend:
@@ -102,13 +105,24 @@ class TrainerChatBackend:
         name: model name reported in results.
         max_prompt_tokens: the prompt budget; the decision agent fits its prompts to it, and
             a longer prompt is refused (:class:`PromptTooLong`), never cut.
+        greedy: decode the most likely reply instead of sampling at the GRPO temperature:
+            how a trained policy is *evaluated* (validation, evaluation, ablations, the
+            learning benchmark), as the agent plays in ``cosplay bench`` (temperature 0).
+            Its replies carry no ``training`` tokens: they are not the sampling policy's.
+            Sampling (the default) is for rollouts that GRPO trains on.
     """
 
     def __init__(
-        self, trainer: GRPOTrainer, name: str = "trainer", max_prompt_tokens: int = 1024
+        self,
+        trainer: GRPOTrainer,
+        name: str = "trainer",
+        max_prompt_tokens: int = 1024,
+        *,
+        greedy: bool = False,
     ) -> None:
         self.trainer = trainer
         self.name = name
+        self.greedy = greedy
         self.meter = UsageMeter()
         self.max_prompt_tokens = max_prompt_tokens
 
@@ -139,13 +153,13 @@ class TrainerChatBackend:
             raise ModelNotFoundError(f"no adapter {adapter!r}; adapters: {self.adapters}")
         tok = self.trainer.model.tokenizer
         ids = prompt_ids(tok, messages, self.max_prompt_tokens)
-        samples = _draw(self.trainer, adapter, ids, n, seed, max_tokens)
+        samples = _draw(self.trainer, adapter, ids, n, seed, max_tokens, self.greedy)
         texts = [tok.decode(s.completion_ids, skip_special_tokens=True) for s in samples]
         usage = Usage(len(ids) * n, sum(len(s.completion_ids) for s in samples))
         self.meter.record(usage, adapter)
         first = samples[0]
         training = None
-        if adapter is not None:
+        if adapter is not None and not self.greedy:
             training = SampledTokens(
                 list(first.prompt_ids),
                 list(first.completion_ids),

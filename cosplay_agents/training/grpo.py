@@ -124,13 +124,16 @@ class GRPOTrainer:
         *,
         seed: int | None = None,
         max_new_tokens: int | None = None,
+        greedy: bool = False,
     ) -> list[Sample]:
         """Draw ``n`` (default ``group_size``) completions of one prompt with ``adapter``.
 
         ``seed`` fixes this call's sampling stream (a policy seed, so evaluation episodes are
         reproducible in any order); without it the draw comes from the trainer's own stream
         (checkpointed, so a resumed run draws the same). ``max_new_tokens`` lowers the
-        configured length cap for this call.
+        configured length cap for this call. ``greedy`` decodes the most likely reply instead
+        of sampling at the configured temperature (evaluation; such samples are not for
+        training).
         """
         import torch  # optional `local` extra (torch), loaded on use
 
@@ -143,7 +146,8 @@ class GRPOTrainer:
         )
         self.model.activate(adapter)
         gen = torch.Generator(device="cpu").manual_seed(self._seed() if seed is None else seed)
-        tokens, lps = draw_completions(self.model, prompt_ids, n, limit, cfg.temperature, gen)
+        temperature = 0.0 if greedy else cfg.temperature
+        tokens, lps = draw_completions(self.model, prompt_ids, n, limit, temperature, gen)
         version = self.versions[adapter]
         return [
             Sample(list(prompt_ids), tokens[i], lps[i], group or "g", adapter, version)

@@ -144,8 +144,10 @@ def draw_completions(
 
     Each token is drawn from the temperature-scaled distribution with ``generator`` (a CPU
     ``torch.Generator``) and stored with its log-probability under that distribution; a row
-    stops at the tokenizer's end-of-sequence token (kept) or after ``limit`` tokens. Runs
-    without dropout and without gradients; the model's train/eval mode is restored after.
+    stops at the tokenizer's end-of-sequence token (kept) or after ``limit`` tokens. A
+    ``temperature`` of 0 decodes greedily (the most likely token, its log-probability at
+    temperature 1; not a distribution to train on). Runs without dropout and without
+    gradients; the model's train/eval mode is restored after.
     """
     import torch  # optional `local` extra (torch), loaded on use
 
@@ -167,8 +169,13 @@ def draw_completions(
             cache = cache_kwargs(out)
             next(iter(cache.values())).batch_repeat_interleave(n)
             for _ in range(max(1, limit)):
-                logp = torch.log_softmax(logits[:, -1].float() / temperature, dim=-1)
-                nxt = torch.multinomial(logp.exp().cpu(), 1, generator=generator).to(ids.device)
+                if temperature > 0:
+                    logp = torch.log_softmax(logits[:, -1].float() / temperature, dim=-1)
+                    nxt = torch.multinomial(logp.exp().cpu(), 1, generator=generator)
+                    nxt = nxt.to(ids.device)
+                else:  # greedy
+                    logp = torch.log_softmax(logits[:, -1].float(), dim=-1)
+                    nxt = logp.argmax(dim=-1, keepdim=True)
                 chosen = logp.gather(1, nxt).squeeze(1).tolist()
                 for i, (tok, lp) in enumerate(zip(nxt.squeeze(1).tolist(), chosen, strict=True)):
                     if not done[i]:

@@ -147,12 +147,12 @@ class _Run:
         """The rollout server's counters since the last row (for a metrics row), or nothing."""
         return {"rollout_server": self.server.drain()} if self.server is not None else {}
 
-    def backend(self) -> Any:
+    def backend(self, greedy: bool = False) -> Any:
         """Where the agent's calls go: the rollout server, else the trainer's model."""
         budget = self.cfg.max_prompt_tokens
         if self.server is not None:
             return self.server.backend(self.trainer.config, budget)
-        return TrainerChatBackend(self.trainer, max_prompt_tokens=budget)
+        return TrainerChatBackend(self.trainer, max_prompt_tokens=budget, greedy=greedy)
 
     def settings(self) -> dict[str, Any]:
         """What the run derived from the game and model (recorded beside the config)."""
@@ -165,11 +165,16 @@ class _Run:
             "grpo": asdict(self.trainer.config),
         }
 
-    def agent(self, bank: Any, seed: int, adapters: bool = True) -> SkillAgent:
-        """The decision agent over the training model (``bank=None``: no skills)."""
+    def agent(
+        self, bank: Any, seed: int, adapters: bool = True, greedy: bool = False
+    ) -> SkillAgent:
+        """The decision agent over the training model (``bank=None``: no skills).
+
+        ``greedy`` is evaluation's decoding (see :class:`TrainerChatBackend`).
+        """
         cfg = self.cfg
         return SkillAgent(
-            self.backend(),
+            self.backend(greedy),
             cfg.game,
             bank=bank,
             skills="bank" if bank is not None else "none",
@@ -200,7 +205,7 @@ class _Run:
         cfg = self.cfg
 
         def learner(seed: int, k: int) -> SkillAgent:
-            return self.agent(bank, derive_seed("eval", seed))
+            return self.agent(bank, derive_seed("eval", seed), greedy=True)
 
         opponents = rotating_seats(cfg.game, learner, cfg.validation_opponents)
         return play_episodes(

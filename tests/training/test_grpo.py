@@ -107,3 +107,23 @@ def test_zero_spread_groups_contribute_nothing() -> None:
     stats = trainer.step(samples)
     assert (stats.groups, stats.zero_spread_groups, stats.optimizer_steps) == (2, 2, 0)
     assert digest(am) == before
+
+
+@pytest.mark.local
+def test_greedy_decoding_takes_the_most_likely_token_whatever_the_seed() -> None:
+    """Evaluation decodes greedily; sampling at the GRPO temperature is for rollouts only."""
+    torch = pytest.importorskip("torch")
+    from grpo_toy import build
+
+    am, trainer, prompts, _ = build(seed=1)
+    greedy = [trainer.sample("action_taking", prompts[0], n=2, seed=s, greedy=True)
+              for s in (0, 1, 2)]  # fmt: skip
+    replies = {tuple(s.completion_ids) for draw in greedy for s in draw}
+    assert len(replies) == 1  # one reply, whatever the seed or row
+    am.activate("action_taking")
+    am.peft.eval()
+    with torch.no_grad():
+        logits = am.peft(input_ids=torch.tensor([prompts[0]])).logits[0, -1]
+    assert greedy[0][0].completion_ids[0] == int(logits.argmax())
+    sampled = {tuple(s.completion_ids) for s in trainer.sample("action_taking", prompts[0], n=8)}
+    assert len(sampled) > 1  # the default still samples (the temperature is 1 here)
