@@ -7,7 +7,8 @@ normalised per state to [0, 1] over the legal moves (1: the teacher's move, 0: t
 move), so every state weighs the same. The move's merge score is reported beside it; it is not
 the primary score because it rewards grabbing merges now, which the teacher rightly does not.
 Every condition sees the full decision-agent prompt (``SkillAgent``, no skill bank) and is
-evaluated on the same states with the same sampling seeds, so differences are paired.
+evaluated on the same states, decoding greedily (the agent's temperature 0, as it plays in
+``cosplay bench``; training samples at the GRPO temperature), so differences are paired.
 
 * base: the model with no adapter;
 * SFT: cold-start SFT of the action adapter on the teacher's rendered replies for the training
