@@ -85,6 +85,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--train-states", type=int, default=256)
     p.add_argument("--eval-states", type=int, default=200)
     p.add_argument("--sft-epochs", type=int, default=2)
+    p.add_argument(
+        "--decision-weight",
+        type=float,
+        default=10.0,
+        help="SFT loss weight of the reply's ACTION tokens (1: a plain token mean)",
+    )
     p.add_argument("--grpo-iterations", type=int, default=4)
     p.add_argument("--grpo-states", type=int, default=32, help="groups per GRPO iteration")
     p.add_argument("--group-size", type=int, default=4)
@@ -194,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
                 epochs=args.sft_epochs,
                 seed=args.seed,
                 max_length=args.max_prompt_tokens + budget.tokens,
+                decision_weight=args.decision_weight,
             ),
         )
         extra = {

@@ -10,6 +10,11 @@ reply positions only (:meth:`~cosplay_agents.training.adapters.AdapterModel.spli
 batch never holds a ``[batch, width, vocab]`` tensor, and an example over ``max_length`` is
 left out with a warning, never cut: a prompt cut from the left loses the rules and the state.
 
+The decision is one or two tokens of a ~20-token reply (``INTENTION: ...`` then ``ACTION: n``):
+in a plain token mean it is a small share of the loss, and the embedded model learns the format
+and the intention long before the move (``docs/training.md``). ``decision_weight`` makes the
+tokens after the reply's last ``decision_label`` count that many times as much in the mean.
+
 Memory: a step of ``batch_size`` examples runs as forward/backward passes of ``minibatch``
 examples with gradients accumulated, each pass weighted by its share of the batch's reply
 tokens, so the update is the whole batch's mean reply loss while the activations are one
@@ -25,7 +30,7 @@ import warnings
 from collections.abc import Collection, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -43,6 +48,7 @@ __all__ = [
     "encode",
     "examples_from_trajectories",
     "reply_loss",
+    "reply_weights",
     "train_sft",
 ]
 
@@ -73,6 +79,10 @@ class SFTConfig:
             batch; the update does not depend on it, only the peak memory and the speed).
         activation_checkpointing: recompute each decoder layer's activations in the
             backward pass instead of keeping them (less memory, about a quarter slower).
+        decision_weight: the loss weight of a reply's decision tokens (those after its last
+            ``decision_label``) relative to its other tokens; 1: a plain token mean.
+        decision_label: what precedes the decision in a reply; a reply without it is
+            weighted evenly.
     """
 
     lr: float = 2e-4
@@ -82,12 +92,27 @@ class SFTConfig:
     seed: int = 0
     minibatch: int = 1
     activation_checkpointing: bool = False
+    decision_weight: float = 1.0
+    decision_label: str = "ACTION:"
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "minibatch"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"SFTConfig.{name} must be a positive integer, got {value!r}")
+        weight = self.decision_weight
+        if isinstance(weight, bool) or not isinstance(weight, int | float) or not weight > 0:
+            raise ValueError(f"SFTConfig.decision_weight must be a number > 0, got {weight!r}")
+        if not self.decision_label:
+            raise ValueError("SFTConfig.decision_label must be a non-empty string")
+
+
+class _Encoded(NamedTuple):
+    """An example's token ids, how many are prompt, and the loss weight of each reply token."""
+
+    ids: list[int]
+    prompt_len: int
+    weights: list[float]
 
 
 def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[int], int]:
@@ -112,16 +137,52 @@ def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[i
     return list(prompt) + reply, len(prompt)
 
 
+def reply_weights(tokenizer: Any, reply: str, label: str, weight: float) -> list[float]:
+    """Loss weights of ``reply``'s tokens and its end-of-turn.
+
+    ``weight`` on each token that holds a character after the last ``label``, 1 on the others
+    (all 1 in a reply without ``label``).
+
+    Raises:
+        ValueError: ``weight`` is not 1 and the tokenizer gives no character offsets.
+    """
+    if weight == 1.0 or label not in reply:
+        count = len(tokenizer(reply, add_special_tokens=False).input_ids)
+        return [1.0] * (count + 1)
+    start = reply.rindex(label) + len(label)
+    try:
+        spans = tokenizer(reply, add_special_tokens=False, return_offsets_mapping=True)
+        offsets = spans["offset_mapping"]
+    except (NotImplementedError, KeyError) as err:
+        raise ValueError(
+            "SFTConfig.decision_weight other than 1 needs a tokenizer with character offsets "
+            f"(a fast tokenizer); {type(tokenizer).__name__} gives none"
+        ) from err
+    return [weight if end > start else 1.0 for _, end in offsets] + [1.0]
+
+
 def _encode_all(
-    tokenizer: Any, examples: Sequence[SFTExample], max_length: int
-) -> list[tuple[list[int], int]]:
-    """:func:`encode` of each example; the over-long ones are left out with one warning."""
+    tokenizer: Any,
+    examples: Sequence[SFTExample],
+    max_length: int,
+    decision: tuple[str, float] = ("ACTION:", 1.0),
+) -> list[_Encoded]:
+    """:func:`encode` of each example, with its reply's loss weights; over-long ones left out.
+
+    ``decision`` is the label and weight of :func:`reply_weights`; the examples over
+    ``max_length`` are left out with one warning.
+    """
     out, too_long = [], 0
     for ex in examples:
         try:
-            out.append(encode(tokenizer, ex, max_length))
+            ids, prompt_len = encode(tokenizer, ex, max_length)
         except ValueError:
             too_long += 1
+            continue
+        weights = reply_weights(tokenizer, ex.reply, *decision)
+        if len(weights) != len(ids) - prompt_len:  # a tokenizer whose offsets disagree
+            raise ValueError(f"reply weights of {ex.reply!r} do not match its tokens")
+        out.append(_Encoded(ids, prompt_len, weights))
     if too_long:
         warnings.warn(
             f"{too_long} of {len(examples)} SFT examples are over max_length={max_length} "
@@ -131,10 +192,11 @@ def _encode_all(
     return out
 
 
-def _reply_loss(model: AdapterModel, ids: Any, attn: Any, labels: Any) -> Any:
-    """Mean next-token cross-entropy over the labelled (reply) positions.
+def _reply_loss(model: AdapterModel, ids: Any, attn: Any, labels: Any, weights: Any) -> Any:
+    """Weighted mean next-token cross-entropy over the labelled (reply) positions.
 
-    Equal to the model's own ``labels=`` loss, with the LM head applied to those rows only.
+    With even weights, equal to the model's own ``labels=`` loss, with the LM head applied to
+    those rows only.
     """
     import torch  # optional `local` extra (torch), loaded on use
 
@@ -143,7 +205,9 @@ def _reply_loss(model: AdapterModel, ids: Any, attn: Any, labels: Any) -> Any:
     targets = labels[:, 1:]
     where = targets != -100
     logits = head(hidden[:, :-1][where]).float()
-    return torch.nn.functional.cross_entropy(logits, targets[where])
+    losses = torch.nn.functional.cross_entropy(logits, targets[where], reduction="none")
+    weight = weights[:, 1:][where]
+    return (losses * weight).sum() / weight.sum()
 
 
 def examples_from_trajectories(
@@ -180,19 +244,24 @@ def examples_from_trajectories(
     return out
 
 
-def _pack(chunk: Sequence[tuple[list[int], int]], pad: int, device: Any) -> tuple[Any, Any, Any]:
-    """Right-padded ids, attention mask and labels (``-100`` on prompt and padding)."""
+def _pack(chunk: Sequence[_Encoded], pad: int, device: Any) -> tuple[Any, Any, Any, Any]:
+    """Right-padded ids, attention mask, labels and loss weights.
+
+    Labels are ``-100`` and weights 0 on the prompt and the padding.
+    """
     import torch  # optional `local` extra (torch), loaded on use
 
-    width = max(len(ids) for ids, _ in chunk)
+    width = max(len(e.ids) for e in chunk)
     ids = torch.full((len(chunk), width), pad, dtype=torch.long)
     labels = torch.full((len(chunk), width), -100, dtype=torch.long)
+    weights = torch.zeros((len(chunk), width), dtype=torch.float32)
     attn = torch.zeros((len(chunk), width), dtype=torch.long)
-    for i, (seq, n_prompt) in enumerate(chunk):
+    for i, (seq, n_prompt, reply_weight) in enumerate(chunk):
         ids[i, : len(seq)] = torch.tensor(seq)
         attn[i, : len(seq)] = 1
         labels[i, n_prompt : len(seq)] = torch.tensor(seq[n_prompt:])
-    return ids.to(device), attn.to(device), labels.to(device)
+        weights[i, n_prompt : len(seq)] = torch.tensor(reply_weight)
+    return ids.to(device), attn.to(device), labels.to(device), weights.to(device)
 
 
 def reply_loss(
@@ -200,8 +269,8 @@ def reply_loss(
 ) -> float:
     """Mean reply-token cross-entropy of ``examples`` under each example's adapter (no dropout).
 
-    The quantity SFT minimises, measured without changing anything: how well the adapters
-    already reproduce the teacher's replies.
+    The quantity SFT minimises (with even token weights), measured without changing
+    anything: how well the adapters already reproduce the teacher's replies.
 
     Raises:
         ValueError: no examples.
@@ -219,8 +288,8 @@ def reply_loss(
             for ex in examples:
                 model.activate(ex.adapter)
                 for encoded in _encode_all(model.tokenizer, [ex], max_length):
-                    ids, attn, labels = _pack([encoded], pad, model.device)
-                    losses.append(float(_reply_loss(model, ids, attn, labels).item()))
+                    packed = _pack([encoded], pad, model.device)
+                    losses.append(float(_reply_loss(model, *packed).item()))
     finally:
         model.activate(active)
         model.peft.train(was_training)
@@ -250,7 +319,8 @@ def train_sft(
     pad = model.tokenizer.pad_token_id or 0
     for name in sorted(by_adapter):
         model.activate(name)
-        encoded = _encode_all(model.tokenizer, by_adapter[name], config.max_length)
+        decision = (config.decision_label, float(config.decision_weight))
+        encoded = _encode_all(model.tokenizer, by_adapter[name], config.max_length, decision)
         if not encoded:
             continue
         opt = torch.optim.AdamW(model.trainable(), lr=config.lr, weight_decay=0.0)
@@ -288,21 +358,18 @@ def _checkpointing(model: AdapterModel, on: bool) -> Iterator[None]:
         disable()
 
 
-def _accumulate(
-    model: AdapterModel, batch: Sequence[tuple[list[int], int]], minibatch: int, pad: int
-) -> float:
+def _accumulate(model: AdapterModel, batch: Sequence[_Encoded], minibatch: int, pad: int) -> float:
     """Backpropagate ``batch``'s mean reply loss in passes of ``minibatch``; returns the loss.
 
-    Each pass's mean is weighted by its share of the batch's reply tokens, so the summed
-    gradient is the one of the whole batch's token mean.
+    Each pass's mean is weighted by its share of the batch's reply-token weight, so the summed
+    gradient is the one of the whole batch's weighted token mean.
     """
-    total = sum(len(ids) - n_prompt for ids, n_prompt in batch)
+    total = sum(sum(e.weights) for e in batch)
     loss_sum = 0.0
     for lo in range(0, len(batch), minibatch):
         chunk = batch[lo : lo + minibatch]
-        share = sum(len(ids) - n_prompt for ids, n_prompt in chunk) / total
-        ids, attn, labels = _pack(chunk, pad, model.device)
-        loss = _reply_loss(model, ids, attn, labels)
+        share = sum(sum(e.weights) for e in chunk) / total
+        loss = _reply_loss(model, *_pack(chunk, pad, model.device))
         (loss * share).backward()
         loss_sum += float(loss.item()) * share
     return loss_sum

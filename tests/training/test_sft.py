@@ -132,22 +132,30 @@ def test_minibatches_and_checkpointing_give_the_whole_batch_update() -> None:
         for i in range(4)
     ]
     weights = {}
-    for name, minibatch, checkpointed in (("whole", 4, False), ("one", 1, False),
-                                          ("checkpointed", 2, True)):  # fmt: skip
+    runs = (("whole", 4, False, 1.0), ("one", 1, False, 1.0), ("checkpointed", 2, True, 1.0),
+            ("weighted whole", 4, False, 5.0), ("weighted one", 1, False, 5.0))  # fmt: skip
+    for name, minibatch, checkpointed, decision_weight in runs:
         model, tok = tiny_causal_lm(seed=0)
         am = AdapterModel(model, tok, settings=LoraSettings(r=4, alpha=8, dropout=0.0))
-        config = SFTConfig(lr=1e-2, epochs=2, batch_size=4, max_length=256,
-                           minibatch=minibatch, activation_checkpointing=checkpointed)  # fmt: skip
+        config = SFTConfig(lr=1e-2, epochs=2, batch_size=4, max_length=256, minibatch=minibatch,
+                           activation_checkpointing=checkpointed,
+                           decision_weight=decision_weight)  # fmt: skip
         train_sft(am, examples, config)
         weights[name] = {n: p.detach().clone() for n, p in am.parameters("action_taking").items()}
         base = am.peft.get_base_model()
         on = getattr(base, "is_activation_checkpointing", None)
         assert not (on if on is not None else base.is_gradient_checkpointing)  # switched off
-    for name in ("one", "checkpointed"):
-        for key, value in weights["whole"].items():
+    for name, same_as in (("one", "whole"), ("checkpointed", "whole"),
+                          ("weighted one", "weighted whole")):  # fmt: skip
+        for key, value in weights[same_as].items():
             torch.testing.assert_close(weights[name][key], value, rtol=1e-4, atol=1e-6)
+    weighted, even = weights["weighted whole"], weights["whole"]
+    assert any(not torch.equal(weighted[k], even[k]) for k in even)  # the weights do count
     with pytest.raises(ValueError, match="minibatch must be a positive integer"):
         SFTConfig(minibatch=0)
+    for bad in (0, -1.0, True, "10"):
+        with pytest.raises(ValueError, match="decision_weight must be a number > 0"):
+            SFTConfig(decision_weight=bad)  # type: ignore[arg-type]
 
 
 @pytest.mark.slow  # three fresh processes, each importing torch and transformers
@@ -184,9 +192,9 @@ def test_minibatch_sets_the_examples_per_forward_pass(monkeypatch: pytest.Monkey
     widths: list[int] = []
     real = sft._reply_loss
 
-    def counting(model, ids, attn, labels):  # noqa: ANN001, ANN202
+    def counting(model, ids, attn, labels, weights):  # noqa: ANN001, ANN202
         widths.append(int(ids.shape[0]))
-        return real(model, ids, attn, labels)
+        return real(model, ids, attn, labels, weights)
 
     monkeypatch.setattr(sft, "_reply_loss", counting)
     examples = [sft.SFTExample("action_taking", f"Board {i}", "ACTION: up") for i in range(4)]
@@ -196,3 +204,67 @@ def test_minibatch_sets_the_examples_per_forward_pass(monkeypatch: pytest.Monkey
         widths.clear()
         sft.train_sft(am, examples, sft.SFTConfig(epochs=1, batch_size=4, minibatch=minibatch))
         assert widths == expected, minibatch
+
+
+def test_reply_weights_mark_the_tokens_after_the_decision_label() -> None:
+    pytest.importorskip("tokenizers")
+    from cosplay_agents.training.models import tiny_tokenizer
+    from cosplay_agents.training.sft import reply_weights
+
+    tok = tiny_tokenizer()
+    reply = "INTENTION: [MERGE] keep ACTION: tidy\nACTION: 3"
+    ids = tok(reply, add_special_tokens=False).input_ids
+    weights = reply_weights(tok, reply, "ACTION:", 10.0)
+    assert len(weights) == len(ids) + 1 and weights[-1] == 1.0  # the end-of-turn: even
+    heavy = [i for i, w in zip(ids, weights, strict=False) if w == 10.0]
+    assert tok.decode(heavy) == " 3"  # after the *last* label only
+    assert set(weights) == {1.0, 10.0}
+    assert reply_weights(tok, reply, "ACTION:", 1.0) == [1.0] * (len(ids) + 1)
+    assert reply_weights(tok, "approve", "ACTION:", 10.0) == [1.0] * (
+        len(tok("approve", add_special_tokens=False).input_ids) + 1
+    )
+
+
+@pytest.mark.local
+def test_decision_weight_teaches_the_decision_faster() -> None:
+    """The same steps, the decision token weighted 20x: its own loss falls further."""
+    torch = pytest.importorskip("torch")
+    from cosplay_agents.training import sft
+    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.models import tiny_causal_lm
+
+    torch.set_num_threads(1)
+    examples = [
+        sft.SFTExample(
+            "action_taking",
+            f"Board {'x' * i} moves: up, down",
+            f"INTENTION: [MERGE] combine equal tiles toward the corner\nACTION: {1 + i % 2}",
+        )
+        for i in range(8)
+    ]
+
+    def decision_loss(am: AdapterModel) -> float:
+        """Cross-entropy of the decision tokens alone (weight 0 on every other token)."""
+        am.activate("action_taking")
+        total = []
+        encoded = sft._encode_all(am.tokenizer, examples, 256, ("ACTION:", 1.0))
+        for ex, enc in zip(examples, encoded, strict=True):
+            ids, attn, labels, _ = sft._pack([enc], 0, am.device)
+            only = [0.0] * len(enc.ids)
+            marked = sft.reply_weights(am.tokenizer, ex.reply, "ACTION:", 2.0)
+            for k, w in enumerate(marked):
+                only[enc.prompt_len + k] = 1.0 if w == 2.0 else 0.0
+            with torch.no_grad():
+                loss = sft._reply_loss(am, ids, attn, labels, torch.tensor([only]))
+            total.append(float(loss))
+        return sum(total) / len(total)
+
+    after = {}
+    for weight in (1.0, 20.0):
+        model, tok = tiny_causal_lm(seed=0)
+        am = AdapterModel(model, tok, settings=LoraSettings(r=8, alpha=16, dropout=0.0))
+        before = decision_loss(am)
+        config = sft.SFTConfig(lr=5e-3, epochs=3, batch_size=4, decision_weight=weight)
+        sft.train_sft(am, examples, config)
+        after[weight] = decision_loss(am)
+    assert after[20.0] < after[1.0] < before, (before, after)
