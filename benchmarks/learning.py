@@ -53,6 +53,7 @@ from learning_eval import (
     ADAPTERS,
     EVAL_SEEDS,
     TRAIN_SEEDS,
+    BoardImitation,
     Condition,
     State,
     collect,
@@ -60,6 +61,7 @@ from learning_eval import (
     evaluate_episodes,
     reference_rows,
     t_interval,
+    teacher_moves,
     teacher_records,
 )
 
@@ -219,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         condition, extra = run_coevolve(args)
         extra["train_seconds"] = time.perf_counter() - started
         measure("coevolve", condition, extra)
-    reference_rows(held_out, taught_eval, env, results)
+    imitation = BoardImitation.fit(train, teacher_moves(taught_train))
+    reference_rows(held_out, taught_eval, env, results, imitation)
     report(args, results, len(train), budget.tokens, time.perf_counter() - wall)
     save()
     return 0
@@ -338,6 +341,26 @@ PAIRS = (
 )
 
 
+REFERENCES = (
+    "random (reference)",
+    "first legal move (reference)",
+    "board imitation (reference)",
+    "teacher (reference)",
+)
+
+
+def own_replies(row: dict[str, Any]) -> str:
+    """Mean score of the states where the condition's own reply chose the move (no fallback).
+
+    The full score mixes in the fallback rule's moves; this is the model's part alone (not
+    paired: each condition falls back on other states).
+    """
+    if "fallbacks" not in row:  # measured before the benchmark kept them
+        return "-"
+    own = [s for s, fell in zip(row["scores"], row["fallbacks"], strict=True) if not fell]
+    return f"{np.mean(own):.3f} (n={len(own)})" if own else "- (n=0)"
+
+
 def report(
     args: argparse.Namespace, results: dict[str, Any], trained_on: int, tokens: int, wall: float
 ) -> None:
@@ -349,24 +372,25 @@ def report(
         f"{args.model}; reply budget {tokens} tokens; {wall:.0f} s in all"
     )
     print(
-        "\n| condition | teacher-valued score (95% CI) | merge score | fallback rate "
-        "| truncated | agrees with teacher | eval s | measured |"
+        "\n| condition | teacher-valued score (95% CI) | its own replies' score | merge score "
+        "| fallback rate | truncated | agrees with teacher | eval s | measured |"
     )
-    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|:---|")
+    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|:---:|:---|")
     for name in done:
         r = results[name]
         mean, half = t_interval(r["scores"])
         print(
-            f"| {name} | {mean:.3f} ± {half:.3f} | {np.mean(r['merges']):.2f} | "
-            f"{r['fallback_rate']:.1%} | {r['truncations']} | {r['agreement']:.1%} | "
-            f"{r['seconds']:.0f} | {r.get('reused', 'this run')} |"
+            f"| {name} | {mean:.3f} ± {half:.3f} | {own_replies(r)} | "
+            f"{np.mean(r['merges']):.2f} | {r['fallback_rate']:.1%} | {r['truncations']} | "
+            f"{r['agreement']:.1%} | {r['seconds']:.0f} | {r.get('reused', 'this run')} |"
         )
-    for name in ("random (reference)", "teacher (reference)"):
-        mean, half = t_interval(results[name]["scores"])
-        print(
-            f"| {name} | {mean:.3f} ± {half:.3f} | {np.mean(results[name]['merges']):.2f} "
-            "| - | - | - | - | this run |"
-        )
+    for name in REFERENCES:
+        if name in results:
+            mean, half = t_interval(results[name]["scores"])
+            print(
+                f"| {name} | {mean:.3f} ± {half:.3f} | - | "
+                f"{np.mean(results[name]['merges']):.2f} | - | - | - | - | this run |"
+            )
     print("\n| paired difference | mean (95% CI) | CI above zero |")
     print("|:---|:---:|:---:|")
     for a, b in PAIRS:

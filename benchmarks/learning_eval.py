@@ -135,14 +135,14 @@ def evaluate(
 ) -> dict[str, Any]:
     """One greedy-seeded decision per state: scores, fallbacks, truncations, agreement."""
     started = time.perf_counter()
-    scores, merges, fallbacks, truncations, agree = [], [], 0, 0, 0
+    scores, merges, fallbacks, truncations, agree = [], [], [], 0, 0
     for state, taught in zip(states, teacher, strict=True):
         agent = condition.agent(tokens, limit, derive_seed("eval", state.key), history=0)
         action = int(agent.act(state.observation, state.info))
         record = agent.records[-1]
         scores.append(state.values.get(action, 0.0))
         merges.append(merge_score(env, state, action))
-        fallbacks += record.fallback
+        fallbacks.append(bool(record.fallback))
         truncations += bool(record.truncation.get("truncated"))
         agree += record.action_text == taught.action_text
         if len(scores) % 50 == 0:
@@ -151,7 +151,8 @@ def evaluate(
     return {
         "scores": scores,
         "merges": merges,
-        "fallback_rate": fallbacks / n,
+        "fallback_rate": sum(fallbacks) / n,
+        "fallbacks": fallbacks,
         "truncations": truncations,
         "agreement": agree / n,
         "seconds": time.perf_counter() - started,
@@ -184,9 +185,22 @@ def evaluate_episodes(
 
 
 def reference_rows(
-    held_out: list[State], taught: list[Any], env: gym.Env, results: dict[str, Any]
+    held_out: list[State],
+    taught: list[Any],
+    env: gym.Env,
+    results: dict[str, Any],
+    imitation: BoardImitation | None = None,
 ) -> None:
-    """The random policy's and the teacher's scores on the same states."""
+    """Rule and learner references on the same states, beside the conditions.
+
+    * random: a uniformly random legal move;
+    * first legal move: the agent's own fallback rule, which plays every reply it can't use
+      (a condition's score is partly this rule's, in proportion to its fallback rate);
+    * board imitation: ``imitation``, a plain learner fitted to the teacher's moves on the
+      training states (:class:`BoardImitation`): what imitation of the same examples that SFT
+      gets reaches without a language model;
+    * teacher: its own move (1 by construction).
+    """
 
     def random_move(state: State) -> int:
         legal = np.flatnonzero(state.observation["action_mask"])
@@ -194,15 +208,72 @@ def reference_rows(
 
     moves = {
         "random (reference)": [random_move(s) for s in held_out],
-        "teacher (reference)": [
-            int(r.option_actions[r.options.index(r.action_text)]) for r in taught
+        "first legal move (reference)": [
+            int(np.flatnonzero(s.observation["action_mask"])[0]) for s in held_out
         ],
     }
+    if imitation is not None:
+        moves["board imitation (reference)"] = imitation.moves(held_out)
+    moves["teacher (reference)"] = teacher_moves(taught)
     for name, chosen in moves.items():
         results[name] = {
             "scores": [s.values.get(a, 0.0) for s, a in zip(held_out, chosen, strict=True)],
             "merges": [merge_score(env, s, a) for s, a in zip(held_out, chosen, strict=True)],
         }
+
+
+@dataclass(frozen=True)
+class BoardImitation:
+    """Multinomial logistic regression from board features to the teacher's move.
+
+    Fitted by full-batch gradient descent from zeros (deterministic, no library beyond numpy),
+    with a small L2 penalty; it plays the legal move it scores highest.
+    """
+
+    weights: np.ndarray
+
+    @staticmethod
+    def features(state: State) -> np.ndarray:
+        """Log2 tiles (scaled), empty cells, legal moves and a bias."""
+        board = np.asarray(state.observation["observation"], dtype=float).reshape(-1)
+        logs = np.log2(np.maximum(board, 1.0))
+        mask = np.asarray(state.observation["action_mask"], dtype=float)
+        return np.concatenate([logs / 11.0, logs == 0, mask, [1.0]])
+
+    @classmethod
+    def fit(
+        cls,
+        states: list[State],
+        moves: list[int],
+        steps: int = 3000,
+        lr: float = 0.5,
+        l2: float = 1e-3,
+    ) -> BoardImitation:
+        """Fit to ``moves`` (the teacher's, one per state)."""
+        x = np.stack([cls.features(s) for s in states])
+        y = np.zeros((len(states), 4))
+        y[np.arange(len(states)), moves] = 1.0
+        w = np.zeros((x.shape[1], 4))
+        for _ in range(steps):
+            logits = x @ w
+            p = np.exp(logits - logits.max(axis=1, keepdims=True))
+            p /= p.sum(axis=1, keepdims=True)
+            w -= lr * (x.T @ (p - y) / len(states) + l2 * w)
+        return cls(w)
+
+    def moves(self, states: list[State]) -> list[int]:
+        """The legal move with the highest score, in each state."""
+        out = []
+        for s in states:
+            scores = self.features(s) @ self.weights
+            legal = np.asarray(s.observation["action_mask"], dtype=bool)
+            out.append(int(np.argmax(np.where(legal, scores, -np.inf))))
+        return out
+
+
+def teacher_moves(taught: list[DecisionRecord]) -> list[int]:
+    """The env action of each teacher record's chosen option."""
+    return [int(r.option_actions[r.options.index(r.action_text)]) for r in taught]
 
 
 def t_interval(values: list[float]) -> tuple[float, float]:

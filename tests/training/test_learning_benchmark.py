@@ -28,6 +28,7 @@ def test_quick_mode_reports_every_condition(tmp_path: Path) -> None:
         capture_output=True, text=True, cwd=ROOT, timeout=600, check=True,
     )  # fmt: skip
     for row in ("| base |", "| sft |", "| sft+grpo |", "| random (reference) |",
+                "| first legal move (reference) |", "| board imitation (reference) |",
                 "| teacher (reference) |", "| coevolve |", "| sft - base |",
                 "| sft+grpo - sft |", "| coevolve - sft+grpo |"):  # fmt: skip
         assert row in proc.stdout
@@ -35,6 +36,14 @@ def test_quick_mode_reports_every_condition(tmp_path: Path) -> None:
     assert len(results["base"]["scores"]) == len(results["sft+grpo"]["scores"]) == 6
     assert results["teacher (reference)"]["scores"] == [1.0] * 6  # the teacher's own move
     assert 0.0 <= results["sft"]["fallback_rate"] <= 1.0
+    # a reply the agent replaced is the first-legal-move rule's move, scored as that reference
+    first_legal = results["first legal move (reference)"]["scores"]
+    for name in ("base", "sft", "sft+grpo"):
+        row = results[name]
+        assert sum(row["fallbacks"]) == round(row["fallback_rate"] * 6)
+        for score, fell, rule in zip(row["scores"], row["fallbacks"], first_legal, strict=True):
+            assert not fell or score == rule
+    assert len(results["board imitation (reference)"]["scores"]) == 6
     assert results["sft+grpo"]["grpo"][0]["groups"] == 2
     # the co-evolution condition is `cosplay coevolve` itself: its run folder and best checkpoint
     coevolve = results["coevolve"]
