@@ -76,6 +76,25 @@ from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
 CONDITIONS = ("base", "sft", "sft+grpo", "coevolve")
 #: Settings that define the states and how they are scored: a reused result must share them.
 STATE_SETTINGS = ("model", "train_states", "eval_states", "max_prompt_tokens", "seed")
+_SFT = ("sft_epochs", "decision_weight")
+_GRPO = ("grpo_iterations", "grpo_states", "group_size", "grpo_epochs")
+#: Settings that define how each condition was trained: a condition measured with others is
+#: trained and measured again rather than reused.
+TRAINING_SETTINGS = {
+    "base": (),
+    "sft": _SFT,
+    "sft+grpo": _SFT + _GRPO,
+    "coevolve": (
+        "coevolve_iterations",
+        "coevolve_episodes",
+        "coevolve_sft_episodes",
+        "coevolve_horizon",
+        "sft_epochs",
+        "group_size",
+        "grpo_states",
+        "grpo_epochs",
+    ),
+}
 EPISODE_SEEDS = 60_000  # whole-episode seeds: disjoint from the state seeds and coevolve's
 COEVOLVE_VALIDATION = (70_000, 70_001)
 COEVOLVE_EVAL = (80_000,)  # its own end-of-run check; the tables here evaluate it afresh
@@ -128,7 +147,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def reused_results(args: argparse.Namespace) -> dict[str, Any]:
-    """Conditions measured by an earlier run of the same states (``--reuse``)."""
+    """Conditions measured by an earlier run of the same states (``--reuse``).
+
+    A condition trained with other settings (:data:`TRAINING_SETTINGS`) is left out, so that
+    asking for it trains and measures it again instead of reporting the old one.
+    """
     if args.reuse is None:
         return {}
     doc = json.loads(args.reuse.read_text())
@@ -138,11 +161,17 @@ def reused_results(args: argparse.Namespace) -> dict[str, Any]:
         sys.exit(f"--reuse {args.reuse}: measured with other state settings {differ}")
     if args.episode_seeds and earlier.get("episode_seeds") != args.episode_seeds:
         sys.exit(f"--reuse {args.reuse}: its episodes used other seeds; drop --episode-seeds")
-    return {
-        k: v | {"reused": str(args.reuse.name)}
-        for k, v in doc["results"].items()
-        if k in CONDITIONS
-    }
+    reused = {}
+    for name, row in doc["results"].items():
+        if name not in CONDITIONS:
+            continue
+        other = [k for k in TRAINING_SETTINGS[name] if earlier.get(k) != getattr(args, k)]
+        if other:
+            print(f"--reuse: not reusing {name}, trained with other settings {other}",
+                  file=sys.stderr)  # fmt: skip
+            continue
+        reused[name] = row | {"reused": str(args.reuse.name)}
+    return reused
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -116,6 +116,9 @@ class RayExecutor:
         #: playing its episodes (``episodes_s``): a cluster's start-up is paid per run, not
         #: per episode, and a benchmark wants the two apart. Never written to a record.
         self.last_timings: dict[str, float] = {}
+        #: How the last run laid out its workers: how many, and whether each played one
+        #: episode at a time (plain actors with the next episode queued) or several at once.
+        self.last_layout: dict[str, int | bool] = {}
 
     def __repr__(self) -> str:
         return f"RayExecutor(address={self.address!r}, workers={self.workers!r})"
@@ -142,6 +145,7 @@ class RayExecutor:
                 # overlaps the play of the one before, and still one at a time plays there.
                 count = in_flight_max
                 submitted_max = 2 * in_flight_max
+            self.last_layout = {"workers": count, "serial": per_worker == 1}
             begun = time.perf_counter()
             pool = _Pool(ray, self._worker_options(per_worker), count,
                          registered_factories(_agent_names(suite)), _games(suite))  # fmt: skip

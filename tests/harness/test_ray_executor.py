@@ -132,7 +132,9 @@ def test_ray_resumes_a_partial_run_and_repairs_a_bad_trajectory(smoke_runs, tmp_
 @pytest.mark.slow
 def test_a_failing_episode_is_recorded_as_the_local_executor_records_it(ray_cluster, tmp_path):
     by_local = run_suite(_flaky_suite(), tmp_path / "local")
-    by_ray = run_suite(_flaky_suite(), tmp_path / "ray", executor=RayExecutor(workers=2))
+    executor = RayExecutor(workers=2)
+    by_ray = run_suite(_flaky_suite(), tmp_path / "ray", executor=executor)
+    assert executor.last_layout == {"workers": 2, "serial": False}  # two episodes a worker
     assert (by_local.ran, by_local.failed) == (by_ray.ran, by_ray.failed) == (4, 1)
     mine, theirs = _records(tmp_path / "local"), _records(tmp_path / "ray")
     failed = theirs["flaky--flaky--2048--player--s1"]
@@ -191,7 +193,9 @@ def test_serial_workers_make_the_local_records(ray_cluster, tmp_path):
     """As many workers as episodes in flight: plain actors, each with one episode queued."""
     suite = _flaky_suite(concurrency=2)  # the episode of seed 1 raises: a failed record
     by_local = run_suite(suite, tmp_path / "local")
-    by_ray = run_suite(suite, tmp_path / "ray", executor=RayExecutor(workers=2))
+    executor = RayExecutor(workers=2)
+    by_ray = run_suite(suite, tmp_path / "ray", executor=executor)
+    assert executor.last_layout == {"workers": 2, "serial": True}
     assert (by_ray.ran, by_ray.failed) == (by_local.ran, by_local.failed) == (4, 1)
     mine, theirs = _records(tmp_path / "local"), _records(tmp_path / "ray")
     assert {k: without_timings(v) for k, v in theirs.items()} == {

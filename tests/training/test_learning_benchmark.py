@@ -74,6 +74,16 @@ def test_reuse_takes_measured_conditions_and_refuses_other_states(tmp_path: Path
     assert later["base"]["scores"] == earlier["base"]["scores"]
     assert later["base"]["reused"] == "first.json"
     assert "| sft - base |" in proc.stdout and "first.json |" in proc.stdout
+    # a condition trained with other settings is trained and measured again, not reused
+    third = tmp_path / "third.json"
+    proc = subprocess.run(
+        [*script, "--conditions", "base,sft", "--decision-weight", "3", "--reuse", str(second),
+         "--out", str(third)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, check=True,
+    )  # fmt: skip
+    again = json.loads(third.read_text())["results"]
+    assert again["base"]["reused"] == "second.json" and "reused" not in again["sft"]
+    assert "not reusing sft, trained with other settings ['decision_weight']" in proc.stderr
     other = subprocess.run(
         [*script, "--max-prompt-tokens", "1024", "--reuse", str(first)],
         cwd=ROOT, capture_output=True, text=True, timeout=600,
