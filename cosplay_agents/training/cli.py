@@ -88,6 +88,12 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--sft-epochs", type=int, default=2)
     p.add_argument(
+        "--sft-decision-weight",
+        type=float,
+        default=10.0,
+        help="cold-start loss weight of a reply's move (after ACTION:); 1: plain token mean",
+    )
+    p.add_argument(
         "--bank-sft-episodes",
         type=int,
         default=8,
@@ -248,6 +254,7 @@ def _build_config(args: argparse.Namespace, grpo: dict[str, Any], **extra: Any) 
         eval_seeds=args.eval_seeds,
         sft_episodes=args.sft_episodes,
         sft_epochs=args.sft_epochs,
+        sft_decision_weight=args.sft_decision_weight,
         bank_sft_episodes=args.bank_sft_episodes,
         seed=args.seed,
         lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha, dropout=args.lora_dropout),

@@ -230,6 +230,7 @@ class _Run:
             epochs=cfg.sft_epochs,
             seed=cfg.seed,
             max_length=cfg.max_prompt_tokens + self.reply.tokens,
+            decision_weight=cfg.sft_decision_weight,
         )
         history = train_sft(self.model, examples, sft) if examples else {}
         counts = {a: sum(e.adapter == a for e in examples) for a in self.model.names}

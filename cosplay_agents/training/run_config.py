@@ -47,6 +47,9 @@ class CoevolveConfig:
         eval_seeds: seeds of the final evaluation (disjoint from training and validation).
         sft_episodes: scripted-teacher episodes for cold start (0: no SFT).
         sft_epochs: cold-start epochs.
+        sft_decision_weight: cold-start loss weight of a decision reply's tokens after its
+            ``ACTION:`` (the move) against its other tokens (1: a plain token mean; see
+            :class:`~cosplay_agents.training.sft.SFTConfig`).
         seed: seed of the trainer's random stream.
         lora: adapter settings.
         adapters: function -> adapter name (``AdapterMap.merged()`` for one adapter).
@@ -106,6 +109,7 @@ class CoevolveConfig:
     eval_seeds: tuple[int, ...] = (200_000, 200_001, 200_002, 200_003)
     sft_episodes: int = 2
     sft_epochs: int = 2
+    sft_decision_weight: float = 10.0
     seed: int = 0
     lora: LoraSettings = field(default_factory=LoraSettings)
     adapters: AdapterMap = DEFAULT_ADAPTERS
@@ -149,6 +153,9 @@ class CoevolveConfig:
             self.lookahead = _LOOKAHEAD.get(self.game, 2)
         if self.max_prompt_tokens is None:
             self.max_prompt_tokens = _PROMPT_TOKENS.get(self.game, 1536)
+        weight = self.sft_decision_weight
+        if isinstance(weight, bool) or not isinstance(weight, int | float) or not weight > 0:
+            raise ValueError(f"sft_decision_weight must be a number > 0, got {weight!r}")
         if self.bank_window < 1:
             raise ValueError(f"bank_window must be at least 1 iteration, got {self.bank_window}")
 

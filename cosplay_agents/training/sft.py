@@ -13,7 +13,8 @@ left out with a warning, never cut: a prompt cut from the left loses the rules a
 The decision is one or two tokens of a ~20-token reply (``INTENTION: ...`` then ``ACTION: n``):
 in a plain token mean it is a small share of the loss, and the embedded model learns the format
 and the intention long before the move (``docs/training.md``). ``decision_weight`` makes the
-tokens after the reply's last ``decision_label`` count that many times as much in the mean.
+tokens after the reply's last decision label (``ACTION:``, or ``SKILL:`` for a skill choice)
+count that many times as much in the mean.
 
 Memory: a step of ``batch_size`` examples runs as forward/backward passes of ``minibatch``
 examples with gradients accumulated, each pass weighted by its share of the batch's reply
@@ -79,10 +80,10 @@ class SFTConfig:
             batch; the update does not depend on it, only the peak memory and the speed).
         activation_checkpointing: recompute each decoder layer's activations in the
             backward pass instead of keeping them (less memory, about a quarter slower).
-        decision_weight: the loss weight of a reply's decision tokens (those after its last
-            ``decision_label``) relative to its other tokens; 1: a plain token mean.
-        decision_label: what precedes the decision in a reply; a reply without it is
-            weighted evenly.
+        decision_weight: the loss weight of a reply's decision tokens (those after the last
+            of its ``decision_labels``) relative to its other tokens; 1: a plain token mean.
+        decision_labels: what precedes the decision in a reply (the action and the skill
+            choice formats); a reply without any is weighted evenly.
     """
 
     lr: float = 2e-4
@@ -93,7 +94,7 @@ class SFTConfig:
     minibatch: int = 1
     activation_checkpointing: bool = False
     decision_weight: float = 1.0
-    decision_label: str = "ACTION:"
+    decision_labels: tuple[str, ...] = ("ACTION:", "SKILL:")
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "minibatch"):
@@ -103,8 +104,8 @@ class SFTConfig:
         weight = self.decision_weight
         if isinstance(weight, bool) or not isinstance(weight, int | float) or not weight > 0:
             raise ValueError(f"SFTConfig.decision_weight must be a number > 0, got {weight!r}")
-        if not self.decision_label:
-            raise ValueError("SFTConfig.decision_label must be a non-empty string")
+        if not self.decision_labels or not all(self.decision_labels):
+            raise ValueError("SFTConfig.decision_labels must be non-empty strings")
 
 
 class _Encoded(NamedTuple):
@@ -137,19 +138,20 @@ def encode(tokenizer: Any, example: SFTExample, max_length: int) -> tuple[list[i
     return list(prompt) + reply, len(prompt)
 
 
-def reply_weights(tokenizer: Any, reply: str, label: str, weight: float) -> list[float]:
+def reply_weights(tokenizer: Any, reply: str, labels: Sequence[str], weight: float) -> list[float]:
     """Loss weights of ``reply``'s tokens and its end-of-turn.
 
-    ``weight`` on each token that holds a character after the last ``label``, 1 on the others
-    (all 1 in a reply without ``label``).
+    ``weight`` on each token that holds a character after the last of the ``labels`` in the
+    reply, 1 on the others (all 1 in a reply with none of them).
 
     Raises:
         ValueError: ``weight`` is not 1 and the tokenizer gives no character offsets.
     """
-    if weight == 1.0 or label not in reply:
+    found = [reply.rindex(label) + len(label) for label in labels if label in reply]
+    if weight == 1.0 or not found:
         count = len(tokenizer(reply, add_special_tokens=False).input_ids)
         return [1.0] * (count + 1)
-    start = reply.rindex(label) + len(label)
+    start = max(found)
     try:
         spans = tokenizer(reply, add_special_tokens=False, return_offsets_mapping=True)
         offsets = spans["offset_mapping"]
@@ -165,11 +167,11 @@ def _encode_all(
     tokenizer: Any,
     examples: Sequence[SFTExample],
     max_length: int,
-    decision: tuple[str, float] = ("ACTION:", 1.0),
+    decision: tuple[Sequence[str], float] = ((), 1.0),
 ) -> list[_Encoded]:
     """:func:`encode` of each example, with its reply's loss weights; over-long ones left out.
 
-    ``decision`` is the label and weight of :func:`reply_weights`; the examples over
+    ``decision`` is the labels and weight of :func:`reply_weights`; the examples over
     ``max_length`` are left out with one warning.
     """
     out, too_long = [], 0
@@ -319,7 +321,7 @@ def train_sft(
     pad = model.tokenizer.pad_token_id or 0
     for name in sorted(by_adapter):
         model.activate(name)
-        decision = (config.decision_label, float(config.decision_weight))
+        decision = (config.decision_labels, float(config.decision_weight))
         encoded = _encode_all(model.tokenizer, by_adapter[name], config.max_length, decision)
         if not encoded:
             continue

@@ -108,6 +108,9 @@ def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path
     with pytest.raises(ValueError, match="overlap"):
         CoevolveConfig("2048", tmp_path, validation_seeds=(1,), eval_seeds=(9,)).train_seeds(0)
     assert CoevolveConfig("2048", tmp_path).train_seeds(2) == list(range(16, 24))  # Table 4: 8
+    for bad in (0, -2.0, True):
+        with pytest.raises(ValueError, match="sft_decision_weight must be a number > 0"):
+            CoevolveConfig("2048", tmp_path, sft_decision_weight=bad)
     steps = [Step(0, "player", "", 0, "up", 1.0, {"score": 0})]
     write_mcap(tmp_path / "a" / "x.mcap", Trajectory("x", "2048", 3, {"player": "m"}, steps))
     write_mcap(
@@ -155,3 +158,26 @@ def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
     assert resumed == whole
     metrics = [json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("whole", "killed")]
     assert clock_free(metrics[0]) == clock_free(metrics[1])
+
+
+def test_the_coevolve_command_takes_the_cold_start_decision_weight(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import argparse
+
+    pytest.importorskip("torch")
+    from cosplay_agents.training.cli import (
+        _build_config,
+        coevolve_command,
+        configure_coevolve_parser,
+    )
+
+    parser = argparse.ArgumentParser()
+    configure_coevolve_parser(parser)
+    base = ["--game", "2048", "--run-dir", str(tmp_path), "--threads", "1"]
+    assert _build_config(parser.parse_args(base), {}).sft_decision_weight == 10.0
+    weighted = parser.parse_args([*base, "--sft-decision-weight", "3"])
+    assert _build_config(weighted, {}).sft_decision_weight == 3.0
+    assert coevolve_command(parser.parse_args([*base, "--sft-decision-weight", "0"])) == 2
+    assert "sft_decision_weight must be a number > 0, got 0.0" in capsys.readouterr().err
+    assert not (tmp_path / "checkpoints").exists()  # refused before anything ran

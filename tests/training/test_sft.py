@@ -214,15 +214,19 @@ def test_reply_weights_mark_the_tokens_after_the_decision_label() -> None:
     tok = tiny_tokenizer()
     reply = "INTENTION: [MERGE] keep ACTION: tidy\nACTION: 3"
     ids = tok(reply, add_special_tokens=False).input_ids
-    weights = reply_weights(tok, reply, "ACTION:", 10.0)
+    weights = reply_weights(tok, reply, ("SKILL:", "ACTION:"), 10.0)
     assert len(weights) == len(ids) + 1 and weights[-1] == 1.0  # the end-of-turn: even
     heavy = [i for i, w in zip(ids, weights, strict=False) if w == 10.0]
     assert tok.decode(heavy) == " 3"  # after the *last* label only
     assert set(weights) == {1.0, 10.0}
-    assert reply_weights(tok, reply, "ACTION:", 1.0) == [1.0] * (len(ids) + 1)
-    assert reply_weights(tok, "approve", "ACTION:", 10.0) == [1.0] * (
+    assert reply_weights(tok, reply, ("ACTION:",), 1.0) == [1.0] * (len(ids) + 1)
+    assert reply_weights(tok, "approve", ("ACTION:",), 10.0) == [1.0] * (
         len(tok("approve", add_special_tokens=False).input_ids) + 1
     )
+    choice = "REASONING: it merges\nSKILL: 2"  # the skill-choice format: its own label
+    ids = tok(choice, add_special_tokens=False).input_ids
+    weights = reply_weights(tok, choice, ("ACTION:", "SKILL:"), 10.0)
+    assert tok.decode([i for i, w in zip(ids, weights, strict=False) if w == 10.0]) == " 2"
 
 
 @pytest.mark.local
@@ -247,11 +251,11 @@ def test_decision_weight_teaches_the_decision_faster() -> None:
         """Cross-entropy of the decision tokens alone (weight 0 on every other token)."""
         am.activate("action_taking")
         total = []
-        encoded = sft._encode_all(am.tokenizer, examples, 256, ("ACTION:", 1.0))
+        encoded = sft._encode_all(am.tokenizer, examples, 256, (("ACTION:",), 1.0))
         for ex, enc in zip(examples, encoded, strict=True):
             ids, attn, labels, _ = sft._pack([enc], 0, am.device)
             only = [0.0] * len(enc.ids)
-            marked = sft.reply_weights(am.tokenizer, ex.reply, "ACTION:", 2.0)
+            marked = sft.reply_weights(am.tokenizer, ex.reply, ("ACTION:",), 2.0)
             for k, w in enumerate(marked):
                 only[enc.prompt_len + k] = 1.0 if w == 2.0 else 0.0
             with torch.no_grad():
