@@ -75,8 +75,8 @@ from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
 
 CONDITIONS = ("base", "sft", "sft+grpo", "coevolve")
 #: Settings that define the states and how they are scored: a reused result must share them.
-STATE_SETTINGS = ("model", "train_states", "eval_states", "max_prompt_tokens", "seed")
-_SFT = ("sft_epochs", "decision_weight")
+STATE_SETTINGS = ("model", "eval_states", "max_prompt_tokens", "seed")
+_SFT = ("train_states", "sft_epochs", "decision_weight")
 _GRPO = ("grpo_iterations", "grpo_states", "group_size", "grpo_epochs")
 #: Settings that define how each condition was trained: a condition measured with others is
 #: trained and measured again rather than reused.
