@@ -1,7 +1,8 @@
-"""Helpers shared by the training tests that compare whole runs."""
+"""Helpers shared by the training tests: whole-run comparison, the coevolve parser."""
 
 from __future__ import annotations
 
+import argparse
 from typing import Any
 
 
@@ -12,3 +13,12 @@ def clock_free(value: Any) -> Any:
     if isinstance(value, list):
         return [clock_free(v) for v in value]
     return value
+
+
+def coevolve_parser() -> argparse.ArgumentParser:
+    """The ``cosplay coevolve`` argument parser, alone (no subcommands)."""
+    from cosplay_agents.training.cli import configure_coevolve_parser
+
+    parser = argparse.ArgumentParser()
+    configure_coevolve_parser(parser)
+    return parser

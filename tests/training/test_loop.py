@@ -163,17 +163,12 @@ def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
 def test_the_coevolve_command_takes_the_cold_start_decision_weight(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import argparse
-
     pytest.importorskip("torch")
-    from cosplay_agents.training.cli import (
-        _build_config,
-        coevolve_command,
-        configure_coevolve_parser,
-    )
+    from run_helpers import coevolve_parser
 
-    parser = argparse.ArgumentParser()
-    configure_coevolve_parser(parser)
+    from cosplay_agents.training.cli import _build_config, coevolve_command
+
+    parser = coevolve_parser()
     base = ["--game", "2048", "--run-dir", str(tmp_path), "--threads", "1"]
     assert _build_config(parser.parse_args(base), {}).sft_decision_weight == 10.0
     weighted = parser.parse_args([*base, "--sft-decision-weight", "3"])

@@ -371,17 +371,12 @@ def test_the_best_iterations_adapters_play_the_evaluation_from_peft_folders(
 
 
 def test_the_coevolve_command_takes_the_rollout_server_flags(tmp_path: Path) -> None:
-    import argparse
-
     pytest.importorskip("torch")
-    from cosplay_agents.training.cli import (
-        _build_config,
-        coevolve_command,
-        configure_coevolve_parser,
-    )
+    from run_helpers import coevolve_parser
 
-    parser = argparse.ArgumentParser()
-    configure_coevolve_parser(parser)
+    from cosplay_agents.training.cli import _build_config, coevolve_command
+
+    parser = coevolve_parser()
     flags = ["--rollout-server", "http://gpu-box:8000/v1", "--adapter-dir", str(tmp_path / "a"),
              "--adapter-dir-on-server", "/mnt/ad", "--stale-retries", "0"]  # fmt: skip
     args = parser.parse_args(["--game", "2048", "--run-dir", str(tmp_path), *flags])
