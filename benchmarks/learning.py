@@ -48,7 +48,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from learning_eval import (
     ADAPTERS,
     EVAL_SEEDS,
@@ -60,10 +59,10 @@ from learning_eval import (
     evaluate,
     evaluate_episodes,
     reference_rows,
-    t_interval,
     teacher_moves,
     teacher_records,
 )
+from learning_report import CONDITIONS, EPISODE_SEEDS, report
 
 from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
@@ -73,7 +72,6 @@ from cosplay_agents.training.groups import GroupConfig, RecordedEpisode, state_g
 from cosplay_agents.training.grpo_config import game_schedule
 from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
 
-CONDITIONS = ("base", "sft", "sft+grpo", "coevolve")
 #: Settings that define the states and how they are scored: a reused result must share them.
 STATE_SETTINGS = ("model", "eval_states", "max_prompt_tokens", "seed")
 _SFT = ("train_states", "sft_epochs", "decision_weight")
@@ -96,7 +94,6 @@ TRAINING_SETTINGS = {
         "grpo_epochs",
     ),
 }
-EPISODE_SEEDS = 60_000  # whole-episode seeds: disjoint from the state seeds and coevolve's
 COEVOLVE_VALIDATION = (70_000, 70_001)
 COEVOLVE_EVAL = (80_000,)  # its own end-of-run check; the tables here evaluate it afresh
 
@@ -361,93 +358,6 @@ def run_coevolve(args: argparse.Namespace) -> tuple[Condition, dict[str, Any]]:
         "iterations": [{k: row[k] for k in keep if k in row} for row in metrics],
     }
     return Condition(trainer, True, cfg.adapters, bank, max_tokens=tokens), extra
-
-
-PAIRS = (
-    ("sft", "base"),
-    ("sft+grpo", "sft"),
-    ("sft+grpo", "base"),
-    ("coevolve", "sft+grpo"),
-    ("coevolve", "base"),
-)
-
-
-REFERENCES = (
-    "random (reference)",
-    "first legal move (reference)",
-    "board imitation (reference)",
-    "teacher (reference)",
-)
-
-
-def own_replies(row: dict[str, Any]) -> str:
-    """Mean score of the states where the condition's own reply chose the move (no fallback).
-
-    The full score mixes in the fallback rule's moves; this is the model's part alone (not
-    paired: each condition falls back on other states).
-    """
-    if "fallbacks" not in row:  # measured before the benchmark kept them
-        return "-"
-    own = [s for s, fell in zip(row["scores"], row["fallbacks"], strict=True) if not fell]
-    return f"{np.mean(own):.3f} (n={len(own)})" if own else "- (n=0)"
-
-
-def report(
-    args: argparse.Namespace, results: dict[str, Any], trained_on: int, tokens: int, wall: float
-) -> None:
-    """The primary table, the paired differences and (if played) the whole-episode table."""
-    done = [c for c in CONDITIONS if c in results]
-    print(
-        f"\n2048, one decision per held-out state: {args.eval_states} states (seeds from "
-        f"{EVAL_SEEDS}), trained on {trained_on} (seeds from {TRAIN_SEEDS}); model "
-        f"{args.model}; reply budget {tokens} tokens; {wall:.0f} s in all"
-    )
-    print(
-        "\n| condition | teacher-valued score (95% CI) | its own replies' score | merge score "
-        "| fallback rate | truncated | agrees with teacher | eval s | measured |"
-    )
-    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|:---:|:---|")
-    for name in done:
-        r = results[name]
-        mean, half = t_interval(r["scores"])
-        print(
-            f"| {name} | {mean:.3f} ± {half:.3f} | {own_replies(r)} | "
-            f"{np.mean(r['merges']):.2f} | {r['fallback_rate']:.1%} | {r['truncations']} | "
-            f"{r['agreement']:.1%} | {r['seconds']:.0f} | {r.get('reused', 'this run')} |"
-        )
-    for name in REFERENCES:
-        if name in results:
-            mean, half = t_interval(results[name]["scores"])
-            print(
-                f"| {name} | {mean:.3f} ± {half:.3f} | - | "
-                f"{np.mean(results[name]['merges']):.2f} | - | - | - | - | this run |"
-            )
-    print("\n| paired difference | mean (95% CI) | CI above zero |")
-    print("|:---|:---:|:---:|")
-    for a, b in PAIRS:
-        if a in results and b in results:
-            diff = [x - y for x, y in zip(results[a]["scores"], results[b]["scores"], strict=True)]
-            mean, half = t_interval(diff)
-            results[f"{a} - {b}"] = {"mean": mean, "half_width": half}
-            print(
-                f"| {a} - {b} | {mean:+.3f} ± {half:.3f} | {'yes' if mean - half > 0 else 'no'} |"
-            )
-    played = [c for c in done if "episodes" in results[c]]
-    if not played:
-        return
-    print(
-        f"\nWhole episodes: {args.episode_seeds} held-out seeds (from {EPISODE_SEEDS}), "
-        f"{args.episode_horizon} steps each (the env's cap is 200: a reduced CPU horizon)"
-    )
-    print("\n| condition | game score (95% CI) | fallback rate | truncated | decisions | s |")
-    print("|:---|:---:|:---:|:---:|:---:|:---:|")
-    for name in played:
-        e = results[name]["episodes"]
-        mean, half = t_interval(e["returns"])
-        print(
-            f"| {name} | {mean:.1f} ± {half:.1f} | {e['fallback_rate']:.1%} | "
-            f"{e['truncations']} | {e['decisions']} | {e['seconds']:.0f} |"
-        )
 
 
 if __name__ == "__main__":
