@@ -31,8 +31,9 @@ A second table (``--episode-seeds N``, off by default because it costs about an 
 CPU) plays whole 2048 episodes from N held-out seeds at ``--episode-horizon`` steps with each
 condition and reports the game score. ``--conditions`` picks conditions; ``--reuse FILE``
 takes conditions already measured by an earlier run of the same states (its ``--out`` JSON,
-checked to have the same state settings) instead of evaluating them again, so a condition
-added later is still paired with the others.
+checked to have the same state settings; a condition trained with other settings is trained
+again) instead of evaluating them again, so a condition added later is still paired with the
+others.
 
     python benchmarks/learning.py                       # embedded SmolLM2-135M, CPU
     python benchmarks/learning.py --quick --model tiny  # seconds: keeps the pipeline working
