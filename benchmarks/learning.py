@@ -22,10 +22,11 @@ evaluated on the same states, decoding greedily (the agent's temperature 0, as i
   GRPO; its best checkpoint (by validation) is evaluated with its bank in the prompt.
 
 Training and evaluation states come from disjoint seed ranges (no checkpoint is chosen, so
-no validation set is needed). Prints, per condition: the mean score with a 95% CI, the mean
-merge score, the fallback rate (replies a rule replaced), truncated prompts, agreement with
-the teacher's move, wall time, and the paired differences with 95% CIs; reference rows give
-the random policy's and the teacher's scores on the same states.
+no validation set is needed). Prints, per condition: the mean score with a 95% CI, the score
+of the moves its own replies chose, the mean merge score, the fallback rate (replies a rule
+replaced), truncated prompts, agreement with the teacher's move, wall time, and the paired
+differences with 95% CIs; reference rows give the scores of random, the first legal move (the
+fallback rule), a board-imitation learner fitted to the training states and the teacher.
 
 A second table (``--episode-seeds N``, off by default because it costs about an hour on a
 CPU) plays whole 2048 episodes from N held-out seeds at ``--episode-horizon`` steps with each
