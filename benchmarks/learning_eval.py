@@ -136,6 +136,7 @@ def evaluate(
     """One greedy-seeded decision per state: scores, fallbacks, truncations, agreement."""
     started = time.perf_counter()
     scores, merges, fallbacks, truncations, agree = [], [], [], 0, 0
+    selections = skill_fallbacks = 0
     for state, taught in zip(states, teacher, strict=True):
         agent = condition.agent(tokens, limit, derive_seed("eval", state.key), history=0)
         action = int(agent.act(state.observation, state.info))
@@ -143,6 +144,8 @@ def evaluate(
         scores.append(state.values.get(action, 0.0))
         merges.append(merge_score(env, state, action))
         fallbacks.append(bool(record.fallback))
+        selections += bool(record.skill_parse)
+        skill_fallbacks += record.skill_parse == "fallback"
         truncations += bool(record.truncation.get("truncated"))
         agree += record.action_text == taught.action_text
         if len(scores) % 50 == 0:
@@ -153,6 +156,8 @@ def evaluate(
         "merges": merges,
         "fallback_rate": sum(fallbacks) / n,
         "fallbacks": fallbacks,
+        "skill_selections": selections,
+        "skill_fallbacks": skill_fallbacks,
         "truncations": truncations,
         "agreement": agree / n,
         "seconds": time.perf_counter() - started,
@@ -179,6 +184,8 @@ def evaluate_episodes(
         "returns": [e.trained_return() for e in episodes],
         "decisions": len(records),
         "fallback_rate": sum(r.fallback for r in records) / max(len(records), 1),
+        "skill_selections": sum(bool(r.skill_parse) for r in records),
+        "skill_fallbacks": sum(r.skill_parse == "fallback" for r in records),
         "truncations": sum(bool(r.truncation.get("truncated")) for r in records),
         "seconds": time.perf_counter() - started,
     }

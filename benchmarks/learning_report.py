@@ -44,6 +44,15 @@ def own_replies(row: dict[str, Any]) -> str:
     return f"{np.mean(own):.3f} (n={len(own)})" if own else "- (n=0)"
 
 
+def skill_fallbacks(row: dict[str, Any]) -> str:
+    """Skill choices a rule made because the model's reply did not name a skill, of all."""
+    if "skill_selections" not in row:  # measured before the benchmark counted them
+        return "-"
+    if not row["skill_selections"]:
+        return "none asked"
+    return f"{row['skill_fallbacks']} of {row['skill_selections']}"
+
+
 def report(
     args: argparse.Namespace, results: dict[str, Any], trained_on: int, tokens: int, wall: float
 ) -> None:
@@ -56,15 +65,17 @@ def report(
     )
     print(
         "\n| condition | teacher-valued score (95% CI) | its own replies' score | merge score "
-        "| fallback rate | truncated | agrees with teacher | eval s | measured |"
+        "| fallback rate | skill-choice fallbacks | truncated | agrees with teacher | eval s "
+        "| measured |"
     )
-    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|:---:|:---|")
+    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|:---:|:---:|:---|")
     for name in done:
         r = results[name]
         mean, half = t_interval(r["scores"])
         print(
             f"| {name} | {mean:.3f} ± {half:.3f} | {own_replies(r)} | "
-            f"{np.mean(r['merges']):.2f} | {r['fallback_rate']:.1%} | {r['truncations']} | "
+            f"{np.mean(r['merges']):.2f} | {r['fallback_rate']:.1%} | {skill_fallbacks(r)} | "
+            f"{r['truncations']} | "
             f"{r['agreement']:.1%} | {r['seconds']:.0f} | {r.get('reused', 'this run')} |"
         )
     for name in REFERENCES:
@@ -91,12 +102,15 @@ def report(
         f"\nWhole episodes: {args.episode_seeds} held-out seeds (from {EPISODE_SEEDS}), "
         f"{args.episode_horizon} steps each (the env's cap is 200: a reduced CPU horizon)"
     )
-    print("\n| condition | game score (95% CI) | fallback rate | truncated | decisions | s |")
-    print("|:---|:---:|:---:|:---:|:---:|:---:|")
+    print(
+        "\n| condition | game score (95% CI) | fallback rate | skill-choice fallbacks "
+        "| truncated | decisions | s |"
+    )
+    print("|:---|:---:|:---:|:---:|:---:|:---:|:---:|")
     for name in played:
         e = results[name]["episodes"]
         mean, half = t_interval(e["returns"])
         print(
             f"| {name} | {mean:.1f} ± {half:.1f} | {e['fallback_rate']:.1%} | "
-            f"{e['truncations']} | {e['decisions']} | {e['seconds']:.0f} |"
+            f"{skill_fallbacks(e)} | {e['truncations']} | {e['decisions']} | {e['seconds']:.0f} |"
         )

@@ -181,9 +181,12 @@ def _encode_all(
         except ValueError:
             too_long += 1
             continue
-        weights = reply_weights(tokenizer, ex.reply, *decision)
-        if len(weights) != len(ids) - prompt_len:  # a tokenizer whose offsets disagree
-            raise ValueError(f"reply weights of {ex.reply!r} do not match its tokens")
+        labels, weight = decision
+        weights = (
+            reply_weights(tokenizer, ex.reply, labels, weight)
+            if weight != 1.0
+            else [1.0] * (len(ids) - prompt_len)  # even: no second tokenization
+        )
         out.append(_Encoded(ids, prompt_len, weights))
     if too_long:
         warnings.warn(

@@ -44,6 +44,9 @@ def test_quick_mode_reports_every_condition(tmp_path: Path) -> None:
         for score, fell, rule in zip(row["scores"], row["fallbacks"], first_legal, strict=True):
             assert not fell or score == rule
     assert len(results["board imitation (reference)"]["scores"]) == 6
+    assert results["sft"]["skill_selections"] == 0  # no bank: no skill is ever chosen
+    assert results["coevolve"]["skill_fallbacks"] <= results["coevolve"]["skill_selections"]
+    assert "skill-choice fallbacks" in proc.stdout and "| none asked |" in proc.stdout
     assert results["sft+grpo"]["grpo"][0]["groups"] == 2
     # the co-evolution condition is `cosplay coevolve` itself: its run folder and best checkpoint
     coevolve = results["coevolve"]
