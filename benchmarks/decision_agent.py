@@ -25,7 +25,7 @@ import gymnasium as gym
 
 import cosplay_envs  # noqa: F401  (registers the envs)
 from cosplay_agents.decision import SkillAgent
-from cosplay_agents.harness.episode import play_gym
+from cosplay_agents.harness.run.episode import play_gym
 from cosplay_agents.llm import make_backend
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "decision"))

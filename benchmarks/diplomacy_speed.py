@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from cosplay_envs import diplomacy_v0
-from cosplay_envs.games.diplomacy_engine import validate_orders
+from cosplay_envs.diplomacy.rules import validate_orders
 
 #: One game's orders: engine phase name (``"S1901M"``) -> power -> order lines, in order.
 Script = dict[str, dict[str, list[str]]]

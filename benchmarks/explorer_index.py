@@ -26,7 +26,7 @@ from playwright.sync_api import sync_playwright
 from cosplay_agents.core.records import CallRecord, DecisionRecord
 from cosplay_agents.core.trajectory import Step, Trajectory, write_mcap
 from cosplay_agents.explorer import build_site
-from cosplay_agents.harness.records import record_path, trajectory_path, write_json_atomic
+from cosplay_agents.harness.run.records import record_path, trajectory_path, write_json_atomic
 
 AGENTS = ("random", "scripted", "cosplay (model A)", "cosplay (model B)")
 SINGLE = ("2048", "tetris", "candy")

@@ -74,10 +74,10 @@ def main(argv: list[str] | None = None) -> None:
     import torch
 
     from cosplay_agents.core.seeding import derive_seed
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.distributed import DataParallel
-    from cosplay_agents.training.grpo import GRPOTrainer
-    from cosplay_agents.training.grpo_config import GRPOConfig
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.distributed import DataParallel
+    from cosplay_agents.training.optim.grpo import GRPOTrainer
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
 
     torch.set_num_threads(args.threads)
     par = DataParallel.from_environment()

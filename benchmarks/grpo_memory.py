@@ -58,9 +58,9 @@ def _peak_mb() -> float:
 def _trainer(args: argparse.Namespace, minibatch: int | None):  # noqa: ANN202
     import torch
 
-    from cosplay_agents.training.adapters import AdapterModel
-    from cosplay_agents.training.grpo import GRPOTrainer
-    from cosplay_agents.training.grpo_config import GRPOConfig
+    from cosplay_agents.training.optim.adapters import AdapterModel
+    from cosplay_agents.training.optim.grpo import GRPOTrainer
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
 
     torch.set_num_threads(args.threads)
     am = AdapterModel.from_pretrained(args.model)  # the five adapters, default LoRA settings
@@ -124,7 +124,7 @@ def run_step(args: argparse.Namespace) -> dict:
     """
     import types
 
-    from cosplay_agents.training.grpo import Sample
+    from cosplay_agents.training.optim.grpo import Sample
 
     am, trainer = _trainer(args, None if args.minibatch == 0 else args.minibatch)
     if args.impl == "old":
@@ -157,7 +157,7 @@ def _child(args: argparse.Namespace, *extra: str) -> dict:
 
 
 def main() -> None:
-    from cosplay_agents.training.grpo_config import GRPOConfig
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", default="smollm2", help="'smollm2' (embedded), 'tiny' or a folder")

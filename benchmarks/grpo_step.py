@@ -36,8 +36,8 @@ def _reward(ids: list[int]) -> float:
 def _setup(args: argparse.Namespace):  # noqa: ANN202
     import torch
 
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.models import load_base
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.models import load_base
 
     torch.set_num_threads(args.threads)
     model, tok = load_base(args.model)
@@ -47,8 +47,8 @@ def _setup(args: argparse.Namespace):  # noqa: ANN202
 
 
 def run_ours(args: argparse.Namespace) -> dict:
-    from cosplay_agents.training.grpo import GRPOTrainer
-    from cosplay_agents.training.grpo_config import GRPOConfig
+    from cosplay_agents.training.optim.grpo import GRPOTrainer
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
 
     am, tok, prompts = _setup(args)
     cfg = GRPOConfig(
@@ -79,8 +79,8 @@ def run_trl(args: argparse.Namespace) -> dict:
     from peft import get_peft_model
     from trl import GRPOConfig, GRPOTrainer
 
-    from cosplay_agents.training.adapters import LoraSettings
-    from cosplay_agents.training.models import load_base
+    from cosplay_agents.training.optim.adapters import LoraSettings
+    from cosplay_agents.training.optim.models import load_base
 
     # TRL wants a PEFT model whose adapter is "default" when beta > 0 (it copies it as the
     # reference); a fresh LoRA equals the base, so the KL reference is the same as ours.

@@ -15,8 +15,8 @@ import sys
 
 CHILD = """
 import resource, sys, tempfile
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 n = int(sys.argv[1])
 suite = parse_suite({"name": "mem", "agents": ["random"], "concurrency": 8,
                      "games": {"2048": {"episodes": n, "max_steps": 20}}})

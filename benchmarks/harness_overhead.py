@@ -26,8 +26,8 @@ from scaling import steady_rate
 
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.harness.agents import register_agent
-from cosplay_agents.harness.runner import arun_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.runner import arun_suite
+from cosplay_agents.harness.suite.load import parse_suite
 
 #: When each decision's wait ended, in the run being measured (for the steady rate).
 DECISION_TIMES: list[float] = []
@@ -76,7 +76,7 @@ def measure(
         summary = asyncio.run(arun_suite(suite, run_dir))
         wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         assert summary.failed == 0, "benchmark episodes failed"
-        from cosplay_agents.harness.records import iter_records
+        from cosplay_agents.harness.run.records import iter_records
 
         decisions = sum(r["length"] for r in iter_records(run_dir))
     # Episodes can end early (a full board); the ideal counts the same decisions at C / L.

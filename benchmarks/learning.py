@@ -69,10 +69,10 @@ from learning_report import CONDITIONS, EPISODE_SEEDS, report
 from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Step
+from cosplay_agents.training.credit.groups import GroupConfig, RecordedEpisode, state_groups
 from cosplay_agents.training.defaults import reply_budget
-from cosplay_agents.training.groups import GroupConfig, RecordedEpisode, state_groups
-from cosplay_agents.training.grpo_config import game_schedule
-from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
+from cosplay_agents.training.optim.grpo_config import game_schedule
+from cosplay_agents.training.optim.sft import SFTConfig, SFTExample, train_sft
 
 #: Settings that define the states and how they are scored: a reused result must share them.
 STATE_SETTINGS = ("model", "eval_states", "max_prompt_tokens", "seed")
@@ -178,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import torch  # noqa: PLC0415  (optional `local` extra (torch), loaded on use)
 
-    from cosplay_agents.training.adapters import AdapterModel  # noqa: PLC0415
-    from cosplay_agents.training.grpo import GRPOTrainer  # noqa: PLC0415
+    from cosplay_agents.training.optim.adapters import AdapterModel  # noqa: PLC0415
+    from cosplay_agents.training.optim.grpo import GRPOTrainer  # noqa: PLC0415
 
     torch.set_num_threads(args.threads)
     wall = time.perf_counter()
@@ -314,10 +314,10 @@ def run_grpo(
 def run_coevolve(args: argparse.Namespace) -> tuple[Condition, dict[str, Any]]:
     """``cosplay coevolve`` on 2048 with the bank, then its best checkpoint as a condition."""
     from cosplay_agents.skills.bank import SkillBank  # noqa: PLC0415  (heavy imports on use)
-    from cosplay_agents.training.adapters import AdapterModel  # noqa: PLC0415
-    from cosplay_agents.training.checkpoint import load_checkpoint  # noqa: PLC0415
-    from cosplay_agents.training.grpo import GRPOTrainer  # noqa: PLC0415
     from cosplay_agents.training.loop import CoevolveConfig, coevolve  # noqa: PLC0415
+    from cosplay_agents.training.optim.adapters import AdapterModel  # noqa: PLC0415
+    from cosplay_agents.training.optim.checkpoint import load_checkpoint  # noqa: PLC0415
+    from cosplay_agents.training.optim.grpo import GRPOTrainer  # noqa: PLC0415
 
     base = args.out.parent if args.out else Path(".")
     cfg = CoevolveConfig(

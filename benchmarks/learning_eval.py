@@ -22,9 +22,9 @@ from cosplay_agents.core.adapters import AdapterMap
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.decision.agent import SkillAgent
-from cosplay_agents.harness.stats import t_ci
-from cosplay_agents.training.chat import TrainerChatBackend
-from cosplay_agents.training.rollout import TeacherAgent, TeacherBackend, play_episodes
+from cosplay_agents.harness.report.stats import t_ci
+from cosplay_agents.training.rollout.chat import TrainerChatBackend
+from cosplay_agents.training.rollout.episodes import TeacherAgent, TeacherBackend, play_episodes
 from cosplay_envs.core import restore_env, snapshot_env
 
 #: Only the action adapter is trained here; every other function would ask the base model.

@@ -31,8 +31,9 @@ from collections.abc import Callable
 import numpy as np
 
 from cosplay_agents.baselines.mario import ScriptedMarioPolicy
-from cosplay_envs.games import mario_features, mario_ram
-from cosplay_envs.mario_env import BUTTONS, SuperMarioEnv
+from cosplay_envs.mario import features as mario_features
+from cosplay_envs.mario import ram as mario_ram
+from cosplay_envs.mario.env import BUTTONS, SuperMarioEnv
 
 Episodes = list[tuple[int, list[int]]]
 

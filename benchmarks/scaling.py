@@ -39,10 +39,10 @@ import threading
 import time
 from typing import Any
 
-from cosplay_agents.harness.progress import NullProgress
-from cosplay_agents.harness.records import iter_records
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import Suite, load_suite, parse_suite
+from cosplay_agents.harness.run.progress import NullProgress
+from cosplay_agents.harness.run.records import iter_records
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import Suite, load_suite, parse_suite
 
 #: What the fake model answers: action 1, and the intention the agent keeps (one call each).
 SCRIPT = "ACTION: 1\nINTENTION: [EXECUTE] follow the plan"
@@ -158,7 +158,7 @@ def executors(names: list[str], workers: tuple[int, ...] = (1, 2)) -> list[tuple
         if name == "local":
             out.append(("local", "local"))
         elif name == "ray":
-            from cosplay_agents.harness.ray_executor import RayExecutor
+            from cosplay_agents.harness.run.ray_executor import RayExecutor
 
             out += [(f"ray x{w}", RayExecutor(workers=w)) for w in workers]
         else:
@@ -355,7 +355,7 @@ def main(argv: list[str] | None = None) -> None:
     names = [n.strip() for n in args.executors.split(",") if n.strip()]
     ray = None
     if "ray" in names:
-        from cosplay_agents.harness.ray_executor import import_ray
+        from cosplay_agents.harness.run.ray_executor import import_ray
 
         ray = import_ray()  # one local cluster for every Ray run (its start is not measured)
         ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)

@@ -38,8 +38,8 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
     """Load the model, train one epoch with ``args``' settings; report time and memory."""
     import torch
 
-    from cosplay_agents.training.adapters import AdapterModel
-    from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
+    from cosplay_agents.training.optim.adapters import AdapterModel
+    from cosplay_agents.training.optim.sft import SFTConfig, SFTExample, train_sft
 
     torch.set_num_threads(args.threads)
     am = AdapterModel.from_pretrained(args.model)

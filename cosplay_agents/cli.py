@@ -18,23 +18,23 @@ from pathlib import Path
 
 from cosplay_agents.core.seeding import seeds_argument
 from cosplay_agents.explorer import cli as explorer_cli
-from cosplay_agents.harness import executor_flags
-from cosplay_agents.harness.aggregate import MissingStatsExtra
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import play, replay
 from cosplay_agents.harness.opponents import OpponentSpec
-from cosplay_agents.harness.progress import make_progress
-from cosplay_agents.harness.records import trajectory_path
-from cosplay_agents.harness.report import build_report
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import Suite, SuiteError, load_suite
-from cosplay_agents.harness.suite_entries import budget_label
-from cosplay_agents.harness.suite_overrides import merge_options
-from cosplay_agents.harness.tables import to_csv, to_latex
+from cosplay_agents.harness.report.aggregate import MissingStatsExtra
+from cosplay_agents.harness.report.build import build_report
+from cosplay_agents.harness.report.tables import to_csv, to_latex
+from cosplay_agents.harness.run import executor_flags
+from cosplay_agents.harness.run.progress import make_progress
+from cosplay_agents.harness.run.records import trajectory_path
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.entries import budget_label
+from cosplay_agents.harness.suite.load import Suite, SuiteError, load_suite
+from cosplay_agents.harness.suite.overrides import merge_options
 from cosplay_agents.llm.preflight import PreflightError
 from cosplay_agents.skills import cli as skills_cli
 from cosplay_agents.training import cli as training_cli
-from cosplay_agents.training import retention as retention_cli
+from cosplay_agents.training.evaluate import retention as retention_cli
 
 __all__ = ["build_parser", "main", "register_subcommand"]
 

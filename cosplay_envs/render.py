@@ -1,10 +1,11 @@
-"""``rgb_array`` frames for the board games, drawn with numpy alone.
+"""What every ``rgb_array`` frame of the board games is drawn with: cells, digits, numpy alone.
 
 Why here and why numpy: ``gymnasium.utils.play``, ``RecordVideo`` and any video logger want
 ``render_mode="rgb_array"`` frames (``(H, W, 3)`` ``uint8``), but the text view is all the
 games had. The frames are pure functions of the numeric board (no fonts, no PIL, no pygame),
-so they are deterministic to the pixel and a test can check exact colours; each env's
-``render()`` only picks the function.
+so they are deterministic to the pixel and a test can check exact colours. Each game's
+``render.py`` (e.g. :mod:`cosplay_envs.tetris.render`) holds its palette and frame function;
+this module holds the shared pieces.
 
 Layout: square cells of :data:`CELL` pixels separated (and framed) by :data:`GAP`-pixel lines
 of the background colour, so cell ``(r, c)`` covers rows ``GAP + r * (CELL + GAP)`` to
@@ -18,18 +19,13 @@ from collections.abc import Sequence
 import numpy as np
 
 __all__ = [
-    "CANDY_COLOURS",
     "CELL",
     "GAP",
-    "TETRIS_COLOURS",
-    "TILE_COLOURS",
-    "candy_frame",
+    "RGB",
     "cell_origin",
     "check_render_mode",
     "grid_frame",
     "stamp_number",
-    "tetris_frame",
-    "twenty48_frame",
 ]
 
 #: Cell side in pixels.
@@ -38,35 +34,6 @@ CELL = 32
 GAP = 2
 
 RGB = tuple[int, int, int]
-
-#: 2048 tile colours by log2 exponent (0 empty .. 11 = 2048; larger tiles reuse the last one),
-#: the original game's palette.
-TILE_COLOURS: tuple[RGB, ...] = (
-    (205, 193, 180),
-    (238, 228, 218),
-    (237, 224, 200),
-    (242, 177, 121),
-    (245, 149, 99),
-    (246, 124, 95),
-    (246, 94, 59),
-    (237, 207, 114),
-    (237, 204, 97),
-    (237, 200, 80),
-    (237, 197, 63),
-    (237, 194, 46),
-    (60, 58, 50),
-)
-_BOARD_2048: RGB = (187, 173, 160)
-_DARK_DIGITS: RGB = (119, 110, 101)
-_LIGHT_DIGITS: RGB = (249, 246, 242)
-
-#: Candy colours by index: red, green, blue, yellow (the text view's R G B Y).
-CANDY_COLOURS: tuple[RGB, ...] = ((220, 50, 47), (60, 180, 75), (38, 110, 220), (240, 200, 30))
-_BOARD_CANDY: RGB = (40, 40, 48)
-
-#: Tetris: 0 empty, any filled cell light grey (the board stores occupancy only).
-TETRIS_COLOURS: tuple[RGB, ...] = ((16, 16, 24), (200, 200, 210))
-_BOARD_TETRIS: RGB = (60, 60, 72)
 
 # 3x5 digit glyphs, one string of 15 bits per digit (rows top to bottom).
 _GLYPHS = {
@@ -126,24 +93,3 @@ def stamp_number(frame: np.ndarray, r: int, c: int, value: int, colour: RGB) -> 
         mask = np.kron(_GLYPH_MASKS[digit], np.ones((scale, scale), dtype=bool))
         frame[y : y + height, x : x + 3 * scale][mask] = colour
         x += 4 * scale
-
-
-def twenty48_frame(exponents: np.ndarray) -> np.ndarray:
-    """The 2048 board (log2 exponents, 0 empty) as tiles in the game's colours, with values."""
-    grid = np.asarray(exponents, dtype=np.int64)
-    frame = grid_frame(grid, TILE_COLOURS, _BOARD_2048)
-    for (r, c), k in np.ndenumerate(grid):
-        if k:
-            stamp_number(frame, r, c, 2 ** int(k), _DARK_DIGITS if k <= 2 else _LIGHT_DIGITS)
-    return frame
-
-
-def candy_frame(colours: np.ndarray) -> np.ndarray:
-    """The Candy board (colour indices 0-3) as coloured cells."""
-    return grid_frame(np.asarray(colours, dtype=np.int64), CANDY_COLOURS, _BOARD_CANDY)
-
-
-def tetris_frame(board: np.ndarray) -> np.ndarray:
-    """The Tetris well (rows top to bottom, nonzero filled) as cells."""
-    filled = (np.asarray(board) != 0).astype(np.int64)
-    return grid_frame(filled, TETRIS_COLOURS, _BOARD_TETRIS)

@@ -1,7 +1,7 @@
 """Scripted Candy Crush baseline: greedy over matching swaps with cascade simulation.
 
 The policy decodes the board from the numeric observation and simulates every matching swap
-with the env's own rules (:mod:`cosplay_envs.games.candy`). By default the simulation refills
+with the env's own rules (:mod:`cosplay_envs.candy.rules`). By default the simulation refills
 cleared cells with *unknown* candies, which never match, so a swap's value is the part of its
 cascade that is certain: the candies it clears at once plus every wave caused by known
 candies falling into place. ``samples > 0`` adds the expected value of the random refills
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.core.policy import legal_action_ids
-from cosplay_envs.games import candy
+from cosplay_envs.candy import rules as candy
 
 __all__ = ["GreedyCascadePolicy"]
 

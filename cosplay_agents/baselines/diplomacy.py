@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_envs.diplomacy import board
+from cosplay_envs.diplomacy.text import PASS, unit_location
 from cosplay_envs.diplomacy_v0 import load_engine
-from cosplay_envs.games import diplomacy_board as board
-from cosplay_envs.games.diplomacy_text import PASS, unit_location
 
 __all__ = ["ScriptedDiplomacyPolicy"]
 

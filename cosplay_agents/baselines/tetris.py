@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_envs.games import tetris as rules
+from cosplay_envs.tetris import rules
 
 __all__ = ["EL_TETRIS_WEIGHTS", "DellacheriePolicy", "Features", "placement_features"]
 

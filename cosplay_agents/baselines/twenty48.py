@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_envs.games import twenty48 as rules
+from cosplay_envs.twenty48 import rules
 
 __all__ = ["ExpectimaxPolicy", "evaluate"]
 

@@ -3,7 +3,7 @@
 Two runs of the same suite differ by what was changed (a model, an adapter, an option) plus
 noise; pairing episodes that share game, seat and seed removes the part of the noise the seed
 decides (the deal, the tiles, the roles), so the paired difference's 95% interval (Student t
-from :mod:`cosplay_agents.harness.stats`, or its bootstrap) is much tighter than comparing two
+from :mod:`cosplay_agents.harness.report.stats`, or its bootstrap) is much tighter than comparing two
 table cells. Agents are matched by label, else by registry name when each run has one such
 agent for the game (``cosplay (fake LLM)`` against ``cosplay (openai:MODEL)``: the point of the
 comparison). Fallback rates come from each record's ``usage`` counters (the decision records'
@@ -25,8 +25,8 @@ from cosplay_agents.core.records import DecisionRecord, RecordSchemaError
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.explorer.runs import Run, records_root
 from cosplay_agents.harness.games import GAMES
-from cosplay_agents.harness.records import trajectory_path
-from cosplay_agents.harness.stats import Summary, summarize
+from cosplay_agents.harness.report.stats import Summary, summarize
+from cosplay_agents.harness.run.records import trajectory_path
 
 __all__ = [
     "METRICS",

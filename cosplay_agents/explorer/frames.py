@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.core.trajectory import Trajectory
-from cosplay_agents.harness.episode import make_env
 from cosplay_agents.harness.games import GAMES, availability
+from cosplay_agents.harness.run.episode import make_env
 
 __all__ = ["Frames", "png_bytes", "replay_frames"]
 

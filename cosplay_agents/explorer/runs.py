@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.harness.records import iter_records, trajectory_path
-from cosplay_agents.harness.skills_report import find_banks
+from cosplay_agents.harness.report.skills import find_banks
+from cosplay_agents.harness.run.records import iter_records, trajectory_path
 
 __all__ = ["BankRef", "EpisodeRef", "Run", "load_run", "records_root"]
 

@@ -1,7 +1,7 @@
 """The run's result tables for the site, each cell knowing the episodes behind it.
 
-The numbers are the report's own: :func:`cosplay_agents.harness.report.build_tables` builds
-the tables and :func:`~cosplay_agents.harness.tables.format_cell` prints the cells, so the site
+The numbers are the report's own: :func:`cosplay_agents.harness.report.build.build_tables` builds
+the tables and :func:`~cosplay_agents.harness.report.tables.format_cell` prints the cells, so the site
 and ``report/*.md`` cannot disagree. What this module adds is the inverse map, cell ->
 episodes, following the same rules as the report (only ``ok`` records of the agent under
 test; Avalon by role, side and overall; Diplomacy by power), so a click on a cell lists
@@ -14,9 +14,9 @@ from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from cosplay_agents.harness.report import build_tables
-from cosplay_agents.harness.stats import Summary
-from cosplay_agents.harness.tables import Table, format_cell
+from cosplay_agents.harness.report.build import build_tables
+from cosplay_agents.harness.report.stats import Summary
+from cosplay_agents.harness.report.tables import Table, format_cell
 
 __all__ = ["cell_episodes", "site_tables"]
 

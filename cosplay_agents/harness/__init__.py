@@ -15,14 +15,20 @@ Agents are named in suites; register new ones with :func:`register_agent`.
 
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.harness.agents import make_agent, register_agent
-from cosplay_agents.harness.episode_run import without_timings
 from cosplay_agents.harness.games import GAMES, GameSpec, game_spec
 from cosplay_agents.harness.opponents import OpponentSpec
-from cosplay_agents.harness.ray_executor import RayExecutor
-from cosplay_agents.harness.report import Report, build_report, build_tables
-from cosplay_agents.harness.runner import RunSummary, arun_suite, run_episode, run_suite
-from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci, wilson_ci
-from cosplay_agents.harness.suite import EpisodeSpec, Suite, SuiteError, load_suite, parse_suite
+from cosplay_agents.harness.report.build import Report, build_report, build_tables
+from cosplay_agents.harness.report.stats import Summary, bootstrap_ci, summarize, t_ci, wilson_ci
+from cosplay_agents.harness.run.episode_run import without_timings
+from cosplay_agents.harness.run.ray_executor import RayExecutor
+from cosplay_agents.harness.run.runner import RunSummary, arun_suite, run_episode, run_suite
+from cosplay_agents.harness.suite.load import (
+    EpisodeSpec,
+    Suite,
+    SuiteError,
+    load_suite,
+    parse_suite,
+)
 
 __all__ = [
     "GAMES",

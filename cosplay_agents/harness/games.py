@@ -18,7 +18,7 @@ from typing import Any
 import gymnasium as gym
 
 import cosplay_envs
-from cosplay_agents.harness.stats import Bounds
+from cosplay_agents.harness.report.stats import Bounds
 from cosplay_envs.catalog import DIPLOMACY_POWERS, GameEntry, resolve_game
 
 __all__ = [
@@ -102,7 +102,7 @@ class GameSpec:
         game: the game's row of the game table (key, title, env id, seats, extra).
         metric: the Table-1 metric name.
         bounds: the metric's possible range ``(low, high)``, ``None`` where unbounded; the
-            intervals of a table are clipped to it (:mod:`cosplay_agents.harness.stats`).
+            intervals of a table are clipped to it (:mod:`cosplay_agents.harness.report.stats`).
         outcome: reads the outcome fields from the seat's final info and return.
     """
 

@@ -20,9 +20,9 @@ from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.harness.agents import make_agent
-from cosplay_agents.harness.episode import decide, make_env
 from cosplay_agents.harness.games import GameSpec
 from cosplay_agents.harness.opponents import OpponentSpec
+from cosplay_agents.harness.run.episode import decide, make_env
 
 __all__ = ["help_text", "parse_discrete", "play", "replay"]
 

@@ -6,7 +6,7 @@ that need them (:mod:`.adapters`, :mod:`.grpo`, :mod:`.sft`, :mod:`.checkpoint`,
 """
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
-from cosplay_agents.training.rewards import (
+from cosplay_agents.training.credit.rewards import (
     ActionTakingWeights,
     ContractInstance,
     ContractWeights,

@@ -15,10 +15,10 @@ from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.seeding import seeds_argument
-from cosplay_agents.training.ablation import run_ablations
-from cosplay_agents.training.adapters import LoraSettings
+from cosplay_agents.training.evaluate.ablation import run_ablations
 from cosplay_agents.training.loop import CoevolveConfig, coevolve
-from cosplay_agents.training.served_chat import RolloutServerError
+from cosplay_agents.training.optim.adapters import LoraSettings
+from cosplay_agents.training.rollout.served_chat import RolloutServerError
 
 __all__ = ["add_coevolve_parser", "coevolve_command", "configure_coevolve_parser"]
 

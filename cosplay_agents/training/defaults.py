@@ -23,8 +23,8 @@ from cosplay_agents.core.adapters import AdapterMap
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.games import game_spec
-from cosplay_agents.harness.suite_entries import default_cap
-from cosplay_agents.training.rollout import TeacherAgent, TeacherBackend, play_episodes
+from cosplay_agents.harness.suite.entries import default_cap
+from cosplay_agents.training.rollout.episodes import TeacherAgent, TeacherBackend, play_episodes
 
 __all__ = ["Horizon", "ReplyBudget", "horizon", "reply_budget"]
 
@@ -97,7 +97,7 @@ def reply_budget(
     """The reply budget: the teacher's longest rendered reply plus a margin.
 
     The scripted teacher plays a few short episodes through the real agent (no model is
-    called; :class:`~cosplay_agents.training.rollout.TeacherAgent` renders the reply the agent
+    called; :class:`~cosplay_agents.training.rollout.episodes.TeacherAgent` renders the reply the agent
     should have given), and each reply's tokens (end-of-turn included) are counted. The
     budget is that maximum plus a quarter (at least 8 tokens), since a sampled reply phrases
     its intention in its own words.

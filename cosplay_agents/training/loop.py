@@ -4,22 +4,22 @@ One iteration, in this order (rollouts and updates alternate, so no update train
 policy; the trainer refuses stale samples outright):
 
 1. **Rollouts**: the real decision agent (:class:`~cosplay_agents.decision.agent.SkillAgent`
-   over a :class:`~cosplay_agents.training.chat.TrainerChatBackend`) plays Table 4's episodes
+   over a :class:`~cosplay_agents.training.rollout.chat.TrainerChatBackend`) plays Table 4's episodes
    per step, one training seed each, through the harness's episode loop with the current
    bank, at the env's step cap unless a shorter (labelled) horizon is set. The env state
-   before every step is kept (:class:`~cosplay_agents.training.groups.SnapshotRecorder`);
+   before every step is kept (:class:`~cosplay_agents.training.credit.groups.SnapshotRecorder`);
    trajectories are written as MCAP.
 2. **GRPO on the decision adapters**: the action adapter on same-prompt groups with
-   per-decision credit (:func:`~cosplay_agents.training.groups.state_groups`: ``G``
+   per-decision credit (:func:`~cosplay_agents.training.credit.groups.state_groups`: ``G``
    completions of one recorded prompt, each played from that decision's state and rewarded by
    its own step's Appendix D reward plus a short shared lookahead; unusable replies get a
    format penalty), and the retrieval adapter on same-prompt groups of recorded skill
-   selections (:func:`~cosplay_agents.training.selection_groups.selection_groups`).
+   selections (:func:`~cosplay_agents.training.credit.selection_groups.selection_groups`).
 3. **Bank update** by the skill-bank agent over a replay window of the last iterations'
    trajectories (earlier evidence is re-segmented with the improved bank; older evidence is
    kept as decoded), with every LLM stage (re-ranking, contracts, protocol writing, curator)
-   served by a :class:`~cosplay_agents.training.chat.BankSampler`: each stage's groups are
-   scored (:mod:`~cosplay_agents.training.bank_rewards`) and trained on with GRPO.
+   served by a :class:`~cosplay_agents.training.rollout.chat.BankSampler`: each stage's groups are
+   scored (:mod:`~cosplay_agents.training.credit.bank_rewards`) and trained on with GRPO.
 4. **Validation** on held-out seeds; the best iteration is chosen on validation return, never
    on training reward. Evaluation seeds (used at the end and by the ablations) are disjoint
    from both.
@@ -28,7 +28,7 @@ policy; the trainer refuses stale samples outright):
    between checkpoints resumes to the same result.
 
 With ``rollout_server`` set, a server plays steps 1 and 4 (GRPO groups are sampled here) and
-every adapter a step changed is pushed to it (:mod:`~cosplay_agents.training.rollout_server`).
+every adapter a step changed is pushed to it (:mod:`~cosplay_agents.training.rollout.server`).
 One update per adapter *name*: a merged map (one adapter for every function) trains an
 iteration's decision and bank samples in one step each.
 """
@@ -49,28 +49,32 @@ from cosplay_agents.core.trajectory import write_mcap
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.skills.bank import SkillBank
-from cosplay_agents.training.adapters import AdapterModel
-from cosplay_agents.training.chat import TrainerChatBackend
-from cosplay_agents.training.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from cosplay_agents.training.cold_start import cold_start_data
+from cosplay_agents.training.credit.groups import SnapshotRecorder
+from cosplay_agents.training.credit.rewards import ActionTakingWeights
+from cosplay_agents.training.credit.seat_groups import AECSnapshotRecorder
 from cosplay_agents.training.defaults import horizon, reply_budget
-from cosplay_agents.training.distributed import DataParallel
-from cosplay_agents.training.groups import SnapshotRecorder
-from cosplay_agents.training.grpo import GRPOTrainer
-from cosplay_agents.training.grpo_config import game_schedule
+from cosplay_agents.training.optim.adapters import AdapterModel
+from cosplay_agents.training.optim.checkpoint import (
+    latest_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+)
+from cosplay_agents.training.optim.distributed import DataParallel
+from cosplay_agents.training.optim.grpo import GRPOTrainer
+from cosplay_agents.training.optim.grpo_config import game_schedule
+from cosplay_agents.training.optim.sft import SFTConfig, train_sft
 from cosplay_agents.training.plots import plot_run
-from cosplay_agents.training.rewards import ActionTakingWeights
-from cosplay_agents.training.rollout import (
+from cosplay_agents.training.rollout.chat import TrainerChatBackend
+from cosplay_agents.training.rollout.cold_start import cold_start_data
+from cosplay_agents.training.rollout.episodes import (
     Episode,
     episode_reward,
     episode_trajectory,
     play_episodes,
     rotating_seats,
 )
-from cosplay_agents.training.rollout_server import RolloutServer, rollout_server_for
+from cosplay_agents.training.rollout.server import RolloutServer, rollout_server_for
 from cosplay_agents.training.run_config import CoevolveConfig
-from cosplay_agents.training.seat_groups import AECSnapshotRecorder
-from cosplay_agents.training.sft import SFTConfig, train_sft
 from cosplay_agents.training.updates import (
     bank_update,
     decision_updates,

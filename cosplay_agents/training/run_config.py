@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
-from cosplay_agents.training.adapters import LoraSettings
-from cosplay_agents.training.grpo_config import game_schedule
+from cosplay_agents.training.optim.adapters import LoraSettings
+from cosplay_agents.training.optim.grpo_config import game_schedule
 from cosplay_envs.catalog import resolve_game
 
 __all__ = ["CoevolveConfig"]
@@ -49,7 +49,7 @@ class CoevolveConfig:
         sft_epochs: cold-start epochs.
         sft_decision_weight: cold-start loss weight of a decision reply's tokens after its
             ``ACTION:`` (the move) against its other tokens (1: a plain token mean; see
-            :class:`~cosplay_agents.training.sft.SFTConfig`).
+            :class:`~cosplay_agents.training.optim.sft.SFTConfig`).
         seed: seed of the trainer's random stream.
         lora: adapter settings.
         adapters: function -> adapter name (``AdapterMap.merged()`` for one adapter).
@@ -83,7 +83,7 @@ class CoevolveConfig:
         rollout_server: URL of an OpenAI-compatible server serving the adapters by name
             (vLLM ``--enable-lora`` with runtime LoRA updating); the decision agent's calls
             and the bank's untrained replies go there, and updated adapters are pushed to it
-            after each GRPO step (:mod:`cosplay_agents.training.rollout_server`). None: the
+            after each GRPO step (:mod:`cosplay_agents.training.rollout.server`). None: the
             trainer's model plays.
         adapter_dir: where pushed adapters are written (default ``run_dir/served-adapters``);
             the server must be able to read it.

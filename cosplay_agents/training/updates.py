@@ -15,24 +15,24 @@ from cosplay_agents.core.adapters import BANK_FUNCTIONS
 from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, read_mcap
-from cosplay_agents.harness.episode import make_env
 from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.run.episode import make_env
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.skills.pipeline import SkillBankAgent
-from cosplay_agents.training.bank_rewards import score_group
-from cosplay_agents.training.chat import BankSampler
-from cosplay_agents.training.groups import (
+from cosplay_agents.training.credit.bank_rewards import score_group
+from cosplay_agents.training.credit.groups import (
     GroupConfig,
     GroupReport,
     RecordedEpisode,
     state_groups,
 )
-from cosplay_agents.training.grpo import GRPOTrainer, Sample
-from cosplay_agents.training.rewards import ActionTakingWeights
-from cosplay_agents.training.rollout import Episode
+from cosplay_agents.training.credit.rewards import ActionTakingWeights
+from cosplay_agents.training.credit.seat_groups import SeatGroupConfig, seat_groups
+from cosplay_agents.training.credit.selection_groups import selection_groups
+from cosplay_agents.training.optim.grpo import GRPOTrainer, Sample
+from cosplay_agents.training.rollout.chat import BankSampler
+from cosplay_agents.training.rollout.episodes import Episode
 from cosplay_agents.training.run_config import CoevolveConfig
-from cosplay_agents.training.seat_groups import SeatGroupConfig, seat_groups
-from cosplay_agents.training.selection_groups import selection_groups
 
 __all__ = ["bank_update", "by_adapter", "decision_updates", "replay_window", "rollout_dir"]
 
@@ -150,8 +150,8 @@ def bank_update(
 ) -> tuple[Any, dict[str, Any]]:
     """The skill-bank agent's update over the replay window, then GRPO on each bank stage.
 
-    Every LLM stage is served by a :class:`~cosplay_agents.training.chat.BankSampler`; its
-    groups are scored by :func:`~cosplay_agents.training.bank_rewards.score_group`. Replies
+    Every LLM stage is served by a :class:`~cosplay_agents.training.rollout.chat.BankSampler`; its
+    groups are scored by :func:`~cosplay_agents.training.credit.bank_rewards.score_group`. Replies
     that are not trained on go to ``served`` when given (the rollout server). Returns the
     update report and the per-adapter step stats (with the groups per stage).
     """

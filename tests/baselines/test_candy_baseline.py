@@ -10,7 +10,7 @@ import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.baselines import make_baseline
 from cosplay_agents.baselines.candy import GreedyCascadePolicy
 from cosplay_agents.core.policy import Policy, RandomPolicy
-from cosplay_envs.games import candy
+from cosplay_envs.candy import rules as candy
 
 BASE = np.array([[(r + 2 * c) % 4 for c in range(8)] for r in range(8)], dtype=np.int64)
 

@@ -9,7 +9,7 @@ import pytest
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.baselines.tetris import DellacheriePolicy, placement_features
 from cosplay_agents.core.policy import Policy, RandomPolicy
-from cosplay_envs.games import tetris as rules
+from cosplay_envs.tetris import rules
 
 
 def test_policy_protocol_and_name() -> None:

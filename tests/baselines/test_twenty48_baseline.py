@@ -10,7 +10,7 @@ import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.baselines import twenty48 as baseline
 from cosplay_agents.baselines.twenty48 import ExpectimaxPolicy
 from cosplay_agents.core.policy import Policy, RandomPolicy
-from cosplay_envs.games import twenty48 as rules
+from cosplay_envs.twenty48 import rules
 
 
 def test_policy_protocol_and_name() -> None:

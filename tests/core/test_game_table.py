@@ -10,9 +10,9 @@ import cosplay_envs
 from cosplay_agents.baselines import canonical_game, make_baseline
 from cosplay_agents.cli import main
 from cosplay_agents.harness.games import game_spec
-from cosplay_agents.harness.records import iter_records
-from cosplay_agents.harness.suite import SuiteError, load_suite, parse_suite
-from cosplay_agents.training.grpo_config import GAME_SCHEDULES, game_schedule
+from cosplay_agents.harness.run.records import iter_records
+from cosplay_agents.harness.suite.load import SuiteError, load_suite, parse_suite
+from cosplay_agents.training.optim.grpo_config import GAME_SCHEDULES, game_schedule
 from cosplay_envs.catalog import GAMES, resolve_game
 
 #: Every name of every game, with the key it must resolve to.

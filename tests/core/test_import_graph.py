@@ -20,18 +20,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("cosplay_envs", "cosplay_agents")
 
-#: Deprecated aliases: they import the moved module and warn, by design.
-SHIMS = frozenset(
-    {
-        "cosplay_agents.policy",
-        "cosplay_agents.atomic",
-        "cosplay_agents.trajectory",
-        "cosplay_agents.llm.protocol",
-        "cosplay_agents.skills.backend",
-        "cosplay_envs.diplomacy_engine",
-    }
-)
-
 #: Which layers each layer may import (its own included).
 ALLOWED: dict[str, frozenset[str]] = {
     "envs": frozenset({"envs"}),
@@ -85,16 +73,7 @@ def _layer(module: str) -> str:
         return "core"
     if parts[1] in ("cli",):
         return "cli"
-    if parts[1] in ("policy", "atomic", "trajectory"):  # deprecated aliases of core modules
-        return "core"
     return parts[1]
-
-
-def _is_type_checking(node: ast.If) -> bool:
-    test = node.test
-    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
-    )
 
 
 def _targets(module: str, node: ast.Import | ast.ImportFrom) -> list[str]:
@@ -112,7 +91,11 @@ def _targets(module: str, node: ast.Import | ast.ImportFrom) -> list[str]:
 
 
 def _top_level_imports(module: str) -> set[str]:
-    """Modules imported when ``module`` is executed (not under TYPE_CHECKING, not in functions)."""
+    """Modules ``module`` imports outside functions, type-only (``TYPE_CHECKING``) ones included.
+
+    A type-only import is no run-time cycle, but it is a dependency all the same: counting it
+    keeps two modules from leaning on each other through their annotations.
+    """
     tree = ast.parse(MODULES[module].read_text())
     found: set[str] = set()
 
@@ -120,7 +103,7 @@ def _top_level_imports(module: str) -> set[str]:
         for node in body:
             if isinstance(node, ast.Import | ast.ImportFrom):
                 found.update(_targets(module, node))
-            elif isinstance(node, ast.If) and not _is_type_checking(node):
+            elif isinstance(node, ast.If):
                 visit(node.body)
                 visit(node.orelse)
             elif isinstance(node, ast.Try):
@@ -212,21 +195,6 @@ def _import_alone(module: str) -> tuple[str, int, str]:
 def test_every_module_imports_alone_in_a_fresh_process() -> None:
     """No module depends on another having been imported first (a hidden cycle or order)."""
     with ThreadPoolExecutor(max_workers=2) as pool:
-        results = list(pool.map(_import_alone, sorted(set(MODULES) - SHIMS)))
+        results = list(pool.map(_import_alone, sorted(MODULES)))
     failed = [f"{m}: {err}" for m, rc, err in results if rc != 0]
     assert failed == []
-
-
-@pytest.mark.parametrize("module", sorted(SHIMS))
-def test_deprecated_aliases_still_import_and_warn(module: str) -> None:
-    code = (
-        "import warnings\n"
-        "with warnings.catch_warnings(record=True) as caught:\n"
-        "    warnings.simplefilter('always')\n"
-        f"    import {module}\n"
-        "print(sum(issubclass(w.category, DeprecationWarning) for w in caught))\n"
-    )
-    proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
-    )
-    assert int(proc.stdout.split()[-1]) >= 1

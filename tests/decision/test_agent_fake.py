@@ -17,7 +17,7 @@ from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.core.policy import RandomPolicy
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.decision import SkillAgent
-from cosplay_agents.harness.episode import play_aec, play_gym
+from cosplay_agents.harness.run.episode import play_aec, play_gym
 from cosplay_agents.llm import AuthenticationError, make_backend
 
 RECORD_KEYS = {
@@ -242,7 +242,7 @@ _SUBPROCESS = textwrap.dedent(
     """
     import json, gymnasium as gym, cosplay_envs
     from cosplay_agents.decision import SkillAgent
-    from cosplay_agents.harness.episode import play_gym
+    from cosplay_agents.harness.run.episode import play_gym
     from cosplay_agents.llm import make_backend
     from cosplay_agents.core.loops import run_owning_loop
     b = make_backend("fake", script=["ACTION: 3", "ACTION: up", "bad"])

@@ -11,7 +11,7 @@ from decision_banks import tetris_bank
 
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_agents.decision import SkillAgent
-from cosplay_agents.harness.episode import play_gym
+from cosplay_agents.harness.run.episode import play_gym
 
 pytestmark = [pytest.mark.slow, pytest.mark.local]
 

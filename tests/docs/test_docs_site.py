@@ -22,6 +22,6 @@ def test_mkdocs_build_strict(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     api = (site / "api" / "harness" / "index.html").read_text(encoding="utf-8")
-    assert "cosplay_agents.harness.stats.summarize" in api  # generated from the docstrings
+    assert "cosplay_agents.harness.report.stats.summarize" in api  # generated from the docstrings
     assert (site / "add-a-game" / "index.html").is_file()
     assert (site / "envs" / "2048" / "index.html").is_file()

@@ -1,12 +1,13 @@
-"""Unit tests of the pure Avalon rules (cosplay_envs.games.avalon) and its parsers."""
+"""Unit tests of the pure Avalon rules (cosplay_envs.avalon.rules) and its parsers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from cosplay_envs.games import avalon_text as views
-from cosplay_envs.games.avalon import DEFAULT_ROLES, OBS_HIGH, OBS_LAYOUT, AvalonGame
+from cosplay_envs.avalon import actions
+from cosplay_envs.avalon import text as views
+from cosplay_envs.avalon.rules import DEFAULT_ROLES, OBS_HIGH, OBS_LAYOUT, AvalonGame
 
 # Seat 0 Merlin, 1-2 Servants, 3 Minion, 4 Assassin.
 ROLES = ["Merlin", "Servant", "Servant", "Minion", "Assassin"]
@@ -256,7 +257,7 @@ def test_acting_out_of_turn_is_a_caller_error():
     ],
 )
 def test_parse_vote(text, expected):
-    assert views.parse_vote(text) is expected
+    assert actions.parse_vote(text) is expected
 
 
 @pytest.mark.parametrize(
@@ -271,7 +272,7 @@ def test_parse_vote(text, expected):
     ],
 )
 def test_parse_quest_card(text, expected):
-    assert views.parse_quest_card(text) is expected
+    assert actions.parse_quest_card(text) is expected
 
 
 @pytest.mark.parametrize(
@@ -288,15 +289,15 @@ def test_parse_quest_card(text, expected):
     ],
 )
 def test_parse_team(text, size, expected):
-    assert views.parse_team(text, size, 5) == expected
+    assert actions.parse_team(text, size, 5) == expected
 
 
 def test_parse_target_and_message():
-    assert views.parse_target("assassinate player_4", 5) == 4
-    assert views.parse_target("assassinate 9", 5) is None
-    assert views.parse_message("say:   I   trust player 2 ") == "I trust player 2"
-    assert views.parse_message("pass") == "" and views.parse_message("say pass.") == ""
-    assert len(views.parse_message("x" * 1000)) == views.MESSAGE_MAX_LENGTH
+    assert actions.parse_target("assassinate player_4", 5) == 4
+    assert actions.parse_target("assassinate 9", 5) is None
+    assert actions.parse_message("say:   I   trust player 2 ") == "I trust player 2"
+    assert actions.parse_message("pass") == "" and actions.parse_message("say pass.") == ""
+    assert len(actions.parse_message("x" * 1000)) == actions.MESSAGE_MAX_LENGTH
 
 
 def test_numeric_observation_stays_in_bounds_and_encodes_private_state():

@@ -1,4 +1,4 @@
-"""Rules unit tests for cosplay_envs.games.candy, with hand-derived exact values.
+"""Rules unit tests for cosplay_envs.candy.rules, with hand-derived exact values.
 
 Boards start from the pattern ``(r + 2c) % 4``: every row alternates two colours and every
 column cycles through all four, so it has no line and no matching swap. Each test plants a
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosplay_envs.games import candy
+from cosplay_envs.candy import rules as candy
 
 
 def base() -> np.ndarray:

@@ -16,9 +16,9 @@ from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
 import cosplay_envs  # noqa: F401  (registers the ids)
-from cosplay_envs.candy_env import CandyCrushEnv
+from cosplay_envs.candy import rules as candy
+from cosplay_envs.candy.env import CandyCrushEnv
 from cosplay_envs.core import ScenarioError
-from cosplay_envs.games import candy
 
 # the planted boards of the rules tests, as scenarios (see tests/envs/test_candy.py)
 BASE = [[(r + 2 * c) % 4 for c in range(8)] for r in range(8)]

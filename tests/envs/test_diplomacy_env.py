@@ -391,7 +391,7 @@ def test_phase_predicates_match_the_per_power_helpers_on_the_real_map() -> None:
     on every power of every phase of seeded random games, centre changes included."""
     import numpy as np
 
-    from cosplay_envs.games import diplomacy_board as board
+    from cosplay_envs.diplomacy import board
 
     env = make(max_phases=14, negotiation_rounds=0)
     raw = env.unwrapped

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from cosplay_envs.core import ScenarioError
-from cosplay_envs.games import diplomacy_board as board
-from cosplay_envs.games import diplomacy_text as dt
+from cosplay_envs.diplomacy import board
+from cosplay_envs.diplomacy import text as dt
 
 
 @pytest.mark.parametrize(

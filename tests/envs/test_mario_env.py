@@ -23,7 +23,7 @@ if sys.version_info < (3, 13):
 
 import cosplay_envs  # noqa: E402,F401
 from cosplay_envs.core import ScenarioError  # noqa: E402
-from cosplay_envs.mario_env import ACTIONS, SuperMarioEnv  # noqa: E402
+from cosplay_envs.mario.env import ACTIONS, SuperMarioEnv  # noqa: E402
 
 pytestmark = pytest.mark.mario
 
@@ -154,7 +154,7 @@ def test_seeds_vary_starts_and_repeat_exactly(env):
 
 SCRIPT = """
 import hashlib, json, sys
-from cosplay_envs.mario_env import SuperMarioEnv
+from cosplay_envs.mario.env import SuperMarioEnv
 env = SuperMarioEnv()
 obs, info = env.reset(seed=11)
 digest = hashlib.sha256(obs["text"].encode())

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from gymnasium.error import DependencyNotInstalled
 
-from cosplay_envs.games import mario_features as mf
-from cosplay_envs.games import mario_ram as mr
+from cosplay_envs.mario import features as mf
+from cosplay_envs.mario import ram as mr
 
 
 def level_ram(mario_x: int = 160, mario_y: int = 176) -> np.ndarray:
@@ -208,7 +208,7 @@ def test_decode_rejects_wrong_ram():
 
 # The adapter's dependency error runs without the extra, so it is tested here.
 def test_missing_extra_names_what_to_install(monkeypatch):
-    from cosplay_envs import mario_env
+    from cosplay_envs.mario import env as mario_env
 
     monkeypatch.setitem(sys.modules, "gym_super_mario_bros", None)
     with pytest.raises(DependencyNotInstalled, match=r'pip install "cosplay\[mario\]"'):
@@ -216,7 +216,7 @@ def test_missing_extra_names_what_to_install(monkeypatch):
 
 
 def test_old_python_names_what_to_install(monkeypatch):
-    from cosplay_envs import mario_env
+    from cosplay_envs.mario import env as mario_env
 
     class Version(tuple):
         major, minor = 3, 12

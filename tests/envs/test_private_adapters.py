@@ -13,7 +13,7 @@ import pettingzoo
 import pytest
 
 from cosplay_envs import catalog
-from cosplay_envs.mario_package import (
+from cosplay_envs.mario.package import (
     PACKAGE_TRACKERS,
     PrivateAPIChanged,
     read_trackers,

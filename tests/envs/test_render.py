@@ -1,6 +1,6 @@
 """``rgb_array`` rendering: exact pixels for known boards, frames that follow the game.
 
-The frames are numpy drawings (:mod:`cosplay_envs.render`) for 2048, Candy and Tetris, and the
+The frames are numpy drawings (each game's ``render`` module) for 2048, Candy and Tetris, and the
 NES screen for Mario; ``gymnasium.utils.play`` and ``RecordVideo`` on them are tested in
 ``test_play_video.py``.
 """
@@ -15,8 +15,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import cosplay_envs
-from cosplay_envs import render
+from cosplay_envs.candy.render import candy_frame
 from cosplay_envs.render import CELL, GAP, cell_origin
+from cosplay_envs.tetris.render import tetris_frame
 
 BOARD_2048 = {"board": [[2, 0, 0, 0], [0, 2048, 0, 0], [0, 0, 0, 0], [0, 0, 0, 4]]}
 
@@ -89,14 +90,14 @@ def test_candy_and_tetris_exact_pixels() -> None:
     """Candy cells take R G B Y; Tetris filled cells are grey, empty ones near-black."""
     board = np.zeros((8, 8), dtype=np.int64)
     board[0, 1], board[7, 7], board[3, 4] = 1, 2, 3
-    frame = render.candy_frame(board)
+    frame = candy_frame(board)
     assert _centre_of(frame, 0, 0) == (220, 50, 47)
     assert _centre_of(frame, 0, 1) == (60, 180, 75)
     assert _centre_of(frame, 7, 7) == (38, 110, 220)
     assert _centre_of(frame, 3, 4) == (240, 200, 30)
     well = np.zeros((20, 10), dtype=np.uint8)
     well[19, :4] = 1
-    frame = render.tetris_frame(well)
+    frame = tetris_frame(well)
     assert frame.shape == (682, 342, 3)
     assert _centre_of(frame, 19, 3) == (200, 200, 210) and _centre_of(frame, 19, 4) == (16, 16, 24)
     assert tuple(frame[GAP + CELL, GAP]) == (60, 60, 72)  # a line between rows
@@ -113,7 +114,7 @@ def test_tetris_frame_changes_after_a_placement() -> None:
 
 def test_bad_render_mode_names_the_accepted_ones() -> None:
     """An unknown mode fails at construction, listing every mode the env has."""
-    from cosplay_envs.candy_env import CandyCrushEnv  # noqa: PLC0415  (the raw class)
+    from cosplay_envs.candy.env import CandyCrushEnv  # noqa: PLC0415  (the raw class)
 
     with pytest.raises(ValueError, match="render_mode must be None or 'ansi' or 'rgb_array'"):
         CandyCrushEnv(render_mode="video")

@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
-from cosplay_envs import render_diplomacy as rd
+from cosplay_envs.diplomacy import render as rd
 
 OPENING_UNITS = {
     "AUSTRIA": ["A BUD", "A VIE", "F TRI"],
@@ -151,7 +151,7 @@ def _finish_turn(env, actions: dict[str, str]) -> None:
 @pytest.mark.diplomacy
 def test_regions_touch_exactly_where_the_engine_says_provinces_are_adjacent() -> None:
     env = _engine_env()
-    from cosplay_envs.games.diplomacy_board import province_graph  # noqa: PLC0415
+    from cosplay_envs.diplomacy.board import province_graph  # noqa: PLC0415
 
     graph = province_graph(env.unwrapped._game.map.loc_abut)
     assert set(graph) == set(rd.PROVINCES)

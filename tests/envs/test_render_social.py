@@ -8,7 +8,7 @@ import numpy as np
 from pettingzoo.test import render_test
 
 from cosplay_envs import avalon_v0
-from cosplay_envs import render_social as rs
+from cosplay_envs.avalon import render as rs
 from cosplay_envs.render import CELL, cell_origin
 
 ROLES = ["Merlin", "Servant", "Servant", "Minion", "Assassin"]

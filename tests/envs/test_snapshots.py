@@ -20,7 +20,7 @@ import pytest
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_envs import avalon_v0, diplomacy_v0  # diplomacy_v0 loads the engine when built
 from cosplay_envs.core import EnvSnapshot, ScenarioError, restore_env, snapshot_env
-from cosplay_envs.games import twenty48
+from cosplay_envs.twenty48 import rules as twenty48
 
 GYM_GAMES = ["cosplay/2048-v0", "cosplay/Candy-v0", "cosplay/Tetris-v0"]
 PREFIX, CONTINUATION = 12, 15

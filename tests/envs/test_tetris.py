@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosplay_envs.games import tetris as rules
+from cosplay_envs.tetris import rules
 
 # Piece indices named by their letters, as in the rules' PIECES order.
 I, O, T, S, Z, J, L = range(7)  # noqa: E741

@@ -18,7 +18,7 @@ from gymnasium.utils.env_checker import check_env
 
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_envs.core import ScenarioError
-from cosplay_envs.tetris_env import TetrisEnv
+from cosplay_envs.tetris.env import TetrisEnv
 
 EMPTY = [[0] * 10 for _ in range(20)]
 

@@ -1,4 +1,4 @@
-"""Unit tests of the pure 2048 rules (cosplay_envs.games.twenty48), no Gymnasium involved."""
+"""Unit tests of the pure 2048 rules (cosplay_envs.twenty48.rules), no Gymnasium involved."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from cosplay_envs.games import twenty48 as rules
+from cosplay_envs.twenty48 import rules
 
 
 def exps(values: list[int]) -> tuple[int, ...]:

@@ -14,7 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_envs.core import ScenarioError
-from cosplay_envs.twenty48_env import TwentyFortyEightEnv
+from cosplay_envs.twenty48.env import TwentyFortyEightEnv
 
 GRID = [[2, 2, 0, 4], [0, 4, 4, 4], [2, 0, 2, 8], [2, 8, 0, 8]]
 GRID_TEXT = """\

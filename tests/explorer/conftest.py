@@ -25,8 +25,8 @@ from explorer_site import CHROMIUM, MARIO
 from cosplay_agents.core.trajectory import iter_trajectories
 from cosplay_agents.decision import factory
 from cosplay_agents.explorer import build_site
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 from cosplay_agents.skills import SkillBankAgent
 from cosplay_agents.skills.bank import SkillBank
 

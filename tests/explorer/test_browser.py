@@ -18,9 +18,9 @@ from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.explorer import compare_runs, load_run
 from cosplay_agents.explorer.compare_text import comparison_payload
-from cosplay_agents.harness.records import iter_records, trajectory_path
-from cosplay_agents.harness.stats import t_ci
-from cosplay_agents.harness.tables import format_cell
+from cosplay_agents.harness.report.stats import t_ci
+from cosplay_agents.harness.report.tables import format_cell
+from cosplay_agents.harness.run.records import iter_records, trajectory_path
 from cosplay_agents.skills.bank import SkillBank
 
 pytestmark = pytest.mark.slow

@@ -12,8 +12,8 @@ from cosplay_agents.cli import main
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import Step, Trajectory, write_mcap
 from cosplay_agents.explorer import compare_runs, load_run, render_comparison
-from cosplay_agents.harness.records import record_path, trajectory_path, write_json_atomic
-from cosplay_agents.harness.stats import t_ci
+from cosplay_agents.harness.report.stats import t_ci
+from cosplay_agents.harness.run.records import record_path, trajectory_path, write_json_atomic
 
 
 def _record(run: Path, agent: str, game: str, seat: str, seed: int, ret: float, **extra: Any):

@@ -15,9 +15,9 @@ from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.explorer import SiteError, build_site
 from cosplay_agents.explorer.serve import make_server
-from cosplay_agents.harness.records import iter_records, trajectory_path
-from cosplay_agents.harness.stats import t_ci
-from cosplay_agents.harness.tables import format_cell
+from cosplay_agents.harness.report.stats import t_ci
+from cosplay_agents.harness.report.tables import format_cell
+from cosplay_agents.harness.run.records import iter_records, trajectory_path
 from cosplay_agents.skills.bank import SkillBank
 
 pytestmark = pytest.mark.slow

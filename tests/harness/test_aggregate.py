@@ -12,8 +12,8 @@ pytest.importorskip("rliable", reason="the stats extra (rliable) is not installe
 from rliable import metrics  # noqa: E402
 
 from cosplay_agents.cli import main  # noqa: E402
-from cosplay_agents.harness import aggregate  # noqa: E402
-from cosplay_agents.harness.aggregate import (  # noqa: E402
+from cosplay_agents.harness.report import aggregate
+from cosplay_agents.harness.report.aggregate import (  # noqa: E402
     X_LABEL,
     Y_LABEL,
     MissingStatsExtra,
@@ -24,8 +24,8 @@ from cosplay_agents.harness.aggregate import (  # noqa: E402
     plot_profiles,
     profile_figure,
 )
-from cosplay_agents.harness.report import build_report, build_tables  # noqa: E402
-from cosplay_agents.harness.tables import to_markdown  # noqa: E402
+from cosplay_agents.harness.report.build import build_report, build_tables  # noqa: E402
+from cosplay_agents.harness.report.tables import to_markdown  # noqa: E402
 
 
 def _rec(agent, game, value, status="ok", seed=0):

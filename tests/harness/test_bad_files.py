@@ -14,16 +14,16 @@ import pytest
 
 from cosplay_agents.core.atomic import FILE_MODE
 from cosplay_agents.core.trajectory import read_mcap
-from cosplay_agents.harness.records import (
+from cosplay_agents.harness.report.build import build_report
+from cosplay_agents.harness.run.records import (
     BadRecord,
     iter_records,
     read_record,
     record_path,
     trajectory_path,
 )
-from cosplay_agents.harness.report import build_report
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 
 SUITE = parse_suite(
     {

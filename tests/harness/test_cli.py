@@ -9,8 +9,8 @@ import cosplay_envs  # noqa: F401
 from cosplay_agents.cli import main
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import help_text, play
-from cosplay_agents.harness.progress import NullProgress, RichProgress, make_progress
-from cosplay_agents.harness.records import iter_records
+from cosplay_agents.harness.run.progress import NullProgress, RichProgress, make_progress
+from cosplay_agents.harness.run.records import iter_records
 
 
 def test_play_2048_prints_exactly_the_agent_text():

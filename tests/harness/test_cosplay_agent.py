@@ -17,9 +17,9 @@ from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.decision import factory
 from cosplay_agents.decision.factory import make_cosplay_agent
 from cosplay_agents.harness.agents import register_agent
-from cosplay_agents.harness.records import iter_records, record_path
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import SuiteError, load_suite, parse_suite
+from cosplay_agents.harness.run.records import iter_records, record_path
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import SuiteError, load_suite, parse_suite
 from cosplay_agents.llm.fake_server import FakeChatServer
 
 USAGE_KEYS = {"calls", "prompt_tokens", "completion_tokens", "latency_s", "by_adapter", "counts"}
@@ -298,7 +298,7 @@ def test_unavailable_agent_is_skipped_loudly(tmp_path):
 def test_loading_suites_with_cosplay_imports_no_torch():
     code = (
         "import sys\n"
-        "from cosplay_agents.harness.suite import load_suite\n"
+        "from cosplay_agents.harness.suite.load import load_suite\n"
         "from cosplay_agents.harness.agents import agent_availability\n"
         "s = load_suite('default')\n"
         "print(s.count(), agent_availability('cosplay', {'llm': 'smollm2'}))\n"

@@ -5,10 +5,17 @@ import math
 import pytest
 
 from cosplay_agents.harness.games import GAMES
-from cosplay_agents.harness.plots import _bars
-from cosplay_agents.harness.report import build_tables
-from cosplay_agents.harness.stats import Summary, bootstrap_ci, summarize, t_ci
-from cosplay_agents.harness.tables import FEW_NOTE, Column, Table, to_csv, to_latex, to_markdown
+from cosplay_agents.harness.report.build import build_tables
+from cosplay_agents.harness.report.plots import _bars
+from cosplay_agents.harness.report.stats import Summary, bootstrap_ci, summarize, t_ci
+from cosplay_agents.harness.report.tables import (
+    FEW_NOTE,
+    Column,
+    Table,
+    to_csv,
+    to_latex,
+    to_markdown,
+)
 
 # t_{0.975, 1} * s / sqrt(2) with s = 100 / sqrt(2): the unclipped half-width of {0, 100}.
 T1 = 12.706204736174707

@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 
 from cosplay_agents.core.trajectory import read_mcap
-from cosplay_agents.harness.records import iter_records, trajectory_path
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import load_suite
+from cosplay_agents.harness.run.records import iter_records, trajectory_path
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import load_suite
 
 ROOT = Path(__file__).resolve().parents[2]
 SUITE = """

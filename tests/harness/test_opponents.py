@@ -15,9 +15,9 @@ from cosplay_agents.harness.agents import register_agent
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.interactive import play
 from cosplay_agents.harness.opponents import OpponentSpec, public_options
-from cosplay_agents.harness.records import iter_records
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.records import iter_records
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 from cosplay_agents.llm.fake_server import FakeChatServer
 
 SEATS = [f"player_{i}" for i in range(5)]

@@ -16,11 +16,11 @@ from cosplay_agents.cli import main
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.harness.agents import register_agent
-from cosplay_agents.harness.episode_run import TIMING_FIELDS, without_timings
-from cosplay_agents.harness.ray_executor import RAY_MISSING, RayExecutor, RayExecutorError
-from cosplay_agents.harness.records import iter_records, record_path, trajectory_path
-from cosplay_agents.harness.runner import resolve_executor, run_suite
-from cosplay_agents.harness.suite import load_suite, parse_suite
+from cosplay_agents.harness.run.episode_run import TIMING_FIELDS, without_timings
+from cosplay_agents.harness.run.ray_executor import RAY_MISSING, RayExecutor, RayExecutorError
+from cosplay_agents.harness.run.records import iter_records, record_path, trajectory_path
+from cosplay_agents.harness.run.runner import resolve_executor, run_suite
+from cosplay_agents.harness.suite.load import load_suite, parse_suite
 
 
 class FlakyPolicy:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from cosplay_agents.cli import main
 from cosplay_agents.core.trajectory import iter_trajectories
-from cosplay_agents.harness.report import build_report
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.skills_report import skill_tables
-from cosplay_agents.harness.suite import parse_suite
-from cosplay_agents.harness.tables import to_csv, to_markdown
+from cosplay_agents.harness.report.build import build_report
+from cosplay_agents.harness.report.skills import skill_tables
+from cosplay_agents.harness.report.tables import to_csv, to_markdown
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 from cosplay_agents.skills import SkillBank, reusability
 
 

@@ -10,9 +10,9 @@ import pytest
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.harness.agents import register_agent
-from cosplay_agents.harness.records import iter_records, record_path
-from cosplay_agents.harness.runner import arun_suite, run_suite
-from cosplay_agents.harness.suite import load_suite, parse_suite
+from cosplay_agents.harness.run.records import iter_records, record_path
+from cosplay_agents.harness.run.runner import arun_suite, run_suite
+from cosplay_agents.harness.suite.load import load_suite, parse_suite
 
 
 class SlowPolicy:
@@ -132,8 +132,8 @@ def test_agent_extras_reach_the_trajectory(tmp_path):
 
 CHILD = """
 import sys
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 suite = parse_suite({"name": "d", "agents": ["random", "scripted"], "games": {
     "2048": {"episodes": 2, "max_steps": 10}, "candy": {"episodes": 1, "max_steps": 5},
     "avalon": {"episodes": 1, "seats": ["player_2"], "opponents": "random"}}})
@@ -159,7 +159,7 @@ def test_cancelled_run_writes_every_episode_it_played(tmp_path, monkeypatch):
     A slow writer (50 ms a record) lets the four slots fill its queue and then wait to enter
     it; the second record cancels the run, so all the others are written on the way out.
     """
-    from cosplay_agents.harness import runner
+    from cosplay_agents.harness.run import runner
 
     played = []
     real_play = runner.play
@@ -194,7 +194,7 @@ def test_cancelled_run_writes_every_episode_it_played(tmp_path, monkeypatch):
 
 
 def test_writer_failure_stops_the_run_with_its_error(tmp_path, monkeypatch):
-    from cosplay_agents.harness import runner
+    from cosplay_agents.harness.run import runner
 
     def full_disk(run_dir, output):
         raise OSError(28, "No space left on device")

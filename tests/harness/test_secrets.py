@@ -10,10 +10,10 @@ import asyncio
 import pytest
 
 from cosplay_agents.harness.agents import register_agent
-from cosplay_agents.harness.records import record_path
-from cosplay_agents.harness.runner import run_episode
+from cosplay_agents.harness.run.records import record_path
+from cosplay_agents.harness.run.runner import run_episode
 from cosplay_agents.harness.secrets import find_secret, public_options, redact_text
-from cosplay_agents.harness.suite import EpisodeSpec, SuiteError, load_suite, parse_suite
+from cosplay_agents.harness.suite.load import EpisodeSpec, SuiteError, load_suite, parse_suite
 
 KEY = "sk-live0123456789abcdefABCDEF"
 

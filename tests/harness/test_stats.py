@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from cosplay_agents.harness.stats import (
+from cosplay_agents.harness.report.stats import (
     bootstrap_ci,
     student_t_cdf,
     student_t_quantile,

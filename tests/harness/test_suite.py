@@ -1,7 +1,7 @@
 import pytest
 
 from cosplay_agents.harness.opponents import OpponentSpec
-from cosplay_agents.harness.suite import SuiteError, load_suite, parse_suite
+from cosplay_agents.harness.suite.load import SuiteError, load_suite, parse_suite
 
 BASE = 'name = "t"\nagents = ["random"]\n[games.tetris]\nepisodes = 2\n'
 

@@ -7,7 +7,7 @@ the key (or flag) at fault, before any episode runs.
 import pytest
 
 from cosplay_agents.harness.agents import register_agent
-from cosplay_agents.harness.suite import SuiteError, load_suite, parse_suite
+from cosplay_agents.harness.suite.load import SuiteError, load_suite, parse_suite
 
 BASE = 'name = "t"\nagents = ["random"]\n[games.tetris]\nepisodes = 2\n'
 

@@ -1,8 +1,8 @@
 import math
 
-from cosplay_agents.harness.report import build_tables
-from cosplay_agents.harness.stats import Summary
-from cosplay_agents.harness.tables import Column, Table, to_csv, to_latex, to_markdown
+from cosplay_agents.harness.report.build import build_tables
+from cosplay_agents.harness.report.stats import Summary
+from cosplay_agents.harness.report.tables import Column, Table, to_csv, to_latex, to_markdown
 
 
 def _table():

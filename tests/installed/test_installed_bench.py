@@ -15,7 +15,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_wheel_ships_the_presets(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    presets = {f"cosplay_agents/harness/suites/{p}.toml" for p in ("smoke", "default", "paper")}
+    presets = {
+        f"cosplay_agents/harness/suite/presets/{p}.toml" for p in ("smoke", "default", "paper")
+    }
     assert presets <= names
 
 

@@ -12,8 +12,8 @@ from cosplay_agents.cli import main
 from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.decision import factory
 from cosplay_agents.decision.factory import preflight_cosplay
-from cosplay_agents.harness.records import iter_records
-from cosplay_agents.harness.suite import load_suite, parse_suite
+from cosplay_agents.harness.run.records import iter_records
+from cosplay_agents.harness.suite.load import load_suite, parse_suite
 from cosplay_agents.llm import PROFILES, FakeChatServer, OpenAIBackend, PreflightError, apreflight
 
 

@@ -26,9 +26,9 @@ import pytest
 from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.core.trajectory import read_mcap
 from cosplay_agents.decision import factory
-from cosplay_agents.harness.records import iter_records
-from cosplay_agents.harness.runner import run_suite
-from cosplay_agents.harness.suite import parse_suite
+from cosplay_agents.harness.run.records import iter_records
+from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.suite.load import parse_suite
 from cosplay_agents.llm import ModelNotFoundError, OpenAIBackend, apreflight
 
 pytestmark = [pytest.mark.slow, pytest.mark.serve]

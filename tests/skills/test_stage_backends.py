@@ -179,7 +179,7 @@ BASE_ONLY = AdapterMap.from_mapping(dict.fromkeys(("segmentation", "contract", "
 def tiny_local(tmp_path_factory):
     pytest.importorskip("torch")
     from cosplay_agents.llm.local_backend import LocalBackend
-    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.optim.models import tiny_causal_lm
 
     model, tokenizer = tiny_causal_lm(seed=3)
     folder = tmp_path_factory.mktemp("tiny-stage-model")

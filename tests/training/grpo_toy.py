@@ -16,10 +16,10 @@ from typing import Any
 
 import torch
 
-from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-from cosplay_agents.training.grpo import GRPOTrainer, Sample
-from cosplay_agents.training.grpo_config import GRPOConfig
-from cosplay_agents.training.models import tiny_causal_lm
+from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+from cosplay_agents.training.optim.grpo import GRPOTrainer, Sample
+from cosplay_agents.training.optim.grpo_config import GRPOConfig
+from cosplay_agents.training.optim.models import tiny_causal_lm
 
 PROMPTS = ("Legal actions: 0. up 1. down", "Score: 128 Board:")
 CONFIG = GRPOConfig(
@@ -77,7 +77,7 @@ def step_once(trainer: GRPOTrainer, prompts: list[list[int]], good: set[int]) ->
 
 
 if __name__ == "__main__":  # resume a checkpoint in a fresh process and take one more step
-    from cosplay_agents.training.checkpoint import load_checkpoint
+    from cosplay_agents.training.optim.checkpoint import load_checkpoint
 
     am, trainer, prompts, good = build()
     load_checkpoint(sys.argv[1], am, trainer)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from cosplay_agents.training.ablation import ablation_table
+from cosplay_agents.training.evaluate.ablation import ablation_table
 
 
 def _write(folder: Path, name: str, **record: object) -> None:

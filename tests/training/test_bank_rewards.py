@@ -5,14 +5,14 @@ from __future__ import annotations
 import pytest
 
 from cosplay_agents.core.replies import match_choice
-from cosplay_agents.training.bank_rewards import (
+from cosplay_agents.training.credit.bank_rewards import (
     INVALID_REWARD,
     score_contract,
     score_curator,
     score_segmentation,
 )
-from cosplay_agents.training.reward_parts import CuratorDecision, SegmentAssignment
-from cosplay_agents.training.rewards import (
+from cosplay_agents.training.credit.reward_parts import CuratorDecision, SegmentAssignment
+from cosplay_agents.training.credit.rewards import (
     ContractInstance,
     contract_reward,
     curator_reward,

@@ -19,7 +19,7 @@ def test_resume_in_new_process_equals_uninterrupted(tmp_path: Path) -> None:
     pytest.importorskip("torch")
     from grpo_toy import build, digest, step_once
 
-    from cosplay_agents.training.checkpoint import latest_checkpoint, save_checkpoint
+    from cosplay_agents.training.optim.checkpoint import latest_checkpoint, save_checkpoint
 
     am, trainer, prompts, good = build()
     step_once(trainer, prompts, good)
@@ -46,8 +46,8 @@ def test_checkpoint_roundtrip_and_atomicity(tmp_path: Path) -> None:
     torch = pytest.importorskip("torch")
     from grpo_toy import build, digest, step_once
 
-    from cosplay_agents.training.adapters import AdapterModel, atomic_directory
-    from cosplay_agents.training.checkpoint import (
+    from cosplay_agents.training.optim.adapters import AdapterModel, atomic_directory
+    from cosplay_agents.training.optim.checkpoint import (
         latest_checkpoint,
         load_checkpoint,
         save_checkpoint,
@@ -70,7 +70,7 @@ def test_checkpoint_roundtrip_and_atomicity(tmp_path: Path) -> None:
     assert digest(am2) == digest(am)
 
     # a fresh base with the saved adapters attached gives the same logits
-    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.optim.models import tiny_causal_lm
 
     base, tok = tiny_causal_lm(seed=0)
     reloaded = AdapterModel.load(base, tok, second / "adapters")

@@ -19,7 +19,7 @@ pytest.importorskip("peft")
 
 from grpo_toy import build, digest, step_once  # noqa: E402
 
-from cosplay_agents.training.checkpoint import (  # noqa: E402
+from cosplay_agents.training.optim.checkpoint import (  # noqa: E402
     CheckpointError,
     load_checkpoint,
     save_checkpoint,

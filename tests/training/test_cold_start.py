@@ -6,8 +6,8 @@ from collections import Counter
 from pathlib import Path
 
 from cosplay_agents.decision.parsing import parse_choice
-from cosplay_agents.training.cold_start import cold_start_data
-from cosplay_agents.training.rollout import TeacherBackend
+from cosplay_agents.training.rollout.cold_start import cold_start_data
+from cosplay_agents.training.rollout.episodes import TeacherBackend
 from cosplay_agents.training.run_config import CoevolveConfig
 
 

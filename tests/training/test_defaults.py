@@ -20,7 +20,7 @@ def test_the_horizon_is_the_env_cap_unless_a_shorter_one_is_named() -> None:
 @pytest.mark.local
 def test_the_reply_budget_holds_every_teacher_reply_with_a_margin() -> None:
     pytest.importorskip("transformers")
-    from cosplay_agents.training.models import tiny_tokenizer
+    from cosplay_agents.training.optim.models import tiny_tokenizer
 
     tok = tiny_tokenizer()
     budget = reply_budget("2048", tok, DEFAULT_ADAPTERS)

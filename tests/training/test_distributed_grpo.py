@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 
-from cosplay_agents.training.distributed import DataParallel, shard_indices
+from cosplay_agents.training.optim.distributed import DataParallel, shard_indices
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "benchmarks" / "grpo_distributed.py"
@@ -125,7 +125,7 @@ def _adapter(name: str) -> str:
 @pytest.mark.slow
 def test_two_gloo_processes_take_the_one_process_step(runs: dict[str, Any]) -> None:
     torch = pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import AdapterModel
+    from cosplay_agents.training.optim.adapters import AdapterModel
 
     one, two = runs["weights"]
     assert one.keys() == two.keys() and len(one) > 0

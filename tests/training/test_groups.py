@@ -10,7 +10,7 @@ import pytest
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.trajectory import Step, Trajectory, write_mcap
 from cosplay_agents.decision.parsing import parse_choice
-from cosplay_agents.training.groups import format_penalised
+from cosplay_agents.training.credit.groups import format_penalised
 from cosplay_agents.training.loop import replay_window, rollout_dir
 
 
@@ -41,17 +41,17 @@ def test_each_group_is_one_decision_and_each_reply_earns_its_own_step(tmp_path: 
     import gymnasium as gym
 
     from cosplay_agents.decision.agent import SkillAgent
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.chat import TrainerChatBackend
-    from cosplay_agents.training.groups import (
+    from cosplay_agents.training.credit.groups import (
         GroupConfig,
         RecordedEpisode,
         SnapshotRecorder,
         state_groups,
     )
-    from cosplay_agents.training.grpo import GRPOTrainer
-    from cosplay_agents.training.grpo_config import GRPOConfig
-    from cosplay_agents.training.rollout import play_episodes
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.grpo import GRPOTrainer
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
+    from cosplay_agents.training.rollout.chat import TrainerChatBackend
+    from cosplay_agents.training.rollout.episodes import play_episodes
     from cosplay_envs.core import restore_env
 
     model = AdapterModel.from_pretrained("tiny", settings=LoraSettings(r=4, alpha=8))

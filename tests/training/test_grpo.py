@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from cosplay_agents.training.grpo import group_advantages
-from cosplay_agents.training.grpo_config import GRPOConfig, game_schedule
+from cosplay_agents.training.optim.grpo import group_advantages
+from cosplay_agents.training.optim.grpo_config import GRPOConfig, game_schedule
 
 
 def test_group_advantages_exact_and_zero_spread_counted() -> None:
@@ -74,7 +74,7 @@ def test_sampled_logprobs_are_the_policys_and_stale_samples_refused() -> None:
     torch = pytest.importorskip("torch")
     from grpo_toy import build, rollout
 
-    from cosplay_agents.training.grpo import StalePolicyError
+    from cosplay_agents.training.optim.grpo import StalePolicyError
 
     am, trainer, prompts, good = build(seed=1)
     samples = rollout(trainer, prompts, good)

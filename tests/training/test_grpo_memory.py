@@ -41,10 +41,10 @@ def _one_torch_thread() -> Iterator[None]:
 def _build(minibatch: int | None, epochs: int = 1) -> tuple[Any, Any]:
     """Tiny model with a non-zero ``action_taking`` adapter (so policy != reference)."""
     torch = pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.grpo import GRPOTrainer
-    from cosplay_agents.training.grpo_config import GRPOConfig
-    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.grpo import GRPOTrainer
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
+    from cosplay_agents.training.optim.models import tiny_causal_lm
 
     model, tok = tiny_causal_lm(seed=0)
     am = AdapterModel(model, tok, settings=LoraSettings(r=8, alpha=16, dropout=0.0))
@@ -89,7 +89,7 @@ def _old_loss(am: Any, trainer: Any, samples: list[Any]) -> Any:
     """The previous update's loss: whole batch, full vocabulary, token mean."""
     import torch
 
-    from cosplay_agents.training.grpo import group_advantages
+    from cosplay_agents.training.optim.grpo import group_advantages
 
     cfg = trainer.config
     adv, _ = group_advantages([s.reward for s in samples], [s.group for s in samples])
@@ -250,7 +250,7 @@ def test_model_with_post_processed_logits_is_refused() -> None:
 
 
 def test_minibatch_must_be_positive() -> None:
-    from cosplay_agents.training.grpo_config import GRPOConfig
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
 
     with pytest.raises(ValueError, match="minibatch"):
         GRPOConfig(minibatch=0)

@@ -13,8 +13,8 @@ from cosplay_agents.core.trajectory import Step
 
 
 def test_episode_reward_shapes_contract_progress_and_switches() -> None:
+    from cosplay_agents.training.credit.rewards import ActionTakingWeights
     from cosplay_agents.training.loop import episode_reward
-    from cosplay_agents.training.rewards import ActionTakingWeights
 
     def step(t: int, reward: float, score: int, skill: str | None) -> Step:
         extras = DecisionRecord("cosplay", "2048", t, skill=skill).as_dict() if skill else {}
@@ -37,8 +37,8 @@ def test_episode_reward_shapes_contract_progress_and_switches() -> None:
 @pytest.mark.slow
 def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import LoraSettings
     from cosplay_agents.training.loop import CoevolveConfig, coevolve
+    from cosplay_agents.training.optim.adapters import LoraSettings
 
     def config(iterations: int) -> CoevolveConfig:
         return CoevolveConfig(
@@ -88,7 +88,7 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
     # checkpoints: cold start, iteration 1 (always) and the last one, whatever the interval
     assert {p.name for p in ck.iterdir()} >= {"iter-0000", "iter-0001", "iter-0002"}
 
-    from cosplay_agents.training.ablation import ROWS, run_ablations
+    from cosplay_agents.training.evaluate.ablation import ROWS, run_ablations
 
     table = run_ablations(tmp_path, log=lambda line: None)
     records = [p for p in (tmp_path / "ablation").rglob("*.json") if "records" in str(p)]
@@ -101,7 +101,7 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
 def test_config_rejects_overlapping_seeds_and_reads_teacher_mcaps(tmp_path: Path) -> None:
     from cosplay_agents.core.trajectory import Trajectory, write_mcap
     from cosplay_agents.training.loop import CoevolveConfig
-    from cosplay_agents.training.rollout import recorded_trajectories
+    from cosplay_agents.training.rollout.episodes import recorded_trajectories
 
     with pytest.raises(ValueError, match=r"disjoint from the evaluation seeds; both hold \[7\]"):
         CoevolveConfig("2048", tmp_path, validation_seeds=(5, 7), eval_seeds=(7, 8))
@@ -130,8 +130,8 @@ def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
     tmp_path: Path,
 ) -> None:
     pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import LoraSettings
     from cosplay_agents.training.loop import CoevolveConfig, coevolve
+    from cosplay_agents.training.optim.adapters import LoraSettings
 
     def config(run_dir: Path) -> CoevolveConfig:
         return CoevolveConfig(

@@ -11,9 +11,9 @@ from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.harness.games import game_spec
-from cosplay_agents.training.rollout import Episode, play_episodes
+from cosplay_agents.training.credit.seat_groups import AECSnapshotRecorder, continuation_reward
+from cosplay_agents.training.rollout.episodes import Episode, play_episodes
 from cosplay_agents.training.run_config import CoevolveConfig
-from cosplay_agents.training.seat_groups import AECSnapshotRecorder, continuation_reward
 from cosplay_envs.core import restore_env
 
 
@@ -30,7 +30,7 @@ def _scripted(game: str, seed: int, env_kwargs: dict[str, Any] | None = None) ->
 
 
 def _fresh(game: str, env_kwargs: dict[str, Any] | None = None) -> Any:
-    from cosplay_agents.harness.episode import make_env
+    from cosplay_agents.harness.run.episode import make_env
 
     env = make_env(game_spec(game), None, env_kwargs or {})
     env.reset(seed=0)
@@ -72,11 +72,11 @@ def test_a_seats_continuation_reward_is_its_outcome(game: str, env_kwargs: Any) 
 def test_self_play_groups_hold_each_seats_own_decisions() -> None:
     pytest.importorskip("torch")
     from cosplay_agents.decision.agent import SkillAgent
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.chat import TrainerChatBackend, prompt_ids
-    from cosplay_agents.training.grpo import GRPOTrainer
-    from cosplay_agents.training.grpo_config import GRPOConfig
-    from cosplay_agents.training.seat_groups import SeatGroupConfig, seat_groups
+    from cosplay_agents.training.credit.seat_groups import SeatGroupConfig, seat_groups
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.grpo import GRPOTrainer
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
+    from cosplay_agents.training.rollout.chat import TrainerChatBackend, prompt_ids
 
     model = AdapterModel.from_pretrained("tiny", settings=LoraSettings(r=4, alpha=8))
     trainer = GRPOTrainer(model, GRPOConfig(group_size=2, max_new_tokens=12), seed=0)

@@ -56,8 +56,8 @@ def _run(root: Path, *, scale: float, model: str = "folder") -> Path:
     """A fake coevolve run with a real run's layout; the action adapter's LoRA B ~ N(0, scale)."""
     import torch
 
-    from cosplay_agents.training.adapters import AdapterModel
-    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.optim.adapters import AdapterModel
+    from cosplay_agents.training.optim.models import tiny_causal_lm
 
     run = root / "run"
     base, tok = tiny_causal_lm()
@@ -92,7 +92,7 @@ def _doc(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def test_base_and_adapter_scored_on_every_sample_with_paired_cis(tmp_path: Path) -> None:
-    from cosplay_agents.training.retention import evaluate_retention
+    from cosplay_agents.training.evaluate.retention import evaluate_retention
 
     run = _run(tmp_path, scale=0.5)
     lines: list[str] = []
@@ -116,7 +116,7 @@ def test_base_and_adapter_scored_on_every_sample_with_paired_cis(tmp_path: Path)
 
 def test_zero_adapter_scores_exactly_the_base(tmp_path: Path) -> None:
     """With LoRA B = 0 the adapter is the identity: same outputs, drop exactly 0."""
-    from cosplay_agents.training.retention import evaluate_retention
+    from cosplay_agents.training.evaluate.retention import evaluate_retention
 
     run = _run(tmp_path, scale=0.0, model="tiny")
     report = evaluate_retention(
@@ -130,7 +130,7 @@ def test_zero_adapter_scores_exactly_the_base(tmp_path: Path) -> None:
 def test_rerun_is_identical_and_leaves_torch_global_stream_alone(tmp_path: Path) -> None:
     import torch
 
-    from cosplay_agents.training.retention import evaluate_retention
+    from cosplay_agents.training.evaluate.retention import evaluate_retention
 
     run = _run(tmp_path, scale=0.5, model="tiny")
     folder = _task(tmp_path)
@@ -145,7 +145,7 @@ def test_rerun_is_identical_and_leaves_torch_global_stream_alone(tmp_path: Path)
 def test_groups_pool_their_documents_or_fall_back_to_stderr(tmp_path: Path, weighted: bool) -> None:
     """A size-weighted group's score is the mean over its documents: paired. An unweighted
     mean of unequal tasks is not, so its CI comes from lm-eval's (pooled) stderr."""
-    from cosplay_agents.training.retention import evaluate_retention
+    from cosplay_agents.training.evaluate.retention import evaluate_retention
 
     folder = _task(tmp_path, "part_a")
     short = folder / "short.jsonl"

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from cosplay_agents.training.reward_parts import (
+from cosplay_agents.training.credit.reward_parts import (
     f1_score,
     literal_holds,
     number_citations,
     satisfied_effects,
     squash,
 )
-from cosplay_agents.training.rewards import (
+from cosplay_agents.training.credit.rewards import (
     ActionTakingWeights,
     ContractInstance,
     CuratorDecision,

@@ -98,7 +98,7 @@ def test_fake_server_plays_vllms_lora_routes(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def tiny() -> Any:
     pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
 
     return AdapterModel.from_pretrained(
         "tiny", names=("act", "pick"), settings=LoraSettings(r=4, alpha=8)
@@ -123,8 +123,8 @@ def test_pushes_write_peft_folders_and_swap_versions_in_order(tiny: Any, tmp_pat
     from peft import PeftModel
     from peft.utils import get_peft_model_state_dict
 
-    from cosplay_agents.training.models import load_base
-    from cosplay_agents.training.rollout_server import RolloutServer
+    from cosplay_agents.training.optim.models import load_base
+    from cosplay_agents.training.rollout.server import RolloutServer
 
     with FakeChatServer("ok", models=["tiny"], profile="vllm") as fake:
         server = RolloutServer(fake.base_url.removesuffix("/v1"), tiny, adapter_dir=tmp_path / "ad")
@@ -178,9 +178,9 @@ def test_pushes_write_peft_folders_and_swap_versions_in_order(tiny: Any, tmp_pat
 @pytest.mark.local
 @pytest.mark.filterwarnings("ignore::cosplay_agents.llm.planning.ModelMismatchWarning")
 def test_stale_replies_are_counted_asked_again_then_refused(tiny: Any, tmp_path: Path) -> None:
-    from cosplay_agents.training.grpo_config import GRPOConfig
-    from cosplay_agents.training.rollout_server import RolloutServer
-    from cosplay_agents.training.served_chat import RolloutServerError, StaleAdapterError
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
+    from cosplay_agents.training.rollout.served_chat import RolloutServerError, StaleAdapterError
+    from cosplay_agents.training.rollout.server import RolloutServer
 
     messages = [{"role": "user", "content": "move?"}]
     with FakeChatServer("ACTION: 1", models=["tiny"], profile="vllm") as fake:
@@ -220,8 +220,8 @@ def test_stale_replies_are_counted_asked_again_then_refused(tiny: Any, tmp_path:
 
 @pytest.mark.local
 def test_a_server_without_runtime_lora_updating_is_a_clear_error(tiny: Any, tmp_path: Path) -> None:
-    from cosplay_agents.training.rollout_server import RolloutServer
-    from cosplay_agents.training.served_chat import RolloutServerError
+    from cosplay_agents.training.rollout.served_chat import RolloutServerError
+    from cosplay_agents.training.rollout.server import RolloutServer
 
     hint = "VLLM_ALLOW_RUNTIME_LORA_UPDATING=True"
     with FakeChatServer("ok", models=["tiny"], runtime_lora_updating=False) as fake:
@@ -258,8 +258,8 @@ def _script(messages: list[dict[str, Any]], body: dict[str, Any]) -> str:
 @pytest.fixture(scope="module")
 def served_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import LoraSettings
     from cosplay_agents.training.loop import CoevolveConfig, coevolve
+    from cosplay_agents.training.optim.adapters import LoraSettings
 
     run_dir = tmp_path_factory.mktemp("served-run")
     lines: list[str] = []
@@ -298,7 +298,7 @@ def _calls_by_iteration(run_dir: Path) -> dict[int, list[dict[str, Any]]]:
 def test_coevolve_rollouts_are_served_and_adapters_pushed_after_each_step(
     served_run: dict[str, Any],
 ) -> None:
-    from cosplay_agents.training.served_chat import parse_served_name
+    from cosplay_agents.training.rollout.served_chat import parse_served_name
 
     run_dir, log = served_run["dir"], served_run["log"]
     config = json.loads((run_dir / "config.json").read_text())

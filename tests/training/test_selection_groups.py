@@ -25,8 +25,8 @@ def _bank() -> SkillBank:
 
 
 def test_the_bank_estimate_prices_return_fit_and_abort() -> None:
-    from cosplay_agents.training.rewards import skill_retrieval_reward
-    from cosplay_agents.training.selection_groups import estimated_retrieval_reward
+    from cosplay_agents.training.credit.rewards import skill_retrieval_reward
+    from cosplay_agents.training.credit.selection_groups import estimated_retrieval_reward
 
     corner, merge = _bank().skills["S0001"], _bank().skills["S0002"]
     fits = {"max_tile_in_corner": True, "merges_available": False}
@@ -44,16 +44,16 @@ def test_the_bank_estimate_prices_return_fit_and_abort() -> None:
 def test_each_selection_group_is_one_prompt_and_each_choice_is_priced() -> None:
     pytest.importorskip("torch")
     from cosplay_agents.decision.agent import SkillAgent
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.chat import TrainerChatBackend
-    from cosplay_agents.training.groups import RecordedEpisode, format_penalised
-    from cosplay_agents.training.grpo import GRPOTrainer, Sample
-    from cosplay_agents.training.grpo_config import GRPOConfig
-    from cosplay_agents.training.rollout import play_episodes, retrieval_reward_at
-    from cosplay_agents.training.selection_groups import (
+    from cosplay_agents.training.credit.groups import RecordedEpisode, format_penalised
+    from cosplay_agents.training.credit.selection_groups import (
         estimated_retrieval_reward,
         selection_groups,
     )
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.grpo import GRPOTrainer, Sample
+    from cosplay_agents.training.optim.grpo_config import GRPOConfig
+    from cosplay_agents.training.rollout.chat import TrainerChatBackend
+    from cosplay_agents.training.rollout.episodes import play_episodes, retrieval_reward_at
 
     bank = _bank()
     model = AdapterModel.from_pretrained("tiny", settings=LoraSettings(r=4, alpha=8))

@@ -14,7 +14,7 @@ from cosplay_agents.core.trajectory import Trajectory
 @cache
 def _scripted_trajectories(n: int = 4, steps: int = 20) -> tuple[Trajectory, ...]:
     from cosplay_agents.baselines import make_baseline
-    from cosplay_agents.training.rollout import play_episodes
+    from cosplay_agents.training.rollout.episodes import play_episodes
 
     eps = play_episodes(
         "2048", lambda s, k: make_baseline("scripted", "2048", s), list(range(n)), steps
@@ -29,8 +29,8 @@ def _scripted_trajectories(n: int = 4, steps: int = 20) -> tuple[Trajectory, ...
 
 def test_teacher_reply_renders_each_hooks_format() -> None:
     from cosplay_agents.skills.llm_hooks import ask_json, choose
-    from cosplay_agents.training.bank_rewards import score_curator
-    from cosplay_agents.training.bank_teacher import BankTeacher, teacher_reply
+    from cosplay_agents.training.credit.bank_rewards import score_curator
+    from cosplay_agents.training.rollout.bank_teacher import BankTeacher, teacher_reply
 
     ctx = {"stage": "segmentation", "default": "S0002", "options": []}
     assert teacher_reply("segmentation", ctx) == "S0002"
@@ -63,7 +63,7 @@ def test_teacher_reply_renders_each_hooks_format() -> None:
 def test_bank_teacher_keeps_the_deterministic_bank_and_covers_three_adapters() -> None:
     from cosplay_agents.skills.bank import SkillBank
     from cosplay_agents.skills.pipeline import SkillBankAgent
-    from cosplay_agents.training.bank_teacher import bank_examples
+    from cosplay_agents.training.rollout.bank_teacher import bank_examples
 
     trajs = _scripted_trajectories()
     examples, bank = bank_examples(trajs, "2048")
@@ -77,7 +77,7 @@ def test_bank_teacher_keeps_the_deterministic_bank_and_covers_three_adapters() -
         assert ex.messages[-1] == ("user", ex.prompt)
     with pytest.raises(ValueError, match="at least one pass"):
         bank_examples(trajs, "2048", passes=0)
-    from cosplay_agents.training.bank_teacher import scripted_bank_examples
+    from cosplay_agents.training.rollout.bank_teacher import scripted_bank_examples
 
     assert scripted_bank_examples("2048", trajs, 4, 20)[0] == examples  # enough: nothing played
     topped = Counter(e.adapter for e in scripted_bank_examples("2048", [], 4, 20)[0])
@@ -89,10 +89,10 @@ def test_sft_lowers_reply_loss_and_touches_only_the_trained_adapter() -> None:
     torch = pytest.importorskip("torch")
     from grpo_toy import digest
 
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.bank_teacher import bank_examples
-    from cosplay_agents.training.models import tiny_causal_lm
-    from cosplay_agents.training.sft import SFTConfig, reply_loss, train_sft
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.models import tiny_causal_lm
+    from cosplay_agents.training.optim.sft import SFTConfig, reply_loss, train_sft
+    from cosplay_agents.training.rollout.bank_teacher import bank_examples
 
     torch.set_num_threads(1)  # small models: a second thread only spins on 2 shared cores
     examples, _ = bank_examples(_scripted_trajectories(), "2048")
@@ -121,9 +121,9 @@ def test_sft_lowers_reply_loss_and_touches_only_the_trained_adapter() -> None:
 def test_minibatches_and_checkpointing_give_the_whole_batch_update() -> None:
     """One pass of four examples, four passes of one, and checkpointed passes: the same step."""
     torch = pytest.importorskip("torch")
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.models import tiny_causal_lm
-    from cosplay_agents.training.sft import SFTConfig, SFTExample, train_sft
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.models import tiny_causal_lm
+    from cosplay_agents.training.optim.sft import SFTConfig, SFTExample, train_sft
 
     torch.set_num_threads(1)
     # replies of different lengths, so an unweighted mean of pass means would differ
@@ -184,9 +184,9 @@ def test_the_sft_memory_benchmark_runs_every_configuration() -> None:
 def test_minibatch_sets_the_examples_per_forward_pass(monkeypatch: pytest.MonkeyPatch) -> None:
     """Four examples, batch 4: minibatch 1 runs four passes of one, minibatch 4 one of four."""
     torch = pytest.importorskip("torch")
-    from cosplay_agents.training import sft
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.optim import sft
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.models import tiny_causal_lm
 
     torch.set_num_threads(1)
     widths: list[int] = []
@@ -208,8 +208,8 @@ def test_minibatch_sets_the_examples_per_forward_pass(monkeypatch: pytest.Monkey
 
 def test_reply_weights_mark_the_tokens_after_the_decision_label() -> None:
     pytest.importorskip("tokenizers")
-    from cosplay_agents.training.models import tiny_tokenizer
-    from cosplay_agents.training.sft import reply_weights
+    from cosplay_agents.training.optim.models import tiny_tokenizer
+    from cosplay_agents.training.optim.sft import reply_weights
 
     tok = tiny_tokenizer()
     reply = "INTENTION: [MERGE] keep ACTION: tidy\nACTION: 3"
@@ -233,9 +233,9 @@ def test_reply_weights_mark_the_tokens_after_the_decision_label() -> None:
 def test_decision_weight_teaches_the_decision_faster() -> None:
     """The same steps, the decision token weighted 20x: its own loss falls further."""
     torch = pytest.importorskip("torch")
-    from cosplay_agents.training import sft
-    from cosplay_agents.training.adapters import AdapterModel, LoraSettings
-    from cosplay_agents.training.models import tiny_causal_lm
+    from cosplay_agents.training.optim import sft
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+    from cosplay_agents.training.optim.models import tiny_causal_lm
 
     torch.set_num_threads(1)
     examples = [

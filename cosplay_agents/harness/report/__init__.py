@@ -1,0 +1,1 @@
+"""Reporting a run: tables, statistics, aggregates, plots and the skill-bank report."""

@@ -1,0 +1,1 @@
+"""Running a suite: the runner, episode play, records, executors and progress."""

@@ -1,0 +1,1 @@
+"""Credit assignment: the adapters' rewards and every GRPO group builder."""

@@ -1,0 +1,1 @@
+"""Evaluating a trained run: the paper's ablation rows and the retention check."""

@@ -1,0 +1,1 @@
+"""Collecting experience: rollouts, the chat backends over the training model, cold-start data."""

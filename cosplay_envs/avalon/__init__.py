@@ -1,0 +1,1 @@
+"""Avalon: pure rules, action parsing, text views, scenarios and the PettingZoo adapter."""

@@ -1,0 +1,1 @@
+"""Candy Crush: pure rules, action ids, text views and the Gymnasium adapter."""

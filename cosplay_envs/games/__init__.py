@@ -1,1 +1,0 @@
-"""Pure rules modules: one per game, no Gymnasium import, randomness passed in."""

@@ -1,0 +1,1 @@
+"""Tetris: pure rules, pieces, text views and the Gymnasium adapter."""

@@ -1,0 +1,1 @@
+"""2048: pure rules (``rules``) and the Gymnasium adapter (``env``)."""
