@@ -1,14 +1,14 @@
 """``cosplay compare``: paired differences between runs, fallback rates, settings that differ.
 
-Two runs of the same suite differ by what was changed (a model, an adapter, an option) plus
-noise; pairing episodes that share game, seat and seed removes the part of the noise the seed
-decides (the deal, the tiles, the roles), so the paired difference's 95% interval (Student t
-from :mod:`cosplay_agents.harness.report.stats`, or its bootstrap) is much tighter than comparing two
-table cells. Agents are matched by label, else by registry name when each run has one such
-agent for the game (``cosplay (fake LLM)`` against ``cosplay (openai:MODEL)``: the point of the
-comparison). Fallback rates come from each record's ``usage`` counters (the decision records'
-per-step ``fallback`` when a record has usage without counters) and count the paired
-episodes only, so the rates describe the same episodes as the difference.
+Two runs of the same suite differ by what was changed (a model, an adapter, an option) plus noise;
+pairing episodes that share game, seat and seed removes the part of the noise the seed decides (the
+deal, the tiles, the roles), so the paired difference's 95% interval (Student t from
+:mod:`cosplay_agents.harness.report.stats`, or its bootstrap) is much tighter than comparing two
+table cells. Agents are matched by label, else by registry name when each run has one such agent for
+the game (``cosplay (fake LLM)`` against ``cosplay (openai:MODEL)``: the point of the comparison).
+Fallback rates come from each record's ``usage`` counters (the decision records' per-step
+``fallback`` when a record has usage without counters) and count the paired episodes only, so the
+rates describe the same episodes as the difference.
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
 """The run's result tables for the site, each cell knowing the episodes behind it.
 
 The numbers are the report's own: :func:`cosplay_agents.harness.report.build.build_tables` builds
-the tables and :func:`~cosplay_agents.harness.report.tables.format_cell` prints the cells, so the site
-and ``report/*.md`` cannot disagree. What this module adds is the inverse map, cell ->
-episodes, following the same rules as the report (only ``ok`` records of the agent under
-test; Avalon by role, side and overall; Diplomacy by power), so a click on a cell lists
-exactly the episodes its mean was taken over.
+the tables and :func:`~cosplay_agents.harness.report.tables.format_cell` prints the cells, so the
+site and ``report/*.md`` cannot disagree. What this module adds is the inverse map, cell ->
+episodes, following the same rules as the report (only ``ok`` records of the agent under test;
+Avalon by role, side and overall; Diplomacy by power), so a click on a cell lists exactly the
+episodes its mean was taken over.
 """
 
 from __future__ import annotations

@@ -96,11 +96,11 @@ def reply_budget(
 ) -> ReplyBudget:
     """The reply budget: the teacher's longest rendered reply plus a margin.
 
-    The scripted teacher plays a few short episodes through the real agent (no model is
-    called; :class:`~cosplay_agents.training.rollout.episodes.TeacherAgent` renders the reply the agent
-    should have given), and each reply's tokens (end-of-turn included) are counted. The
-    budget is that maximum plus a quarter (at least 8 tokens), since a sampled reply phrases
-    its intention in its own words.
+    The scripted teacher plays a few short episodes through the real agent (no model is called;
+    :class:`~cosplay_agents.training.rollout.episodes.TeacherAgent` renders the reply the agent
+    should have given), and each reply's tokens (end-of-turn included) are counted. The budget is
+    that maximum plus a quarter (at least 8 tokens), since a sampled reply phrases its intention in
+    its own words.
 
     Raises:
         ValueError: ``requested`` is set but cannot hold the longest teacher reply; the

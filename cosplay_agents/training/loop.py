@@ -4,10 +4,10 @@ One iteration, in this order (rollouts and updates alternate, so no update train
 policy; the trainer refuses stale samples outright):
 
 1. **Rollouts**: the real decision agent (:class:`~cosplay_agents.decision.agent.SkillAgent`
-   over a :class:`~cosplay_agents.training.rollout.chat.TrainerChatBackend`) plays Table 4's episodes
-   per step, one training seed each, through the harness's episode loop with the current
-   bank, at the env's step cap unless a shorter (labelled) horizon is set. The env state
-   before every step is kept (:class:`~cosplay_agents.training.credit.groups.SnapshotRecorder`);
+   over a :class:`~cosplay_agents.training.rollout.chat.TrainerChatBackend`) plays Table 4's
+   episodes per step, one training seed each, through the harness's episode loop with the current
+   bank, at the env's step cap unless a shorter (labelled) horizon is set. The env state before
+   every step is kept (:class:`~cosplay_agents.training.credit.groups.SnapshotRecorder`);
    trajectories are written as MCAP.
 2. **GRPO on the decision adapters**: the action adapter on same-prompt groups with
    per-decision credit (:func:`~cosplay_agents.training.credit.groups.state_groups`: ``G``

@@ -1,4 +1,4 @@
-"""``rgb_array`` frames of Candy Crush: one coloured cell per candy, drawn with :mod:`cosplay_envs.render`."""
+"""``rgb_array`` frames of Candy Crush: a coloured cell per candy (:mod:`cosplay_envs.render`)."""
 
 from __future__ import annotations
 

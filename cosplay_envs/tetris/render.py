@@ -1,4 +1,4 @@
-"""``rgb_array`` frames of Tetris: the well's filled cells, drawn with :mod:`cosplay_envs.render`."""
+"""``rgb_array`` frames of Tetris: the well's filled cells (:mod:`cosplay_envs.render`)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``rgb_array`` frames of 2048: the tiles in the original game's colours, with their values, drawn with :mod:`cosplay_envs.render`."""
+"""``rgb_array`` frames of 2048: tiles in the original game's colours, with values."""
 
 from __future__ import annotations
 

@@ -68,7 +68,7 @@ def _add_argument_calls(path: Path) -> int:
 
 
 def test_training_derives_its_flags_from_its_config() -> None:
-    """``cosplay coevolve``'s flags come from ``CoevolveConfig``'s fields, not a hand-written wall."""
+    """``cosplay coevolve``'s flags come from ``CoevolveConfig``'s fields, not a wall."""
     calls = {
         str(p.relative_to(ROOT)): _add_argument_calls(p)
         for p in sorted((AGENTS / "training").rglob("*.py"))

@@ -227,10 +227,10 @@ def build_report(
 ) -> Report:
     """Read every record of ``run_dir`` and write ``report/<table>.<fmt>`` (+ plots).
 
-    ``banks`` are skill-bank files whose reusability and growth tables join the report
-    (default: every ``RUN_DIR/skills/*.json``; see :mod:`cosplay_agents.harness.report.skills`).
-    ``aggregate`` adds IQMs and performance profiles (:mod:`~cosplay_agents.harness.report.aggregate`;
-    the ``stats`` extra, else ``MissingStatsExtra`` before anything is written).
+    ``banks`` are skill-bank files whose reusability and growth tables join the report (default:
+    every ``RUN_DIR/skills/*.json``; see :mod:`cosplay_agents.harness.report.skills`). ``aggregate``
+    adds IQMs and performance profiles (:mod:`~cosplay_agents.harness.report.aggregate`; the
+    ``stats`` extra, else ``MissingStatsExtra`` before anything is written).
     """
     run_dir = Path(run_dir)
     if not (run_dir / "records").is_dir():

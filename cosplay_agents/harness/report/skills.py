@@ -1,12 +1,12 @@
 """The skill-bank part of a harness report: the paper's reusability table and bank growth.
 
 A run folder may hold skill banks under ``RUN_DIR/skills/*.json`` (``cosplay skills
-RUN_DIR/skills/2048.json --update RUN_DIR --game 2048`` writes one); ``cosplay report`` adds,
-for all of them, one reusability table (Table 3 of the paper, one row per bank) and, per bank,
-a growth table (discovered / active / merged / split / retired after each update) and a growth
-plot. The tables are :class:`~cosplay_agents.harness.report.tables.Table` objects, so they come out in
-Markdown, CSV and LaTeX like the result tables. A bank that does not load is reported, not
-fatal: the rest of the report is still worth having.
+RUN_DIR/skills/2048.json --update RUN_DIR --game 2048`` writes one); ``cosplay report`` adds, for
+all of them, one reusability table (Table 3 of the paper, one row per bank) and, per bank, a growth
+table (discovered / active / merged / split / retired after each update) and a growth plot. The
+tables are :class:`~cosplay_agents.harness.report.tables.Table` objects, so they come out in
+Markdown, CSV and LaTeX like the result tables. A bank that does not load is reported, not fatal:
+the rest of the report is still worth having.
 """
 
 from __future__ import annotations

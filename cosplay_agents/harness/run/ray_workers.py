@@ -1,4 +1,4 @@
-"""The Ray actors that play episodes for :class:`~cosplay_agents.harness.run.ray_executor.RayExecutor`.
+"""The Ray actors that play episodes for :mod:`~cosplay_agents.harness.run.ray_executor`.
 
 What runs inside a worker process: the start (the driver's agents installed, each game's
 first env built) and the play of each episode through

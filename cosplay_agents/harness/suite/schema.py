@@ -112,7 +112,7 @@ SuiteName = Annotated[
 
 
 class SuiteFile(_Table):
-    """A suite's TOML document (see :mod:`cosplay_agents.harness.suite.load` and docs/harness.md)."""
+    """A suite's TOML document (see :mod:`~cosplay_agents.harness.suite.load`, docs/harness.md)."""
 
     name: SuiteName | None = None  # default: the file's stem
     description: Annotated[str, Accepts("a string")] = ""

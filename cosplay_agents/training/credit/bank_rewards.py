@@ -1,9 +1,9 @@
 """Scoring the skill-bank agent's sampled groups with the Appendix D reward functions.
 
-Each :class:`~cosplay_agents.training.rollout.chat.SampledGroup` holds ``G`` completions of one stage
-prompt and the numbers the stage passed (:mod:`cosplay_agents.skills.llm_hooks`'s ``context``).
-Every completion is parsed the way the stage parses its reply and scored with the tested
-reward of :mod:`cosplay_agents.training.credit.rewards`:
+Each :class:`~cosplay_agents.training.rollout.chat.SampledGroup` holds ``G`` completions of one
+stage prompt and the numbers the stage passed (:mod:`cosplay_agents.skills.llm_hooks`'s
+``context``). Every completion is parsed the way the stage parses its reply and scored with the
+tested reward of :mod:`cosplay_agents.training.credit.rewards`:
 
 * ``segmentation`` (segment label re-ranking): the chosen label becomes a
   :class:`~cosplay_agents.training.credit.reward_parts.SegmentAssignment` (``NEW`` -> new skill);

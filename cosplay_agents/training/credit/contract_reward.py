@@ -1,8 +1,8 @@
 """The contract reward of Appendix D: how well a proposed effect contract fits a skill's instances.
 
-Kept apart from :mod:`cosplay_agents.training.credit.rewards` (which re-exports it) because it is the
-one reward with two forms: without held-out instances it scores fit, sparsity and
-specificity; with them, how the contract generalises to instances it was not written from.
+Kept apart from :mod:`cosplay_agents.training.credit.rewards` (which re-exports it) because it is
+the one reward with two forms: without held-out instances it scores fit, sparsity and specificity;
+with them, how the contract generalises to instances it was not written from.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The intervals of ``cosplay retention``: scores and drops with 95 % CIs, per task and metric.
 
-Kept apart from the lm-eval driver (:mod:`cosplay_agents.training.evaluate.retention`, whose docstring
-says which interval each case gets) because this part is pure arithmetic on lm-eval's result
-dictionaries, testable without a model.
+Kept apart from the lm-eval driver (:mod:`cosplay_agents.training.evaluate.retention`, whose
+docstring says which interval each case gets) because this part is pure arithmetic on lm-eval's
+result dictionaries, testable without a model.
 """
 
 from __future__ import annotations

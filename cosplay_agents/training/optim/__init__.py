@@ -1,1 +1,1 @@
-"""The optimisers: GRPO (step, batch, config), SFT, the LoRA adapters, base models, DDP, checkpoints."""
+"""The optimisers: GRPO (step, batch, config), SFT, LoRA adapters, base models, DDP, checkpoints."""

@@ -19,14 +19,14 @@ one-process step on the whole batch. The choices, and why:
   multiplies by the number of processes, so DDP's average of the gradients is exactly the
   one-process gradient (up to float rounding of a different summation order).
 * **One DDP per adapter, not ``find_unused_parameters``.** Only one of the five adapters
-  trains in a step. A DDP built over all of them would wait, at every backward, for gradients
-  of four adapters that never get one (a stall, or an error), unless
-  ``find_unused_parameters=True``, which walks the autograd graph after every forward and
-  all-reduces the four idle adapters' zero buckets too (5x the traffic). Instead one DDP is
-  built per adapter, lazily, the first time it trains, while only its LoRA weights require
-  grad (:meth:`AdapterModel.activate <cosplay_agents.training.optim.adapters.AdapterModel.activate>`):
-  DDP registers exactly those weights, all of them are used by every forward, so the reducer
-  never waits and sends one adapter's gradients only. The five wrappers share the one model.
+  trains in a step. A DDP built over all of them would wait, at every backward, for gradients of
+  four adapters that never get one (a stall, or an error), unless ``find_unused_parameters=True``,
+  which walks the autograd graph after every forward and all-reduces the four idle adapters' zero
+  buckets too (5x the traffic). Instead one DDP is built per adapter, lazily, the first time it
+  trains, while only its LoRA weights require grad (:meth:`AdapterModel.activate
+  <cosplay_agents.training.optim.adapters.AdapterModel.activate>`): DDP registers exactly those
+  weights, all of them are used by every forward, so the reducer never waits and sends one adapter's
+  gradients only. The five wrappers share the one model.
 * **One synchronised backward per optimiser step.** Minibatches accumulate under
   ``no_sync`` and only the last one of each epoch all-reduces (what DDP does for gradient
   accumulation), so ranks with different numbers of minibatches stay in step; a rank whose

@@ -75,10 +75,10 @@ class GRPOTrainer:
     """Samples groups of completions and applies clipped GRPO updates to one adapter at a time.
 
     Args:
-        model: the base model with its adapters.
-        config: GRPO settings (see :func:`~cosplay_agents.training.optim.grpo_config.game_schedule`).
-        seed: seed of the trainer's own random stream (the same on every process).
-        parallel: the processes of a data-parallel run; ``"auto"`` (default) reads them from
+        model: the base model with its adapters. config: GRPO settings (see
+        :func:`~cosplay_agents.training.optim.grpo_config.game_schedule`). seed: seed of the
+        trainer's own random stream (the same on every process). parallel: the processes of a
+        data-parallel run; ``"auto"`` (default) reads them from
             the launcher's environment (:meth:`DataParallel.from_environment`: ``None`` in a
             single process); ``None`` forces one-process training.
     """

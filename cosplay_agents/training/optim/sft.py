@@ -1,14 +1,14 @@
 """Cold-start supervised fine-tuning of the adapters from teacher (prompt, reply) pairs.
 
-The teacher is any policy rendered into the agent's prompt/reply format: for the decision
-adapters, :class:`~cosplay_agents.training.rollout.episodes.TeacherAgent` around a scripted baseline, or
-the recorded calls of a strong OpenAI-compatible model's harness run; for the skill-bank
-adapters, the deterministic pipeline's own decisions
-(:mod:`cosplay_agents.training.rollout.bank_teacher`). Unlike the reference code, the loss covers only
-the reply tokens: the prompt is given, not something to imitate. The LM head runs at the
-reply positions only (:meth:`~cosplay_agents.training.optim.adapters.AdapterModel.split_lm`), so a
-batch never holds a ``[batch, width, vocab]`` tensor, and an example over ``max_length`` is
-left out with a warning, never cut: a prompt cut from the left loses the rules and the state.
+The teacher is any policy rendered into the agent's prompt/reply format: for the decision adapters,
+:class:`~cosplay_agents.training.rollout.episodes.TeacherAgent` around a scripted baseline, or the
+recorded calls of a strong OpenAI-compatible model's harness run; for the skill-bank adapters, the
+deterministic pipeline's own decisions (:mod:`cosplay_agents.training.rollout.bank_teacher`). Unlike
+the reference code, the loss covers only the reply tokens: the prompt is given, not something to
+imitate. The LM head runs at the reply positions only
+(:meth:`~cosplay_agents.training.optim.adapters.AdapterModel.split_lm`), so a batch never holds a
+``[batch, width, vocab]`` tensor, and an example over ``max_length`` is left out with a warning,
+never cut: a prompt cut from the left loses the rules and the state.
 
 The decision is one or two tokens of a ~20-token reply (``INTENTION: ...`` then ``ACTION: n``):
 in a plain token mean it is a small share of the loss, and the embedded model learns the format

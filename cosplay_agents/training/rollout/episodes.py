@@ -1,15 +1,16 @@
 """Rollouts with the real decision agent, and the rewards read from its records.
 
-Training plays :class:`~cosplay_agents.decision.agent.SkillAgent` through the harness's one
-episode loop (:func:`~cosplay_agents.harness.run.episode.play_gym`) with a
+Training plays :class:`~cosplay_agents.decision.agent.SkillAgent` through the harness's one episode
+loop (:func:`~cosplay_agents.harness.run.episode.play_gym`) with a
 :class:`~cosplay_agents.training.rollout.chat.TrainerChatBackend`, so the prompts, parsing, skill
 retrieval and switching trained on are exactly those the benchmark runs. Each decision's
 ``extras["calls"]`` holds the sampled tokens and log-probabilities of every model call
-(``training``). :func:`episode_reward` is an episode's Appendix D action-taking return (env
-reward + 0.1 x contract shaping + switching cost), the run's headline training signal;
-:func:`retrieval_reward_at` is the measured reward of one skill choice, over the steps that
-skill stayed active. GRPO's groups are built from these records elsewhere, one prompt per
-group (:mod:`~cosplay_agents.training.credit.groups`, :mod:`~cosplay_agents.training.credit.selection_groups`).
+(``training``). :func:`episode_reward` is an episode's Appendix D action-taking return (env reward +
+0.1 x contract shaping + switching cost), the run's headline training signal;
+:func:`retrieval_reward_at` is the measured reward of one skill choice, over the steps that skill
+stayed active. GRPO's groups are built from these records elsewhere, one prompt per group
+(:mod:`~cosplay_agents.training.credit.groups`,
+:mod:`~cosplay_agents.training.credit.selection_groups`).
 
 Steps are read through the typed :class:`~cosplay_agents.core.records.DecisionRecord`, never
 by string keys, so the agent and training cannot drift apart silently.
