@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import sys
 import time
-from pathlib import Path
 
 import gymnasium as gym
 
@@ -27,11 +25,42 @@ import cosplay_envs  # noqa: F401  (registers the envs)
 from cosplay_agents.decision import SkillAgent
 from cosplay_agents.harness.run.episode import play_gym
 from cosplay_agents.llm import make_backend
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "decision"))
-from decision_banks import tetris_bank  # noqa: E402  (the tests' crafted Tetris bank)
+from cosplay_agents.skills.bank import EffectContract, Skill, SkillBank, SkillProtocol
 
 ENV_IDS = {"2048": "cosplay/2048-v0", "tetris": "cosplay/Tetris-v0", "candy": "cosplay/Candy-v0"}
+
+#: The Tetris bank's skills: id, name, summary, preconditions, contract (add, delete), plan.
+TETRIS_SKILLS = (
+    ("S0001", "clear_lines", "Complete rows and clear lines to lower the stack.",
+     ("can_clear_line",), ("lines:up",), ("can_clear_line",),
+     ("Drop the piece into the gap that completes a row", "Repeat")),
+    ("S0002", "dig_holes", "Uncover buried holes under the stack.",
+     ("has_holes",), (), ("has_holes",), ("Clear the rows above the holes",)),
+    ("S0003", "build_flat", "Stack pieces flat and keep a well open for a tetris.",
+     ("surface=flat", "not has_holes"), ("tetris_ready",), (),
+     ("Place pieces low and flat", "Leave the rightmost column empty")),
+)  # fmt: skip
+
+
+def tetris_bank() -> SkillBank:
+    """Three hand-written Tetris skills with distinct texts and contracts, for retrieval to rank.
+
+    The benchmark's own: what it measures with lives beside the measurement, so a change to a
+    test fixture cannot move its figures. The skills are those it has always used (the
+    decision tests' bank, category ``"test"`` included, since retrieval indexes the category).
+    """
+    skills = [
+        Skill(
+            skill_id,
+            name,
+            "test",
+            1,
+            SkillProtocol(summary, pre, plan, (), (), 4, "template"),
+            EffectContract(add, delete, 5, 0.5),
+        )
+        for skill_id, name, summary, pre, add, delete, plan in TETRIS_SKILLS
+    ]
+    return SkillBank(game="tetris", skills={s.skill_id: s for s in skills}, next_id=4)
 
 
 def run(backend, game: str, steps: int, constrained: bool, max_tokens: int) -> dict[str, float]:

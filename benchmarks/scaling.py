@@ -1,6 +1,6 @@
-"""Scaling: episodes/s on the local executor and on Ray, and LLM decisions/s against C / L.
+"""Scaling and overhead: episodes/s on local and Ray, LLM and harness decisions/s against C / L.
 
-Three measurements, in one run:
+Four measurements: parts 1 to 3 in one run, part 4 in a run of its own (``--overhead``).
 
 1. **Episodes/s** of the smoke suite's ``random`` and ``scripted`` agents (CPU-bound games)
    with the local executor (one process) and with Ray at 1 and 2 workers. Ideal for Ray at 2
@@ -12,23 +12,38 @@ Three measurements, in one run:
 3. **Decisions/s of the LLM agent** (``cosplay`` on 2048, constrained choice) against the
    fake OpenAI-compatible server with a fixed injected latency L, at C episodes in flight,
    through both executors (Ray at 2 workers). Ideal: C / (L x calls per decision).
+4. **The harness's own overhead** (``--overhead``): a policy that awaits a fixed latency L
+   per decision (standing in for an LLM call; no server) plays cosplay/2048-v0 with C
+   episodes in flight, through the real runner (records and MCAP trajectories written).
+   Ideal: C / L decisions per second; the ratio shows what the harness, the env and the disk
+   cost. Targets: >= 90% of ideal at C = 32 and at C = 128.
 
 Parts 1 and 2 are read off the times at which records reached the driver in one run
 (after its first record, so process and worker start-up, imports and first-use costs, paid
 once per run rather than per episode, do not count; Ray's worker start is timed apart and
 printed). Part 3 is the steady rate the server saw (the middle 80% of the run's requests,
-see :func:`steady_rate`) over two rounds of C episodes. The fake server runs in its own
-process (``--serve``), so its CPU is not the driver's; what it used is printed beside each
-row, because on a small machine it competes for the same cores. ``--quick`` checks the
-pipeline in seconds; its figures mean little.
+see :func:`steady_rate`) over two rounds of C episodes (``--rounds``). The fake server runs
+in its own process (``--serve``), so its CPU is not the driver's; what it used is printed
+beside each row, because on a small machine it competes for the same cores. ``--quick``
+checks the pipeline in seconds; its figures mean little.
+
+Part 4 prints the whole run's ratio and the steady one (the middle 80% of the decisions, as
+part 3 reads the server's requests). Everything but the wait runs on the one event loop, so
+the ratio falls once C / L times the CPU a decision costs nears a whole core: the ``cpu/dec``
+column (process CPU per decision, episode start and end included) and ``loop busy`` (CPU
+seconds over wall seconds) say how near, and ``loop busy`` well below 100% with a low ratio
+means the process was not given the core (a shared machine), not that the harness was slow.
 
     python benchmarks/scaling.py [--quick] [--executors local,ray] [--latency 0.05]
-        [--concurrency 1 8 32 128 512] [--out scaling.json]
+        [--concurrency 1 8 32 128 512] [--rounds 2] [--out scaling.json]
+    python benchmarks/scaling.py --overhead [--latency 0.05] [--steps 20] [--rounds 2]
+        [--concurrency 1 8 32 128]
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import os
 import statistics
@@ -39,21 +54,28 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
+from cosplay_agents.core.policy import legal_action_ids
+from cosplay_agents.harness.agents import register_agent
 from cosplay_agents.harness.run.progress import NullProgress
 from cosplay_agents.harness.run.records import iter_records
-from cosplay_agents.harness.run.runner import run_suite
+from cosplay_agents.harness.run.runner import arun_suite, run_suite
 from cosplay_agents.harness.suite.load import Suite, load_suite, parse_suite
 
 #: What the fake model answers: action 1, and the intention the agent keeps (one call each).
 SCRIPT = "ACTION: 1\nINTENTION: [EXECUTE] follow the plan"
-#: Episodes per game (throughput), Diplomacy seeds, LLM steps per episode and C values.
+#: Episodes per game (throughput), Diplomacy seeds, LLM steps per episode, rounds of C
+#: episodes and C values.
 FULL = {"episodes": 16, "diplomacy": 24, "diplomacy_suite": "default", "steps": 10,
-        "concurrency": [1, 8, 32, 128, 512]}  # fmt: skip
+        "rounds": 2, "concurrency": [1, 8, 32, 128, 512]}  # fmt: skip
 #: Seconds each Ray run took to start its workers (reported, not counted in any rate).
 WORKER_STARTS: list[float] = []
 #: Seconds, to check the pipeline (the figures mean little at this size).
-QUICK = {"episodes": 2, "diplomacy": 2, "diplomacy_suite": "smoke", "steps": 4,
+QUICK = {"episodes": 2, "diplomacy": 2, "diplomacy_suite": "smoke", "steps": 4, "rounds": 2,
          "concurrency": [1, 8], "games": ["2048", "candy"]}  # fmt: skip
+#: ``--overhead``: the step cap per episode, episodes per slot and C values.
+OVERHEAD = {"steps": 20, "rounds": 2, "concurrency": [1, 8, 32, 128]}
 
 
 # ---------------------------------------------------------------------------- the fake server
@@ -267,13 +289,13 @@ def llm_suite(url: str, concurrency: int, rounds: int, steps: int) -> Suite:
 def measure_llm(
     cfg: dict[str, Any], names: list[str], server: ServerProcess, latency: float
 ) -> list[dict[str, Any]]:
-    """Each executor's steady decisions/s at each C: two rounds of C episodes, one run."""
+    """Each executor's steady decisions/s at each C: rounds (two) of C episodes, one run."""
     rows = []
     run(llm_suite(server.url, 1, 1, 2), "local")  # warm-up
     for c in cfg["concurrency"]:
         for label, executor in executors(names, workers=(2,)):
             before = server.stats()
-            records = run(llm_suite(server.url, c, 2, cfg["steps"]), executor)
+            records = run(llm_suite(server.url, c, cfg["rounds"], cfg["steps"]), executor)
             after = server.stats()
             decisions = sum(r["length"] for r in records)
             calls = sum(r["usage"][r["seat"]]["calls"] for r in records)
@@ -285,6 +307,76 @@ def measure_llm(
                          "server_cpu_s": after["cpu_s"] - before["cpu_s"],
                          "connections": after["connections"] - before["connections"]})  # fmt: skip
     return rows
+
+
+# ------------------------------------------------------------- the harness overhead (--overhead)
+
+#: When each decision's wait ended, in the overhead run being measured (for the steady rate).
+DECISION_TIMES: list[float] = []
+
+
+class LatencyPolicy:
+    """Waits ``latency`` seconds (asynchronously), then plays a random legal move."""
+
+    def __init__(self, seed: int | None = None, latency: float = 0.05) -> None:
+        self.latency = latency
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+
+    def act(self, observation: Any, info: dict[str, Any]) -> int:
+        # rng.integers, not rng.choice: this stands in for a remote call, so its own CPU
+        # (choice costs ~20 us, a sizeable part of a decision here) should not be measured.
+        legal = legal_action_ids(observation)
+        return int(legal[int(self.rng.integers(len(legal)))])
+
+    async def aact(self, observation: Any, info: dict[str, Any]) -> int:
+        await asyncio.sleep(self.latency)
+        DECISION_TIMES.append(time.perf_counter())
+        return self.act(observation, info)
+
+
+def measure_overhead(
+    concurrency: int, latency: float, steps: int, rounds: int
+) -> tuple[float, float, float, float, float]:
+    """Return decisions/s (whole run), ideal decisions/s, CPU s per decision, CPU s / wall s,
+    and the steady decisions/s (middle 80% of the decisions, :func:`steady_rate`)."""
+    DECISION_TIMES.clear()
+    episodes = concurrency * rounds
+    suite = parse_suite(
+        {
+            "name": f"overhead-c{concurrency}",
+            "agents": [{"name": "latency", "options": {"latency": latency}}],
+            "concurrency": concurrency,
+            "games": {"2048": {"episodes": episodes, "max_steps": steps}},
+        }
+    )
+    with tempfile.TemporaryDirectory() as run_dir:
+        start, cpu_start = time.perf_counter(), time.process_time()
+        summary = asyncio.run(arun_suite(suite, run_dir))
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+        assert summary.failed == 0, "benchmark episodes failed"
+        decisions = sum(r["length"] for r in iter_records(run_dir))
+    # Episodes can end early (a full board); the ideal counts the same decisions at C / L.
+    steady = steady_rate(DECISION_TIMES)
+    return decisions / wall, concurrency / latency, cpu / decisions, cpu / wall, steady
+
+
+def run_overhead(latency: float, steps: int, rounds: int, concurrency: list[int]) -> None:
+    """``--overhead``: print one row per C of the latency policy's decisions/s against C / L."""
+    register_agent("latency", lambda game, seed=None, **kw: LatencyPolicy(seed, **kw))
+    # Warm-up: first-use costs (imports, env registration, codec setup) are paid once per
+    # process, not per decision, so they are kept out of the measured runs.
+    measure_overhead(1, 0.001, 2, 1)
+    print(f"latency L = {latency * 1000:.0f} ms, {steps} steps/episode, 2048 env")
+    header = f"{'C':>5} {'achieved/s':>12} {'ideal C/L':>10} {'ratio':>7}"
+    print(f"{header} {'cpu/dec':>9} {'loop busy':>10} {'steady ratio':>13}")
+    for c in concurrency:
+        achieved, ideal, cpu, busy, steady = measure_overhead(c, latency, steps, rounds)
+        print(f"{c:>5} {achieved:>12.1f} {ideal:>10.1f} {achieved / ideal:>7.1%} "
+              f"{cpu * 1e3:>7.3f}ms {busy:>10.0%} {steady / ideal:>13.1%}")  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ the report
@@ -339,19 +431,31 @@ def report(results: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="seconds: three games, C in 1, 8")
+    parser.add_argument(
+        "--overhead", action="store_true", help="measure the harness overhead instead (part 4)"
+    )
     parser.add_argument("--executors", default="local,ray", help="comma list of local, ray")
-    parser.add_argument("--latency", type=float, default=0.05, help="fake server seconds/reply")
-    parser.add_argument("--concurrency", type=int, nargs="+", help="C values (LLM part)")
-    parser.add_argument("--steps", type=int, help="decisions per LLM episode")
+    parser.add_argument(
+        "--latency", type=float, default=0.05, help="seconds per reply (fake server or policy)"
+    )
+    parser.add_argument("--concurrency", type=int, nargs="+", help="C values (LLM, overhead)")
+    parser.add_argument("--steps", type=int, help="decisions per LLM / overhead episode")
+    parser.add_argument("--rounds", type=int, help="episodes per slot (LLM, overhead; 2)")
     parser.add_argument("--out", help="write the results as JSON here")
     parser.add_argument("--serve", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.serve is not None:
         serve(args.serve)
         return
-    cfg = dict(QUICK if args.quick else FULL)
+    cfg = dict(OVERHEAD if args.overhead else QUICK if args.quick else FULL)
     cfg["concurrency"] = args.concurrency or cfg["concurrency"]
     cfg["steps"] = args.steps or cfg["steps"]
+    cfg["rounds"] = args.rounds or cfg["rounds"]
+    if args.overhead:
+        if args.quick or args.out:
+            parser.error("--overhead is a run of its own: --quick and --out are for parts 1-3")
+        run_overhead(args.latency, cfg["steps"], cfg["rounds"], cfg["concurrency"])
+        return
     names = [n.strip() for n in args.executors.split(",") if n.strip()]
     ray = None
     if "ray" in names:

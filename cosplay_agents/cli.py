@@ -28,9 +28,8 @@ from cosplay_agents.harness.run import executor_flags
 from cosplay_agents.harness.run.progress import make_progress
 from cosplay_agents.harness.run.records import trajectory_path
 from cosplay_agents.harness.run.runner import run_suite
-from cosplay_agents.harness.suite.entries import budget_label
 from cosplay_agents.harness.suite.load import Suite, SuiteError, load_suite
-from cosplay_agents.harness.suite.overrides import merge_options
+from cosplay_agents.harness.suite.overrides import label_llm_rows, merge_options
 from cosplay_agents.llm.preflight import PreflightError
 from cosplay_agents.skills import cli as skills_cli
 from cosplay_agents.training import cli as training_cli
@@ -162,38 +161,50 @@ def _configure_report_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _agent_llm_options(args: argparse.Namespace) -> dict[str, str | float | int]:
+    """The ``--llm`` / ``--base-url`` / ``--api-key-env`` / ``--llm-*`` flags given, as options."""
+    flags = (
+        ("llm", args.llm),
+        ("base_url", args.base_url),
+        ("api_key_env", args.api_key_env),
+        ("llm_timeout", args.llm_timeout),
+        ("llm_retries", args.llm_retries),
+    )
+    return {key: value for key, value in flags if value is not None}
+
+
+def _bench_suite(args: argparse.Namespace) -> Suite:
+    """The suite ``cosplay bench`` runs: the named one, the flags applied, moved rows renamed.
+
+    Raises:
+        SuiteError: the suite or a flag is invalid, naming the flag.
+    """
+    llm_options = _agent_llm_options(args)
+    loaded = load_suite(args.suite)
+    suite = loaded.override(
+        agents=args.agents,
+        games=args.games,
+        episodes=args.episodes,
+        seeds=args.seeds,
+        seed_start=args.seed_start,
+        concurrency=args.concurrency,
+        opponents=args.opponents,
+        max_steps=args.max_steps,
+        trajectories=False if args.no_trajectories else None,
+        agent_options={"cosplay": llm_options} if llm_options else None,
+        opponent_options=_opponent_options(args),
+    )
+    if args.llm is None:
+        return suite
+    return replace(suite, agents=label_llm_rows(suite.agents, loaded.agents, args.llm))
+
+
 def _run_bench(args: argparse.Namespace) -> int:
-    llm_options = {
-        key: value
-        for key, value in (
-            ("llm", args.llm),
-            ("base_url", args.base_url),
-            ("api_key_env", args.api_key_env),
-            ("llm_timeout", args.llm_timeout),
-            ("llm_retries", args.llm_retries),
-        )
-        if value is not None
-    }
     try:
-        loaded = load_suite(args.suite)
-        suite = loaded.override(
-            agents=args.agents,
-            games=args.games,
-            episodes=args.episodes,
-            seeds=args.seeds,
-            seed_start=args.seed_start,
-            concurrency=args.concurrency,
-            opponents=args.opponents,
-            max_steps=args.max_steps,
-            trajectories=False if args.no_trajectories else None,
-            agent_options={"cosplay": llm_options} if llm_options else None,
-            opponent_options=_opponent_options(args),
-        )
+        suite = _bench_suite(args)
     except SuiteError as exc:
         print(f"cosplay bench: {exc}", file=sys.stderr)
         return 2
-    if args.llm is not None:
-        suite = _relabel(suite, loaded, args.llm)
     run_dir = args.run_dir or f"runs/{suite.name}"
     progress = make_progress(quiet=True if args.quiet else None)
     try:
@@ -218,29 +229,6 @@ def _run_bench(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 1 if summary.failed else 0
-
-
-def _relabel(suite: Suite, loaded: Suite, llm: str) -> Suite:
-    """``suite`` with each cosplay row that ``--llm`` moved to another backend named for it.
-
-    A preset's label names its own backend ("cosplay (fake LLM)"); a row run on another must
-    say which, or a table would credit the preset's backend with another model's results.
-    """
-    before = {a.label: a.options.get("llm", "smollm2") for a in loaded.agents}
-    entries = []
-    for entry in suite.agents:
-        if entry.name == "cosplay" and before.get(entry.label, "smollm2") != llm:
-            budget = budget_label(entry.name, entry.episodes, entry.max_steps)
-            detail = budget[len(entry.name) + 2 : -1] if budget != entry.name else ""
-            entry = replace(entry, label=f"{entry.name} ({llm}{'; ' + detail if detail else ''})")
-        entries.append(entry)
-    labels = [e.label for e in entries]
-    if len(set(labels)) < len(labels):  # two rows would share a name: keep theirs, add ours
-        entries = [
-            e if e.label == old.label else replace(e, label=f"{old.label} [{llm}]")
-            for e, old in zip(entries, suite.agents, strict=True)
-        ]
-    return replace(suite, agents=tuple(entries))
 
 
 def _close_llm_backends() -> None:

@@ -34,6 +34,9 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 
+from cosplay_envs.candy.actions import action_id as candy_action_id
+from cosplay_envs.tetris.pieces import action_id as tetris_action_id
+
 __all__ = ["KEYS_TO_ACTION", "TURN_BASED", "OneMovePerKeyPress", "keys_to_action", "main", "play"]
 
 Keys = tuple[str | int, ...]
@@ -50,11 +53,19 @@ KEYS_TO_ACTION: dict[str, dict[Keys, int]] = {
         **{(k,): a for a, k in enumerate((K_UP, K_RIGHT, K_DOWN, K_LEFT))},
     },
     "cosplay/Candy-v0": {
-        **{(str(r + 1), "qwertyu"[c]): 56 + r * 7 + c for r in range(8) for c in range(7)},
-        **{(str(r + 1), "asdfghjk"[c]): r * 8 + c for r in range(7) for c in range(8)},
+        **{
+            (str(r + 1), "qwertyu"[c]): candy_action_id((r, c), (r, c + 1))
+            for r in range(8)
+            for c in range(7)
+        },
+        **{
+            (str(r + 1), "asdfghjk"[c]): candy_action_id((r, c), (r + 1, c))
+            for r in range(7)
+            for c in range(8)
+        },
     },
     "cosplay/Tetris-v0": {
-        (key,): rotation * 10 + column
+        (key,): tetris_action_id(rotation, column)
         for rotation, row in enumerate(_TETRIS_ROWS)
         for column, key in enumerate(row)
     },

@@ -65,7 +65,7 @@ def placement_features(
     along each row (walls included) / each column (floor included); holes = covered empty
     cells; wells = for every column lower than both neighbours by depth d, 1 + 2 + ... + d.
     """
-    rotation, column = divmod(action, rules.COLS)
+    rotation, column = rules.action_placement(action)
     placed = rules.drop(board, heights, piece, rotation, column)
     if placed is None:
         return None

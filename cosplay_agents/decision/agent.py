@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Generator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,7 @@ from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.chat import ChatBackend, ChatResult, UsageMeter
 from cosplay_agents.core.records import CallRecord, DecisionRecord
 from cosplay_agents.decision.actions import (
+    ActionChoice,
     ChatRequest,
     call_record,
     choose_action,
@@ -45,6 +47,7 @@ from cosplay_agents.decision.budget import PromptBudget
 from cosplay_agents.decision.driver import ChatDriven, Decision
 from cosplay_agents.decision.parsing import parse_choice, parse_intention
 from cosplay_agents.decision.prompts import (
+    DEFAULT_VIEW_CHARS,
     intention_messages,
     skill_block,
     skill_messages,
@@ -68,6 +71,33 @@ __all__ = ["SKILL_MODES", "ChatRequest", "SkillAgent"]
 SKILL_MODES = ("bank", "fixed", "none")
 
 _INTENTION_MODES = ("reply", "rules", "llm")
+
+#: How much of the env's text view (its first characters) joins the skill-retrieval query.
+#: The views open with the state (Tetris's board, piece and stack stats: 643 characters; 2048's
+#: board: under 200) and end with one line per legal action (Tetris: 34 placements, 2213
+#: characters in all), so the cut keeps the whole state while a long action list, whose
+#: repeated action names are BM25 terms, cannot outweigh the game, intention and summary.
+_QUERY_VIEW_CHARS = 1500
+
+
+def _view_of(observation: Any) -> str:
+    """The env's text view: an observation's ``text`` field, or a text observation itself."""
+    text = observation.get("text", "") if isinstance(observation, Mapping) else observation
+    return str(text or "")
+
+
+@dataclass
+class _Turn:
+    """One decision's inputs, and the calls and skill selection its steps add as they run."""
+
+    game: str
+    observation: Any
+    info: Mapping[str, Any]
+    predicates: dict[str, Any]
+    view: str
+    summary: StateSummary
+    calls: list[CallRecord] = field(default_factory=list)
+    selection: dict[str, Any] = field(default_factory=dict)
 
 
 class SkillAgent(ChatDriven):
@@ -122,7 +152,7 @@ class SkillAgent(ChatDriven):
         temperature: float = 0.0,
         max_tokens: int = 64,
         history: int = 5,
-        max_view_chars: int = 2000,
+        max_view_chars: int = DEFAULT_VIEW_CHARS,
         max_prompt_tokens: int | None = None,
         seed: int | None = None,
         name: str = "cosplay",
@@ -257,129 +287,157 @@ class SkillAgent(ChatDriven):
         return name
 
     def _decide(self, observation: Any, info: Mapping[str, Any]) -> Decision:
+        """One decision, as the module docstring's steps, then its record."""
+        turn = self._begin_turn(observation, info)
+        intention, source = yield from self._intention_for(turn)
+        reason = yield from self._switch_if_due(turn, intention)
+        choice = yield from self._ask_action(turn, intention)
+        intention, source = self._adopt_stated_intention(choice, intention, source)
+        self._remember_action(choice)
+        record = self._record(turn, choice, intention, source, reason)
+        self.last_extras = record.as_dict()
+        self.records.append(record)
+        return choice.action
+
+    def _begin_turn(self, observation: Any, info: Mapping[str, Any]) -> _Turn:
+        """Read the state for this decision; an unobserved last action is credited nothing."""
         predicates = dict(info.get("predicates") or {})
         self._credit(0.0, predicates)  # no observe() since the last action: credit nothing
         game = self.game or detect_game(predicates)
-        text = observation.get("text", "") if isinstance(observation, Mapping) else observation
-        view = str(text or "")
         score = info.get("score")
         score = score if isinstance(score, int | float) and not isinstance(score, bool) else None
-        summary = summarize(game, predicates, self._summary, score=score)
-        self._summary = summary
-        calls: list[CallRecord] = []
-        selection: dict[str, Any] = {}
+        self._summary = summarize(game, predicates, self._summary, score=score)
+        return _Turn(game, observation, info, predicates, _view_of(observation), self._summary)
 
-        # 1. intention for this decision
-        source = "reply" if self._intention else "rules"
-        intention = self._intention or rule_intention(game, predicates)
+    def _intention_for(self, turn: _Turn) -> Generator[ChatRequest, ChatResult, tuple[str, str]]:
+        """The intention for this decision, and where it came from (``intention_source``)."""
         if self.intention_mode == "rules":
-            intention, source = rule_intention(game, predicates), "rules"
-        elif self.intention_mode == "llm":
-            request = ChatRequest(
-                "intention", intention_messages(game, summary=summary.text, view=view), None
-            )
-            result = yield request
-            calls.append(call_record(request, result))
-            stated = parse_intention(result.text)
-            if stated is None:
-                self.counts["intention_fallbacks"] += 1
-                intention, source = rule_intention(game, predicates), "fallback"
-            else:
-                intention, source = stated, "llm"
+            return rule_intention(turn.game, turn.predicates), "rules"
+        if self.intention_mode == "llm":
+            return (yield from self._ask_intention(turn))
+        if self._intention:
+            return self._intention, "reply"  # stated in the previous action reply
+        return rule_intention(turn.game, turn.predicates), "rules"
+
+    def _ask_intention(self, turn: _Turn) -> Generator[ChatRequest, ChatResult, tuple[str, str]]:
+        """The paper's separate base-model call for the intention; the rules if unreadable."""
+        messages = intention_messages(turn.game, summary=turn.summary.text, view=turn.view)
+        request = ChatRequest("intention", messages, None)
+        result = yield request
+        turn.calls.append(call_record(request, result))
+        stated = parse_intention(result.text)
+        if stated is None:
+            self.counts["intention_fallbacks"] += 1
+            return rule_intention(turn.game, turn.predicates), "fallback"
+        return stated, "llm"
+
+    def _switch_if_due(
+        self, turn: _Turn, intention: str
+    ) -> Generator[ChatRequest, ChatResult, str | None]:
+        """Check the switching rules; on a switch, select a skill. Returns why it switched."""
         tag = tag_of(intention)
+        if self.retriever is None:
+            return None
+        self.tracker.note_intention(tag)
+        reason = self.tracker.switch_reason(turn.predicates, tag)
+        if reason is not None:
+            yield from self._select_skill(turn, intention, tag, reason)
+        return reason
 
-        # 2. switching and retrieval
-        reason = None
-        if self.retriever is not None:
-            self.tracker.note_intention(tag)
-            reason = self.tracker.switch_reason(predicates, tag)
-            if reason is not None:
-                yield from self._select_skill(
-                    game, summary, intention, view, predicates, tag, reason, calls, selection
-                )
+    def _ask_action(
+        self, turn: _Turn, intention: str
+    ) -> Generator[ChatRequest, ChatResult, ActionChoice]:
+        """Ask for the action with the action prompt and parse the reply (or fall back)."""
         skill = self.tracker.skill
-        progress = self.tracker.progress(predicates)
-        skill_text = skill_block(skill, progress) if skill is not None else ""
-
-        # 3. the action
+        progress = self.tracker.progress(turn.predicates)
         context = {
-            "summary": summary.text,
+            "summary": turn.summary.text,
             "intention": intention,
-            "skill_text": skill_text,
+            "skill_text": skill_block(skill, progress) if skill is not None else "",
             "history": self._history[-self.history_len :] if self.history_len else [],
-            "view": view,
+            "view": turn.view,
             "max_view_chars": self.max_view_chars,
         }
-        choice = yield from choose_action(
-            game,
-            observation,
-            info,
-            context,
-            calls,
-            adapter=self._adapter("action"),
-            constrained=self.constrained,
-            counts=self.counts,
-            budget=self.budget,
+        return (
+            yield from choose_action(
+                turn.game,
+                turn.observation,
+                turn.info,
+                context,
+                turn.calls,
+                adapter=self._adapter("action"),
+                constrained=self.constrained,
+                counts=self.counts,
+                budget=self.budget,
+            )
         )
-        action, action_name = choice.action, choice.name
-        fallback, result = choice.fallback, choice.result
-        if self.intention_mode == "reply":
-            stated = parse_intention(result.text) if result is not None else None
-            if stated is not None:
-                intention, source = stated, "reply"
-            self._intention = intention
+
+    def _adopt_stated_intention(
+        self, choice: ActionChoice, intention: str, source: str
+    ) -> tuple[str, str]:
+        """In ``"reply"`` mode, the intention the action reply states (kept for the next turn)."""
+        if self.intention_mode != "reply":
+            return intention, source
+        stated = parse_intention(choice.result.text) if choice.result is not None else None
+        if stated is not None:
+            intention, source = stated, "reply"
+        self._intention = intention
+        return intention, source
+
+    def _remember_action(self, choice: ActionChoice) -> None:
+        """Count the decision and put its action in the history, awaiting its reward."""
         self.counts["decisions"] += 1
-        self.counts["fallbacks"] += fallback
+        self.counts["fallbacks"] += choice.fallback
         self.counts["truncations"] += choice.truncation.truncated
-        self._history.append((action_name, 0.0))
+        self._history.append((choice.name, 0.0))
         self._awaiting_outcome = True
-        action_call = calls[-1] if calls and calls[-1].purpose == "action" else None
-        record = DecisionRecord(
+
+    def _record(
+        self,
+        turn: _Turn,
+        choice: ActionChoice,
+        intention: str,
+        source: str,
+        reason: str | None,
+    ) -> DecisionRecord:
+        """The decision's training record: the action call, the skill and why, the parse."""
+        skill = self.tracker.skill
+        action_call = turn.calls[-1] if turn.calls and turn.calls[-1].purpose == "action" else None
+        return DecisionRecord(
             agent=self.name,
-            game=game,
+            game=turn.game,
             decision=len(self.records),
-            summary=summary.text,
+            summary=turn.summary.text,
             intention=intention,
             intention_source=source,
             skill=skill.skill_id if skill is not None else "",
             skill_name=skill.name if skill is not None else "",
-            skill_step=progress.get("steps", 0) if skill is not None else 0,
+            skill_step=self.tracker.steps if skill is not None else 0,
             skill_contract=list(self.tracker.contract),
             switch_reason=reason or "",
             prompt=action_call.messages if action_call is not None else [],
             completion=action_call.completion if action_call is not None else "",
             adapter=action_call.adapter if action_call is not None else None,
             parse=choice.parse,
-            fallback=bool(fallback),
-            action_text=action_name,
+            fallback=bool(choice.fallback),
+            action_text=choice.name,
             options=list(choice.options),
             option_actions=list(choice.option_actions),
             truncation=choice.truncation.as_dict() if self.budget is not None else {},
             skills_mode=self.skills_mode,
             adapters_mode=str(self.use_adapters),
-            calls=calls,
-            **selection,
+            calls=turn.calls,
+            **turn.selection,
         )
-        self.last_extras = record.as_dict()
-        self.records.append(record)
-        return action
 
     def _select_skill(
-        self,
-        game: str,
-        summary: StateSummary,
-        intention: str,
-        view: str,
-        predicates: dict[str, Any],
-        tag: str,
-        reason: str,
-        calls: list[CallRecord],
-        selection: dict[str, Any],
+        self, turn: _Turn, intention: str, tag: str, reason: str
     ) -> Generator[ChatRequest, ChatResult, None]:
-        """Rank the bank's skills, let the model pick, start the pick; note it in ``selection``."""
+        """Rank the bank's skills, let the model pick, start the pick; note it in the turn."""
         assert self.retriever is not None
-        query = f"{game} {intention} {summary.text} {view[:1500]}"
-        candidates: list[Candidate] = self.retriever.rank(query, predicates)
+        summary, selection = turn.summary, turn.selection
+        query = f"{turn.game} {intention} {summary.text} {turn.view[:_QUERY_VIEW_CHARS]}"
+        candidates: list[Candidate] = self.retriever.rank(query, turn.predicates)
         selection["candidates"] = [c.as_dict() for c in candidates]
         if not candidates:
             self.tracker.clear()
@@ -388,11 +446,11 @@ class SkillAgent(ChatDriven):
         if len(candidates) >= 2:
             names = [c.skill.name for c in candidates]
             messages = skill_messages(
-                game, summary=summary.text, intention=intention, candidates=candidates
+                turn.game, summary=summary.text, intention=intention, candidates=candidates
             )
             request = ChatRequest("skill_selection", messages, self._adapter("retrieval"))
             result = yield request
-            calls.append(call_record(request, result))
+            turn.calls.append(call_record(request, result))
             parsed = parse_choice(result.text, names, label="SKILL", prompt=messages)
             if parsed.ok:
                 pick, method = int(parsed.index), parsed.method  # type: ignore[arg-type]
@@ -401,7 +459,7 @@ class SkillAgent(ChatDriven):
                 method = "fallback"
         chosen = candidates[pick]
         previous = self.tracker.skill
-        self.tracker.start(chosen.skill, predicates, tag)
+        self.tracker.start(chosen.skill, turn.predicates, tag)
         self.retriever.note_selected(chosen.skill.skill_id)
         switched = previous is None or previous.skill_id != chosen.skill.skill_id
         self.counts["switches"] += switched

@@ -27,7 +27,7 @@ class PromptBudgetError(ValueError):
 
 
 def approx_tokens(messages: Sequence[dict[str, str]]) -> int:
-    """A tokenizer-free estimate (4 characters a token plus a few per message).
+    """A tokenizer-free estimate (a token per 3 characters, plus 4 per message).
 
     Used where the backend has no tokenizer to ask (a remote server): it errs on the long
     side for English and game text, so a prompt it passes rarely overflows a real one.

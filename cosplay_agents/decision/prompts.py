@@ -29,6 +29,7 @@ from cosplay_agents.decision.state import INTENTION_TAGS
 from cosplay_agents.skills.bank import Skill
 
 __all__ = [
+    "DEFAULT_VIEW_CHARS",
     "GAME_TITLES",
     "action_messages",
     "annotate_options",
@@ -50,6 +51,18 @@ GAME_TITLES: dict[str, str] = {
 }
 
 _TAGS = ", ".join(INTENTION_TAGS)
+
+#: How many characters of the env's text view the action and orders prompts show unless told
+#: otherwise (the agent's ``max_view_chars``). Enough for the whole view of the single-player
+#: games once :func:`annotate_options` has moved the per-action lines onto the options
+#: (Tetris's opening view: 782 characters), while a long view is held to about 670 tokens at
+#: the budget's estimate (:func:`~cosplay_agents.decision.budget.approx_tokens`).
+DEFAULT_VIEW_CHARS = 2000
+
+#: The view budget of the skill-selection and intention prompts: less than the action
+#: prompt's, since they choose a goal, not a move, and the views open with the state they need
+#: (the per-action lines come last, where the cut falls).
+_GOAL_VIEW_CHARS = 1500
 
 
 def numbered(options: Sequence[str]) -> str:
@@ -179,7 +192,7 @@ def action_messages(
     history: Sequence[tuple[str, float]],
     view: str,
     options: Sequence[str],
-    max_view_chars: int = 2000,
+    max_view_chars: int = DEFAULT_VIEW_CHARS,
     templates: Sequence[str] = (),
 ) -> list[dict[str, str]]:
     """Messages asking for one action among the numbered ``options``.
@@ -211,7 +224,7 @@ def orders_messages(
     history: Sequence[tuple[str, float]],
     view: str,
     legal_orders: Mapping[str, Sequence[str]],
-    max_view_chars: int = 2000,
+    max_view_chars: int = DEFAULT_VIEW_CHARS,
 ) -> tuple[list[dict[str, str]], list[str]]:
     """Messages asking for one order per unit (Diplomacy), and the numbered order list.
 
@@ -256,7 +269,7 @@ def skill_messages(
     )
     parts = [f"State: {summary}", f"Current intention: {intention or 'none yet'}"]
     if view:
-        parts.append("Game view:\n" + _cut(view, 1500))
+        parts.append("Game view:\n" + _cut(view, _GOAL_VIEW_CHARS))
     parts += ["Candidate skills:\n" + "\n".join(blocks), "Your answer:"]
     return [
         {"role": "system", "content": system},
@@ -271,5 +284,5 @@ def intention_messages(game: str, *, summary: str, view: str) -> list[dict[str, 
         f"You are an expert player of {title}. State your immediate goal as one line:\n"
         f"INTENTION: [TAG] a phrase of at most 15 words\nTAG is one of {_TAGS}."
     )
-    user = f"State: {summary}\n\nGame view:\n{_cut(view, 1500)}\n\nYour answer:"
+    user = f"State: {summary}\n\nGame view:\n{_cut(view, _GOAL_VIEW_CHARS)}\n\nYour answer:"
     return [{"role": "system", "content": system}, {"role": "user", "content": user}]

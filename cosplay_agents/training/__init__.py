@@ -1,8 +1,11 @@
 """Co-evolution training: the five adapter rewards, LoRA adapters, GRPO, cold-start SFT, the loop.
 
-Importing this package is cheap: torch, transformers and peft are imported only by the modules
-that need them (:mod:`.adapters`, :mod:`.grpo`, :mod:`.sft`, :mod:`.checkpoint`,
-:mod:`.loop`), so the rewards can be used and tested without the ``train`` extra.
+The package is split by job: :mod:`.optim` (GRPO, SFT, the LoRA adapters, checkpoints),
+:mod:`.credit` (rewards and GRPO groups), :mod:`.rollout` (collecting experience) and
+:mod:`.evaluate` (ablations, retention), with the loop and its config here. Importing it is
+cheap: torch, transformers and peft are imported only by the modules that need them (those of
+:mod:`.optim`, and :mod:`.loop`), so the rewards can be used and tested without the ``train``
+extra.
 """
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS

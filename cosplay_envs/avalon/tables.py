@@ -1,10 +1,10 @@
 """The fixed tables of five-player Avalon: roles, team sizes, phases and the observation layout.
 
-Why a module of its own: these numbers are the official five-player setup (two Servants,
-Merlin, a Minion and the Assassin; teams of 2, 3, 2, 3, 3; five rejected proposals in a row on
-one quest win for evil) and the layout of the numeric observation built from it. Nothing here
-changes during a game, and the rules (:mod:`cosplay_envs.avalon.rules`), the adapter and the
-baselines all read the same table; :mod:`cosplay_envs.avalon.rules` re-exports every name.
+Why a module of its own: these numbers are the official five-player setup (stated once, in
+the env card: ``docs/envs/avalon.md``, "Rules (5 players)") and the layout of the numeric
+observation built from it (the card's "Spaces"). Nothing here changes during a game, and the
+rules (:mod:`cosplay_envs.avalon.rules`), the adapter and the baselines all read the same
+table; :mod:`cosplay_envs.avalon.rules` re-exports every name.
 """
 
 from __future__ import annotations

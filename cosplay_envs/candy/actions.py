@@ -2,11 +2,11 @@
 
 Why a module of its own: the numbering is a fixed table shared by everything that names a move
 (the rules, the env's mask and text, the scripted baseline, LLM replies such as
-``((3,4),(3,5))``), and it has nothing to do with how a swap plays out. Ids ``0..55`` swap
-``(r, c)`` with ``(r+1, c)`` (``r = i // 8``, ``c = i % 8``); ids ``56..111`` swap ``(r, c)``
-with ``(r, c+1)`` (``j = i - 56``, ``r = j // 7``, ``c = j % 7``).
-:mod:`cosplay_envs.candy.rules` re-exports every public name, so ``candy.action_id`` and the
-rest keep working through it.
+``((3,4),(3,5))``), and it has nothing to do with how a swap plays out. The numbering is stated
+once, in the env card (``docs/envs/candy.md``, "Action numbering"); :func:`swap_cells` and
+:func:`action_id` are that table in code, and everything else calls them rather than redoing
+the arithmetic. :mod:`cosplay_envs.candy.rules` re-exports every public name, so
+``candy.action_id`` and the rest keep working through it.
 """
 
 from __future__ import annotations

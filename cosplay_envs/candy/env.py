@@ -84,10 +84,10 @@ class CandyCrushEnv(gym.Env[dict[str, Any], int]):
     the top. `action_mask` marks the *matching swaps* (swaps that clear something now).
 
     ## Actions
-    `Discrete(112)`, lmgame-bench's numbering. Ids 0-55 swap (r, c) with (r+1, c) where
-    r = i // 8, c = i % 8; ids 56-111 swap (r, c) with (r, c+1) where j = i - 56, r = j // 7,
-    c = j % 7. So 0 is ((0,0),(1,0)), 55 ((6,7),(7,7)), 56 ((0,0),(0,1)), 111 ((7,6),(7,7)).
-    Action names in `info["valid_actions"]` are written `((r1,c1),(r2,c2))`.
+    `Discrete(112)`: one id per swap of two adjacent cells, in lmgame-bench's numbering (stated
+    in the env card, `docs/envs/candy.md`, "Action numbering"; computed by
+    `cosplay_envs.candy.actions.swap_cells` and `action_id`). Action names in
+    `info["valid_actions"]` are written `((r1,c1),(r2,c2))`.
     A masked (non-matching) id is still a real move: it uses a move, scores 0, leaves the
     board unchanged and sets `info["illegal_reason"]`. An id outside 0-111 raises ValueError.
     With `illegal_action="penalty"` its reward is `illegal_penalty` (default -1.0) instead of

@@ -11,10 +11,9 @@ Conventions:
   gravity) and :data:`UNKNOWN` (a refilled cell whose colour a simulation does not know; it
   never matches anything).
 * A *line* is a horizontal or vertical run of three or more equal colours.
-* Actions follow lmgame-bench's numbering: ids ``0..55`` swap ``(r, c)`` with ``(r+1, c)``
-  (``r = i // 8``, ``c = i % 8``); ids ``56..111`` swap ``(r, c)`` with ``(r, c+1)``
-  (``j = i - 56``, ``r = j // 7``, ``c = j % 7``). The numbering is a fixed table of its
-  own, :mod:`cosplay_envs.candy.actions`, re-exported here.
+* Action ids are lmgame-bench's numbering of the 112 adjacent swaps, stated in the env card
+  (``docs/envs/candy.md``, "Action numbering") and computed by
+  :mod:`cosplay_envs.candy.actions` (:func:`swap_cells`, :func:`action_id`), re-exported here.
 * A cascade resolves every line of a wave at once, then applies gravity, then refills the
   empty cells at the top, and repeats until the board is stable (see :func:`resolve`).
 """

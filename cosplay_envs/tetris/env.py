@@ -77,24 +77,12 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     - ``action_mask``: ``Box(0, 1, (40,), int8)``, 1 for each legal placement.
 
     ## Actions
-    ``Discrete(40)``; id = ``rotation * 10 + column``, named ``rot{r}_col{c}``.
-    - ``rotation`` r is the spawn shape turned clockwise r quarter turns, cut to its tight box
-      (``#`` = cell, rows top first)::
-
-          I  rot0 ####          rot1 # (4 tall)
-          O  rot0 ## / ##
-          T  rot0 .#. / ###     rot1 #. / ## / #.   rot2 ### / .#.   rot3 .# / ## / .#
-          S  rot0 .## / ##.     rot1 #. / ## / .#
-          Z  rot0 ##. / .##     rot1 .# / ## / #.
-          J  rot0 #.. / ###     rot1 ## / #. / #.   rot2 ### / ..#   rot3 .# / .# / ##
-          L  rot0 ..# / ###     rot1 #. / #. / ##   rot2 ### / #..   rot3 ## / .# / .#
-
-      Only distinct rotations are legal: O has rot0 only; I, S, Z have rot0-1; T, J, L rot0-3.
-    - ``column`` is the leftmost board column the piece occupies (0-9), so a piece of width w
-      can take columns 0..10-w.
-    - The piece falls straight down from above the board in those columns and rests on the
-      highest filled cell beneath it (it cannot slide under overhangs). A placement is legal
-      iff the piece then lies entirely inside the board; the mask marks exactly these.
+    ``Discrete(40)``: one id per placement of the current piece, a rotation and a column,
+    named ``rot{r}_col{c}``; the mask marks the legal ones.
+    - What each rotation looks like, which rotations are distinct, how the ids are numbered,
+      where the piece comes to rest and when that is legal are stated in the env card
+      (``docs/envs/tetris.md``, "Spaces" and "Placements"); in code,
+      :data:`cosplay_envs.tetris.pieces.SHAPES` and :func:`cosplay_envs.tetris.pieces.action_id`.
     - A masked (illegal) id is a no-op: the board and piece are unchanged, the step is used,
       the reward is 0 and ``info["illegal_reason"]`` says why. An id outside 0..39 raises
       ``ValueError``. With ``illegal_action="penalty"`` the reward is ``illegal_penalty``

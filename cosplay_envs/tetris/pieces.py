@@ -7,9 +7,10 @@ maps to an action id, and the randomiser that deals the pieces), so the board ru
 it. :mod:`cosplay_envs.tetris.rules` re-exports every name, so ``rules.SHAPES`` and the rest
 keep working through it.
 
-Rotation ``r`` is the spawn shape turned clockwise ``r`` quarter turns, cut to its tight
-bounding box; a rotation equal to an earlier one is ``None`` in :data:`SHAPES` (O has 1
-distinct rotation, I/S/Z have 2, T/J/L have 4). An action id is ``rotation * 10 + column``.
+What a rotation is, which rotations are distinct and how a placement is numbered are stated
+once, in the env card (``docs/envs/tetris.md``, "Spaces" and "Placements"). Here they are
+code: :data:`SHAPES` (a repeated rotation is ``None``), :func:`action_id` and its inverse
+:func:`action_placement`, which everything else calls rather than redoing the arithmetic.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ __all__ = [
     "SevenBag",
     "Shape",
     "action_id",
+    "action_placement",
     "piece_index",
     "shape_picture",
     "spawn_column",
@@ -42,8 +44,23 @@ N_ROTATIONS = 4
 N_ACTIONS = N_ROTATIONS * COLS
 #: Piece letters; a piece's index in this string is its id in the numeric observation.
 PIECES = "IOTSZJL"
+
+
+def action_id(rotation: int, column: int) -> int:
+    """The action id of a placement: the ids of one rotation are ``COLS`` in a row."""
+    return rotation * COLS + column
+
+
+def action_placement(action: int) -> tuple[int, int]:
+    """The ``(rotation, column)`` placement action ``action`` names: :func:`action_id` undone."""
+    rotation, column = divmod(action, COLS)
+    return rotation, column
+
+
 #: Name of every action id, ``rot{r}_col{c}``.
-ACTION_NAMES: tuple[str, ...] = tuple(f"rot{a // COLS}_col{a % COLS}" for a in range(N_ACTIONS))
+ACTION_NAMES: tuple[str, ...] = tuple(
+    f"rot{r}_col{c}" for r, c in map(action_placement, range(N_ACTIONS))
+)
 
 # Spawn shapes (rotation 0), as in the Tetris Guideline: flat side down for T/J/L, I flat.
 _SPAWN = {
@@ -122,11 +139,6 @@ def _build_shapes() -> tuple[tuple[Shape | None, ...], ...]:
 
 #: ``SHAPES[piece_index][rotation]``: the shape, or ``None`` for a duplicate rotation.
 SHAPES = _build_shapes()
-
-
-def action_id(rotation: int, column: int) -> int:
-    """The action id of a placement."""
-    return rotation * COLS + column
 
 
 def spawn_column(piece: int) -> int:

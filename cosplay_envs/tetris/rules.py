@@ -9,14 +9,11 @@ Conventions used everywhere here:
 * A column's *height* is the number of rows from the floor up to and including its highest
   filled cell (0 for an empty column); *levels* count rows upward from the floor (level 0 is
   the bottom row, i.e. board row 19).
-* A placement is ``(rotation, column)``; its action id is ``rotation * 10 + column``. Rotation
-  ``r`` is the spawn shape turned clockwise ``r`` quarter turns, each cut to its tight bounding
-  box; ``column`` is the leftmost column the piece occupies. Only *distinct* rotations are
-  legal (O has 1, I/S/Z have 2, T/J/L have 4), so every legal id names a different landing.
-* A placement drops the piece straight down from above the board in its target columns: it
-  rests on the highest filled cell below it (overhangs cannot be slid under) and is legal iff
-  it then lies entirely inside the 20 rows. Column heights alone decide this, which is what
-  makes the mask cheap.
+* A placement is ``(rotation, column)``. What the rotations are, how a placement is numbered,
+  where the piece comes to rest and when that is legal are stated once, in the env card
+  (``docs/envs/tetris.md``, "Spaces" and "Placements"); :func:`action_id` and
+  :func:`action_placement` convert. Column heights alone decide where a piece rests and
+  whether it fits, which is what makes the mask cheap.
 
 The piece table, the action ids and the 7-bag are in :mod:`cosplay_envs.tetris.pieces`
 (fixed before a game starts); this module re-exports them, so ``rules.SHAPES`` and the rest work
@@ -43,6 +40,7 @@ from cosplay_envs.tetris.pieces import (
     SevenBag,
     Shape,
     action_id,
+    action_placement,
     piece_index,
     shape_picture,
     spawn_column,
@@ -63,6 +61,7 @@ __all__ = [
     "TetrisGame",
     "TetrisState",
     "action_id",
+    "action_placement",
     "bumpiness",
     "column_heights",
     "count_holes",
@@ -129,7 +128,7 @@ def legal_mask(heights: np.ndarray, piece: int) -> np.ndarray:
         if shape is None:
             continue
         fits = _landings(heights, shape) + shape.height <= ROWS
-        base = shape.rotation * COLS
+        base = action_id(shape.rotation, 0)
         mask[base : base + fits.size] = fits
     return mask
 
@@ -217,7 +216,7 @@ def preview_placements(board: np.ndarray, heights: np.ndarray, piece: int) -> Pr
             continue
         levels = _landings(heights, shape)
         fits = levels + shape.height <= ROWS
-        base = shape.rotation * COLS
+        base = action_id(shape.rotation, 0)
         n = fits.size
         mask[base : base + n] = fits
         tops = np.where(fits, ROWS - levels - shape.height, 0)
@@ -329,7 +328,7 @@ class TetrisGame:
         """Drop the current piece by action id; ``None`` (state unchanged) if it is illegal."""
         if self.over or not self.mask[action]:
             return None
-        placed = drop(self.board, self.heights, self.current, action // COLS, action % COLS)
+        placed = drop(self.board, self.heights, self.current, *action_placement(action))
         assert placed is not None  # the mask said it fits
         nes = nes_points(placed.lines, self.level)
         lm = lmgame_points(placed.lines)
@@ -353,7 +352,7 @@ def illegal_reason(game: TetrisGame, action: int) -> str:
     letter = PIECES[game.current]
     if game.over:
         return f"{name}: the game is over"
-    rotation, column = divmod(action, COLS)
+    rotation, column = action_placement(action)
     shape = SHAPES[game.current][rotation]
     if shape is None:
         return f"{name}: rotation {rotation} of {letter} repeats an earlier rotation"

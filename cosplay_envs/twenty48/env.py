@@ -93,8 +93,7 @@ class TwentyFortyEightEnv(gym.Env):
     into one of twice the value, and a tile formed by a merge does not merge again in the same
     move. After every move that changes the board a new tile appears on a uniformly chosen
     empty cell: a 2 with probability 0.9, otherwise a 4. A fresh game starts with two such
-    tiles. The registered id ``cosplay/2048-v0`` caps an episode at 200 steps (the COS-PLAY
-    protocol). Tiles stop at 131072 (2**17, the largest a 4x4 board can build): two of them
+    tiles. Tiles stop at 131072 (2**17, the largest a 4x4 board can build): two of them
     do not merge.
 
     ## Observation
@@ -113,7 +112,7 @@ class TwentyFortyEightEnv(gym.Env):
 
     ## Episode end
     Terminated when no move changes the board. Truncation is the ``TimeLimit`` of the
-    registration (200 steps).
+    registration: 200 steps, the COS-PLAY protocol.
 
     An illegal move (masked: it would not change the board) is a no-op that uses a step:
     reward 0, no tile spawns, ``info["illegal_moves"]`` goes up by one and
@@ -169,8 +168,9 @@ class TwentyFortyEightEnv(gym.Env):
 
     ## Arguments
     ``gym.make("cosplay/2048-v0", text=True, render_mode=None)``; ``text=False`` leaves the
-    text field empty (faster, for numeric-only learners); ``max_episode_steps`` overrides 200;
-    ``illegal_action="noop"|"penalty"|"terminate"`` and ``illegal_penalty=-1.0`` (above).
+    text field empty (faster, for numeric-only learners); ``max_episode_steps`` overrides the
+    step cap; ``illegal_action="noop"|"penalty"|"terminate"`` and ``illegal_penalty=-1.0``
+    (above).
 
     ## Snapshots
     ``snapshot()`` returns a frozen :class:`TwentyFortyEightSnapshot` (board, score, counters,

@@ -6,7 +6,7 @@ import gymnasium as gym
 import pytest
 
 import cosplay_envs  # noqa: F401
-from cosplay_agents.cli import main
+from cosplay_agents.cli import _bench_suite, build_parser, main
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import help_text, play
 from cosplay_agents.harness.run.progress import NullProgress, RichProgress, make_progress
@@ -180,3 +180,56 @@ def test_play_avalon_help_then_q():
     assert err.getvalue().startswith("player_0> legal actions:\n  pass\n")
     assert err.getvalue().endswith("  say <message>\n" + "commands: help (this list), q / quit "
                                    "/ exit / :q (stop here)\nplayer_0> bye\n")  # fmt: skip
+
+
+URL = "http://127.0.0.1:1/v1"  # never reached: the suite is only built, not run
+
+
+@pytest.mark.parametrize(
+    ("argv", "labels"),
+    [
+        (["--suite", "default", "--llm", "openai:m", "--base-url", URL],
+         ["random", "scripted", "cosplay (openai:m; reduced: 1 episode, 10 steps)"]),
+        (["--suite", "default", "--llm", "fake"],
+         ["random", "scripted", "cosplay (fake; reduced: 1 episode, 10 steps)"]),
+        (["--suite", "default", "--llm", "smollm2"],  # its own backend: the preset's label
+         ["random", "scripted", "cosplay-smollm2 (reduced: 1 episode, 10 steps)"]),
+        (["--suite", "smoke", "--llm", "openai:m", "--base-url", URL],
+         ["random", "scripted", "cosplay (openai:m)"]),
+        (["--suite", "smoke", "--llm", "smollm2"], ["random", "scripted", "cosplay (smollm2)"]),
+        (["--suite", "smoke", "--llm", "fake"], ["random", "scripted", "cosplay (fake LLM)"]),
+        (["--suite", "paper", "--agents", "random,cosplay", "--llm", "openai:m",
+          "--base-url", URL], ["random", "cosplay (openai:m)"]),
+        (["--suite", "paper", "--agents", "random,cosplay", "--llm", "smollm2"],
+         ["random", "cosplay"]),
+        (["--suite", "smoke", "--agents", "cosplay,random"],  # no --llm: no row moves
+         ["cosplay (fake LLM)", "random"]),
+    ],
+)  # fmt: skip
+def test_bench_llm_relabels_the_rows_it_moves(argv, labels):
+    suite = _bench_suite(build_parser().parse_args(["bench", *argv]))
+    assert [a.label for a in suite.agents] == labels
+
+
+def test_bench_llm_keeps_row_labels_apart_when_renaming_would_merge_them(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(
+        'name = "t"\n[games.2048]\n'
+        '[[agents]]\nname = "cosplay"\nlabel = "a"\noptions = { llm = "fake" }\n'
+        '[[agents]]\nname = "cosplay"\nlabel = "b"\noptions = { llm = "fake" }\n'
+        '[[agents]]\nname = "cosplay"\nlabel = "c"\nepisodes = 2\noptions = { llm = "fake" }\n'
+        '[[agents]]\nname = "cosplay"\nmax_steps = 5\noptions = { llm = "fake:m" }\n'
+        '[[agents]]\nname = "random"\n'
+    )
+    # a and b would both become "cosplay (fake:m)": every renamed row keeps its own label,
+    # tagged with the backend; the row already on fake:m is not renamed
+    suite = _bench_suite(
+        build_parser().parse_args(["bench", "--suite", str(path), "--llm", "fake:m"])
+    )
+    assert [a.label for a in suite.agents] == [
+        "a [fake:m]",
+        "b [fake:m]",
+        "c [fake:m]",
+        "cosplay (reduced: 5 steps)",
+        "random",
+    ]

@@ -1,9 +1,12 @@
-"""The scaling benchmark's quick mode runs end to end and reports every row it promises.
+"""The scaling benchmark's quick mode and its overhead run work end to end and report every row.
 
 The figures of a quick run mean little (a few episodes on a shared machine); the full run's are
 in docs/scale.md. What a quick run does pin: every executor row is there, the LLM agent makes
 exactly one call per decision with this script (so the ideal is C / L), each run
 played exactly the episodes it should, and the fake server process counted its connections.
+The overhead run (``--overhead``; docs/scale.md and docs/harness.md have its measured figures)
+pins that it still runs against today's runner and that its steady rate is read from the
+decisions of the measured run only.
 """
 
 from __future__ import annotations
@@ -115,3 +118,16 @@ def test_quick_mode_with_ray(tmp_path: Path) -> None:
         ray_row["overhead_s"] / local_row["seconds_per_episode"]
     )
     assert "vs_one_worker" in results["episodes"][2] and "Ray worker start per run" in stdout
+
+
+def test_the_overhead_run_prints_a_row_per_concurrency() -> None:
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), "--overhead", "--concurrency", "1", "4", "--steps", "5",
+         "--latency", "0.01"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300, check=True,
+    ).stdout  # fmt: skip
+    rows = [line.split() for line in out.splitlines() if line.split()[:1] in (["1"], ["4"])]
+    assert [row[0] for row in rows] == ["1", "4"]
+    for row in rows:
+        ratio, steady = float(row[3].rstrip("%")), float(row[6].rstrip("%"))
+        assert 0 < ratio <= 101 and 0 < steady <= 110  # the ideal is C / L; timers overshoot

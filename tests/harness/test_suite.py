@@ -1,6 +1,7 @@
 import pytest
 
 from cosplay_agents.harness.opponents import OpponentSpec
+from cosplay_agents.harness.suite.entries import agent_label
 from cosplay_agents.harness.suite.load import SuiteError, load_suite, parse_suite
 
 BASE = 'name = "t"\nagents = ["random"]\n[games.tetris]\nepisodes = 2\n'
@@ -115,6 +116,46 @@ def test_agent_tables_with_label_and_budget():
     )
     agents = [s.agent for s in suite.episodes()]
     assert agents == ["random"] * 3 + ["random (reduced)"]
+
+
+#: The presets' row labels: written into every record and table, so they never drift.
+PRESET_LABELS = {
+    "default": ["random", "scripted", "cosplay-smollm2 (reduced: 1 episode, 10 steps)"],
+    "smoke": ["random", "scripted", "cosplay (fake LLM)"],
+    "paper": ["random", "scripted"],
+}
+
+
+@pytest.mark.parametrize(("preset", "labels"), PRESET_LABELS.items())
+def test_preset_row_labels_are_pinned(preset, labels):
+    assert [a.label for a in load_suite(preset).agents] == labels
+
+
+def test_labels_are_built_from_the_agent_fields():
+    suite = parse_suite(
+        {
+            "name": "s",
+            "agents": [
+                "random",
+                {"name": "cosplay", "episodes": 2, "options": {"llm": "fake"}},
+                {"name": "scripted", "max_steps": 5},
+                {"name": "random", "episodes": 1, "max_steps": 3},
+            ],
+            "games": {"candy": {}},
+        }
+    )
+    assert [a.label for a in suite.agents] == [
+        "random",
+        "cosplay (reduced: 2 episodes)",
+        "scripted (reduced: 5 steps)",
+        "random (reduced: 1 episode, 3 steps)",
+    ]
+    plain = parse_suite({"name": "p", "agents": ["random"], "games": {"candy": {}}})
+    added = plain.override(agents=["random", "cosplay"]).agents  # a row --agents adds
+    assert [a.label for a in added] == ["random", "cosplay"]
+    assert agent_label("cosplay", llm="openai:m") == "cosplay (openai:m)"
+    full = agent_label("cosplay", llm="fake", episodes=1, max_steps=10)
+    assert full == "cosplay (fake; reduced: 1 episode, 10 steps)"
 
 
 OPPONENTS_TOML = """

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
+#: The benchmark is a package, run as a module from the repository root (``cwd=ROOT``).
+BENCHMARK = [sys.executable, "-m", "benchmarks.learning"]
 
 
 @pytest.mark.local
@@ -23,8 +25,7 @@ def test_quick_mode_reports_every_condition(tmp_path: Path) -> None:
     pytest.importorskip("torch")
     out = tmp_path / "learning.json"
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "learning.py"), "--quick", "--model", "tiny",
-         "--episode-seeds", "2", "--out", str(out)],
+        [*BENCHMARK, "--quick", "--model", "tiny", "--episode-seeds", "2", "--out", str(out)],
         capture_output=True, text=True, cwd=ROOT, timeout=600, check=True,
     )  # fmt: skip
     for row in ("| base |", "| sft |", "| sft+grpo |", "| random (reference) |",
@@ -63,8 +64,7 @@ def test_quick_mode_reports_every_condition(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_reuse_takes_measured_conditions_and_refuses_other_states(tmp_path: Path) -> None:
     pytest.importorskip("torch")
-    script = [sys.executable, str(ROOT / "benchmarks" / "learning.py"), "--quick", "--model",
-              "tiny"]  # fmt: skip
+    script = [*BENCHMARK, "--quick", "--model", "tiny"]
     first = tmp_path / "first.json"
     subprocess.run([*script, "--conditions", "base", "--out", str(first)], cwd=ROOT,
                    capture_output=True, text=True, timeout=600, check=True)  # fmt: skip

@@ -6,7 +6,7 @@ Servant, Good avg., Assassin, Minion, Evil avg., overall) and the Diplomacy per-
 A ``summary`` table (episodes, failures, return, native score, length) is added for checking,
 a ``fallbacks`` table says per LLM row how often a reply was replaced by the rule-based
 fallback (so a reader sees whether the model or the fallback played), with skill banks the
-reusability table (the paper's Table 3) and each bank's growth (:mod:`.skills_report`), and
+reusability table (the paper's Table 3) and each bank's growth (:mod:`.skills`), and
 on request the IQM across games with performance profiles (:mod:`.aggregate`).
 Intervals are clipped to each metric's possible range (:attr:`GameSpec.bounds`); win rates get
 Wilson score intervals (:func:`~cosplay_agents.harness.report.stats.wilson_ci`). Table 1's

@@ -47,7 +47,7 @@ __all__ = [
     "AgentEntry",
     "GameEntry",
     "agent_entry",
-    "budget_label",
+    "agent_label",
     "default_cap",
     "game_entry",
     "opponent_spec",
@@ -102,7 +102,8 @@ def parse_agent(raw: Any, key: str) -> AgentEntry:
 def agent_entry(item: str | AgentTable, key: str) -> AgentEntry:
     """The :class:`AgentEntry` of a validated ``agents`` item: names, options, label checked."""
     if isinstance(item, str):
-        return AgentEntry(name=read_agent_name(item, key), label=item)
+        name = read_agent_name(item, key)
+        return AgentEntry(name=name, label=agent_label(name))
     name = read_agent_name(item.name, f"{key}.name")
     games = None
     if item.games is not None:
@@ -111,7 +112,7 @@ def agent_entry(item: str | AgentTable, key: str) -> AgentEntry:
     if item.label is not None:
         label = read_label(item.label, f"{key}.label")
     else:
-        label = budget_label(name, item.episodes, item.max_steps)
+        label = agent_label(name, episodes=item.episodes, max_steps=item.max_steps)
     return AgentEntry(
         name=name,
         label=label,
@@ -279,17 +280,32 @@ def read_env_kwargs(spec: GameSpec, raw: Any, key: str) -> dict[str, Any]:
     return kwargs
 
 
-def budget_label(name: str, episodes: int | None, max_steps: int | None) -> str:
-    """``name``, or ``"name (reduced: 1 episode, 10 steps)"`` when the agent has a budget.
+def agent_label(
+    name: str, *, llm: str | None = None, episodes: int | None = None, max_steps: int | None = None
+) -> str:
+    """The row label of agent ``name``, built from its fields.
 
-    A row run on a smaller budget must never pass for a full-budget one in the tables.
+    ``name`` alone, or with its notes in brackets: the backend ``--llm`` moved it to and its
+    reduced budget (``"cosplay (openai:m; reduced: 1 episode, 10 steps)"``). Every label the
+    suite composes comes from here, so no code has to cut a field back out of a label: a row
+    run on another model, or on a smaller budget, must never pass for the suite's own or a
+    full-budget one in the tables.
     """
+    notes = [] if llm is None else [llm]
+    budget = _budget_note(episodes, max_steps)
+    if budget:
+        notes.append(budget)
+    return f"{name} ({'; '.join(notes)})" if notes else name
+
+
+def _budget_note(episodes: int | None, max_steps: int | None) -> str:
+    """``"reduced: 1 episode, 10 steps"`` for an agent's own budget; ``""`` for the full one."""
     parts = []
     if episodes is not None:
         parts.append(f"{episodes} episode{'s' if episodes != 1 else ''}")
     if max_steps is not None:
         parts.append(f"{max_steps} steps")
-    return f"{name} (reduced: {', '.join(parts)})" if parts else name
+    return f"reduced: {', '.join(parts)}" if parts else ""
 
 
 @cache

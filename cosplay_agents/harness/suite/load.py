@@ -56,6 +56,7 @@ from cosplay_agents.harness.suite.entries import (
     AgentEntry,
     GameEntry,
     agent_entry,
+    agent_label,
     default_cap,
     game_entry,
     opponent_spec,
@@ -235,64 +236,18 @@ class Suite:
         same rules, and its label is recomputed from the new options; an opponent agent that
         does not take them is an error naming the flag.
         """
-        suite = self
-        if agents is not None:
-            known = {a.name: a for a in suite.agents}
-            entries = tuple(
-                known.get(a) or AgentEntry(name=read_agent_name(a, "--agents"), label=a)
-                for a in agents
-            )
-            suite = replace(suite, agents=_unique_labels(entries, "--agents"))
+        suite = self if agents is None else _with_agents(self, agents)
         for name, extra in (agent_options or {}).items():
-            flags = ", ".join(option_flag("", k) for k in extra)
-            if not any(a.name == name for a in suite.agents):
-                raise fail(flags, f"no {name!r} agent in the suite; add --agents {name}")
-            entries = []
-            for agent in suite.agents:
-                if agent.name == name:
-                    options = merge_options(name, agent.options, extra, "", agent.label)
-                    agent = replace(agent, options=options)
-                entries.append(agent)
-            suite = replace(suite, agents=tuple(entries))
+            suite = _with_agent_options(suite, name, extra)
         if games is not None:
-            known = {g.game: g for g in suite.games}
-            chosen = []
-            for raw in games:
-                key = read_game(raw, "--games")
-                new = GameEntry(game=key, seeds=(0,), opponents=suite.opponents)
-                chosen.append(known.get(key) or new)
-            suite = replace(suite, games=tuple(chosen))
+            suite = _with_games(suite, games)
         if opponents is not None or opponent_options:
-            if opponents is not None and not isinstance(opponents, OpponentSpec):
-                opponents = OpponentSpec(read_agent_name(opponents, "--opponents"))
-            entries = override_opponents(suite.games, opponents, opponent_options or {})
-            suite = replace(suite, games=entries, opponents=opponents or suite.opponents)
-        if seeds is not None and (episodes is not None or seed_start is not None):
-            # --seeds 3,5,8 --episodes 2 used to run 3,4: neither what --seeds nor what
-            # --episodes said. Each flag means exactly what it says, so they are exclusive.
-            flag = "--episodes" if episodes is not None else "--seed-start"
-            raise fail(f"--seeds, {flag}", "give either --seeds or --episodes/--seed-start")
-        chosen_seeds = read_seeds(list(seeds), "--seeds") if seeds is not None else None
+            suite = _with_opponents(suite, opponents, opponent_options or {})
+        chosen_seeds = _chosen_seeds(seeds, episodes, seed_start)
         if max_steps is not None:
             max_steps = read_int(max_steps, "--max-steps", 1, MAX_STEPS)
-        new_games = []
-        for entry in suite.games:
-            if chosen_seeds is not None:
-                entry = replace(entry, seeds=chosen_seeds)
-            if episodes is not None or seed_start is not None:
-                entry = replace(
-                    entry,
-                    seeds=read_seed_range(
-                        seed_start if seed_start is not None else entry.seeds[0],
-                        episodes if episodes is not None else len(entry.seeds),
-                        "--seed-start",
-                        "--episodes",
-                    ),
-                )
-            if max_steps is not None:
-                entry = replace(entry, max_steps=max_steps)
-            new_games.append(entry)
-        suite = replace(suite, games=tuple(new_games))
+        budget = _GameBudget(chosen_seeds, episodes, seed_start, max_steps)
+        suite = replace(suite, games=tuple(budget.apply(entry) for entry in suite.games))
         if concurrency is not None:
             suite = replace(
                 suite, concurrency=read_int(concurrency, "--concurrency", 1, MAX_CONCURRENCY)
@@ -300,6 +255,89 @@ class Suite:
         if trajectories is not None:
             suite = replace(suite, trajectories=trajectories)
         return suite
+
+
+def _with_agents(suite: Suite, agents: list[str]) -> Suite:
+    """``suite`` running ``agents`` (``--agents``): its own entry for a name it has."""
+    known = {a.name: a for a in suite.agents}
+    entries = tuple(known.get(name) or _named_agent(name) for name in agents)
+    return replace(suite, agents=_unique_labels(entries, "--agents"))
+
+
+def _named_agent(raw: str) -> AgentEntry:
+    """The entry of an agent ``--agents`` names that the suite lacks: no options, no budget."""
+    name = read_agent_name(raw, "--agents")
+    return AgentEntry(name=name, label=agent_label(name))
+
+
+def _with_agent_options(suite: Suite, name: str, extra: Mapping[str, Any]) -> Suite:
+    """``suite`` with ``extra`` (``--llm``, ``--base-url``...) merged into each ``name`` entry."""
+    flags = ", ".join(option_flag("", k) for k in extra)
+    if not any(a.name == name for a in suite.agents):
+        raise fail(flags, f"no {name!r} agent in the suite; add --agents {name}")
+    entries = []
+    for agent in suite.agents:
+        if agent.name == name:
+            options = merge_options(name, agent.options, extra, "", agent.label)
+            agent = replace(agent, options=options)
+        entries.append(agent)
+    return replace(suite, agents=tuple(entries))
+
+
+def _with_games(suite: Suite, games: list[str]) -> Suite:
+    """``suite`` playing ``games`` (``--games``): its own entry for a game it has."""
+    known = {g.game: g for g in suite.games}
+    chosen = []
+    for raw in games:
+        key = read_game(raw, "--games")
+        new = GameEntry(game=key, seeds=(0,), opponents=suite.opponents)
+        chosen.append(known.get(key) or new)
+    return replace(suite, games=tuple(chosen))
+
+
+def _with_opponents(
+    suite: Suite, opponents: str | OpponentSpec | None, extra: Mapping[str, Any]
+) -> Suite:
+    """``suite`` with ``--opponents`` and the ``--opponent-*`` flags applied to its games."""
+    if opponents is not None and not isinstance(opponents, OpponentSpec):
+        opponents = OpponentSpec(read_agent_name(opponents, "--opponents"))
+    entries = override_opponents(suite.games, opponents, extra)
+    return replace(suite, games=entries, opponents=opponents or suite.opponents)
+
+
+def _chosen_seeds(
+    seeds: list[int] | None, episodes: int | None, seed_start: int | None
+) -> tuple[int, ...] | None:
+    """The seeds ``--seeds`` chose, if given; refused beside ``--episodes``/``--seed-start``."""
+    if seeds is not None and (episodes is not None or seed_start is not None):
+        # --seeds 3,5,8 --episodes 2 used to run 3,4: neither what --seeds nor what
+        # --episodes said. Each flag means exactly what it says, so they are exclusive.
+        flag = "--episodes" if episodes is not None else "--seed-start"
+        raise fail(f"--seeds, {flag}", "give either --seeds or --episodes/--seed-start")
+    return read_seeds(list(seeds), "--seeds") if seeds is not None else None
+
+
+@dataclass(frozen=True)
+class _GameBudget:
+    """The seed and step-cap flags, as they change every game of the suite."""
+
+    seeds: tuple[int, ...] | None
+    episodes: int | None
+    seed_start: int | None
+    max_steps: int | None
+
+    def apply(self, entry: GameEntry) -> GameEntry:
+        """``entry`` with the flags' seeds (or seed range) and step cap."""
+        if self.seeds is not None:
+            entry = replace(entry, seeds=self.seeds)
+        if self.episodes is not None or self.seed_start is not None:
+            start = self.seed_start if self.seed_start is not None else entry.seeds[0]
+            count = self.episodes if self.episodes is not None else len(entry.seeds)
+            seeds = read_seed_range(start, count, "--seed-start", "--episodes")
+            entry = replace(entry, seeds=seeds)
+        if self.max_steps is not None:
+            entry = replace(entry, max_steps=self.max_steps)
+        return entry
 
 
 def id_part(text: str) -> str:

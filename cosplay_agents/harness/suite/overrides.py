@@ -8,6 +8,9 @@ script) but keeps those that mean the same on any HTTP backend (timeout, retries
 concurrency) when the new one talks HTTP too; the merged table is checked by the agent's own
 check, and an error names the flag (``--opponent-llm: ...``) rather than a key the user never
 wrote.
+
+``--llm`` also renames the rows it moves to another backend (:func:`label_llm_rows`), with
+labels built from the rows' fields by :func:`~cosplay_agents.harness.suite.entries.agent_label`.
 """
 
 from __future__ import annotations
@@ -20,12 +23,21 @@ from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.opponents import OpponentSpec
 from cosplay_agents.harness.secrets import find_secret
-from cosplay_agents.harness.suite.entries import NO_KEYS, GameEntry
+from cosplay_agents.harness.suite.entries import NO_KEYS, AgentEntry, GameEntry, agent_label
 from cosplay_agents.harness.suite.fields import fail
 from cosplay_agents.llm import GENERIC_HTTP_OPTIONS, is_http_spec
 
-__all__ = ["BACKEND_SETTINGS", "merge_options", "option_flag", "override_opponents"]
+__all__ = [
+    "BACKEND_SETTINGS",
+    "DEFAULT_LLM",
+    "label_llm_rows",
+    "merge_options",
+    "option_flag",
+    "override_opponents",
+]
 
+#: The backend of an agent entry whose options name no ``llm`` (the decision agent's default).
+DEFAULT_LLM = "smollm2"
 #: Agent options that configure a backend; an ``llm`` naming another backend drops them.
 BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options")
 #: Agent options for any HTTP backend; kept when the new ``llm`` talks HTTP too.
@@ -34,7 +46,7 @@ HTTP_SETTINGS = ("llm_timeout", "llm_retries")
 
 def _kept_settings(options: Mapping[str, Any], new_llm: Any) -> dict[str, Any]:
     """The backend settings of ``options`` that still apply after ``llm`` becomes ``new_llm``."""
-    old_llm = options.get("llm", "smollm2")
+    old_llm = options.get("llm", DEFAULT_LLM)
     http = all(isinstance(s, str) and is_http_spec(s) for s in (old_llm, new_llm))
     if not http:
         return {}
@@ -117,3 +129,36 @@ def override_opponents(
         flags = ", ".join(option_flag("opponent-", k) for k in extra)
         raise fail(flags, "the suite has no multi-player game (avalon, diplomacy) to seat them")
     return tuple(entries)
+
+
+def label_llm_rows(
+    agents: tuple[AgentEntry, ...], loaded: tuple[AgentEntry, ...], llm: str
+) -> tuple[AgentEntry, ...]:
+    """``agents`` with each cosplay row that ``--llm`` moved to another backend named for it.
+
+    ``loaded`` are the suite's rows before the overrides, which say each row's own backend. A
+    preset's label names that backend ("cosplay (fake LLM)"); a row run on another must say
+    which, or a table would credit the preset's backend with another model's results, so a
+    moved row is relabelled from its fields (``"cosplay (openai:m; reduced: 1 episode, 10
+    steps)"``). Should two rows then share a label, every renamed row keeps its old label
+    tagged with the backend instead (``"cosplay (fake LLM) [openai:m]"``).
+    """
+    before = {entry.label: entry.options.get("llm", DEFAULT_LLM) for entry in loaded}
+    renamed = tuple(
+        replace(entry, label=_llm_label(entry, llm))
+        if entry.name == "cosplay" and before.get(entry.label, DEFAULT_LLM) != llm
+        else entry
+        for entry in agents
+    )
+    labels = [entry.label for entry in renamed]
+    if len(set(labels)) == len(labels):
+        return renamed
+    return tuple(
+        new if new.label == old.label else replace(new, label=f"{old.label} [{llm}]")
+        for new, old in zip(renamed, agents, strict=True)
+    )
+
+
+def _llm_label(entry: AgentEntry, llm: str) -> str:
+    """The label of ``entry`` run on backend ``llm``: its name, the backend and its budget."""
+    return agent_label(entry.name, llm=llm, episodes=entry.episodes, max_steps=entry.max_steps)

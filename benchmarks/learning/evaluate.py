@@ -1,4 +1,4 @@
-"""The learning benchmark's states and scoring (``benchmarks/learning.py`` runs the conditions).
+"""The learning benchmark's states and scoring (``__main__`` runs the conditions through them).
 
 Kept apart from the conditions so that what is measured (which states, how a decision is
 scored, how a whole episode is scored) reads on its own: every condition goes through these

@@ -1,4 +1,4 @@
-"""The learning benchmark's printed tables (``benchmarks/learning.py`` measures them).
+"""The learning benchmark's printed tables (``__main__`` measures what they show).
 
 Kept apart so that what is printed, and how each cell is computed from the saved results
 (the same JSON ``--out`` writes), reads on its own.
@@ -10,7 +10,8 @@ import argparse
 from typing import Any
 
 import numpy as np
-from learning_eval import EVAL_SEEDS, TRAIN_SEEDS, t_interval
+
+from benchmarks.learning.evaluate import EVAL_SEEDS, TRAIN_SEEDS, t_interval
 
 CONDITIONS = ("base", "sft", "sft+grpo", "coevolve")
 EPISODE_SEEDS = 60_000  # whole-episode seeds: disjoint from the state seeds and coevolve's
