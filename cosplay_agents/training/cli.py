@@ -14,10 +14,12 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
+from cosplay_agents.core.config_flags import Flags
 from cosplay_agents.core.seeding import seeds_argument
 from cosplay_agents.training.evaluate.ablation import run_ablations
 from cosplay_agents.training.loop import CoevolveConfig, coevolve
 from cosplay_agents.training.optim.adapters import LoraSettings
+from cosplay_agents.training.optim.grpo_config import GRPOConfig
 from cosplay_agents.training.rollout.served_chat import RolloutServerError
 
 __all__ = ["add_coevolve_parser", "coevolve_command", "configure_coevolve_parser"]
@@ -25,45 +27,43 @@ __all__ = ["add_coevolve_parser", "coevolve_command", "configure_coevolve_parser
 _HELP = "co-evolve the decision agent's adapter and the skill bank on one game (GRPO + LoRA)"
 
 
+#: ``CoevolveConfig``'s flags: one per field, read from the field (``--group-size`` from
+#: ``group_size: int = 4`` and its documentation). Left out: the settings the flags below build
+#: (``lora``, ``adapters``, ``grpo``, ``env_kwargs``, ``train_opponent_options``) and two that
+#: ``cosplay coevolve`` has never exposed (``max_view_chars``, ``bank_groups``).
+_RUN_FLAGS = Flags(
+    CoevolveConfig,
+    exclude=(
+        "lora",
+        "adapters",
+        "grpo",
+        "env_kwargs",
+        "train_opponent_options",
+        "max_view_chars",
+        "bank_groups",
+    ),  # fmt: skip
+    unset={"run_dir": "runs/coevolve-GAME"},
+    parsers={"validation_seeds": seeds_argument, "eval_seeds": seeds_argument},
+)
+#: ``--lora-r``, ``--lora-alpha``, ``--lora-dropout``: the adapters' shape.
+_LORA_FLAGS = Flags(LoraSettings, prefix="lora_", only=("r", "alpha", "dropout"))
+#: ``--lr``, ``--kl-coef``, ``--epochs``, ``--minibatch``: overrides of the game's Table 4 row.
+_GRPO_OVERRIDES = ("lr", "kl_coef", "epochs", "minibatch")
+_GRPO_FLAGS = Flags(
+    GRPOConfig, only=_GRPO_OVERRIDES, unset=dict.fromkeys(_GRPO_OVERRIDES, "Table 4")
+)
+#: ``--train-opponent-KEY``: the keys of ``CoevolveConfig.train_opponent_options``.
+_OPPONENT_OPTIONS = {
+    "llm": "the training opponent's llm, e.g. openai:MODEL",
+    "base_url": "the training opponent's server URL",
+}
+
+
 def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
-    """Add the ``coevolve`` arguments to ``p``."""
-    p.add_argument(
-        "--game", required=True, help="2048, tetris, candy, mario, avalon or diplomacy (any alias)"
-    )
-    p.add_argument(
-        "--run-dir", type=Path, default=None, help="output folder (default runs/coevolve-GAME)"
-    )
-    p.add_argument(
-        "--model",
-        default="tiny",
-        help="local Hugging Face model folder, 'smollm2' (embedded) or 'tiny'",
-    )
-    p.add_argument("--iterations", type=int, help="co-evolution iterations (default: Table 4)")
-    p.add_argument(
-        "--episodes-per-iteration",
-        type=int,
-        help="rollout episodes per iteration, one training seed each (default: Table 4)",
-    )
-    p.add_argument(
-        "--checkpoint-interval", type=int, help="iterations between checkpoints (default: Table 4)"
-    )
-    p.add_argument(
-        "--group-size", type=int, default=4, help="completions per decision state (GRPO's G)"
-    )
-    p.add_argument(
-        "--group-states", type=int, default=16, help="decision states per iteration given a group"
-    )
-    p.add_argument(
-        "--lookahead",
-        type=int,
-        help="shared play-out steps in a completion's reward (default: 2; avalon: to the "
-        "game's end; diplomacy: 28 decisions)",
-    )
-    p.add_argument(
-        "--max-steps",
-        type=int,
-        help="episode horizon (default: the env's step cap; a shorter one is labelled reduced)",
-    )
+    """Add the ``coevolve`` arguments to ``p``: the config's fields, then what builds the rest."""
+    _RUN_FLAGS.add_to(p)
+    _LORA_FLAGS.add_to(p)
+    _GRPO_FLAGS.add_to(p)
     p.add_argument(
         "--adapters",
         choices=("separate", "merged"),
@@ -71,107 +71,19 @@ def configure_coevolve_parser(p: argparse.ArgumentParser) -> None:
         help="one LoRA adapter per function (the paper's five) or one merged adapter",
     )
     p.add_argument(
-        "--bank-window",
-        type=int,
-        default=3,
-        help="iterations of trajectories a bank update decodes",
-    )
-    p.add_argument(
-        "--minibatch",
-        type=int,
-        help="samples per forward/backward pass in a GRPO update (default: the config's)",
-    )
-    p.add_argument("--validation-seeds", type=seeds_argument, default=(100000, 100001))
-    p.add_argument("--eval-seeds", type=seeds_argument, default=(200000, 200001, 200002, 200003))
-    p.add_argument(
-        "--sft-episodes", type=int, default=2, help="scripted-teacher episodes (0: none)"
-    )
-    p.add_argument("--sft-epochs", type=int, default=2)
-    p.add_argument(
-        "--sft-decision-weight",
-        type=float,
-        default=10.0,
-        help="cold-start loss weight of a reply's move (after ACTION:); 1: plain token mean",
-    )
-    p.add_argument(
-        "--bank-sft-episodes",
-        type=int,
-        default=8,
-        help="scripted episodes the skill-bank adapters' cold start decodes",
-    )
-    p.add_argument("--lora-r", type=int, default=16)
-    p.add_argument("--lora-alpha", type=int, default=32)
-    p.add_argument("--lr", type=float, help="GRPO learning rate (default: Table 4)")
-    p.add_argument("--kl-coef", type=float, help="KL coefficient (default: Table 4)")
-    p.add_argument("--epochs", type=int, help="GRPO epochs (default: Table 4)")
-    p.add_argument(
-        "--max-new-tokens",
-        type=int,
-        help="reply budget (default: measured on the teacher's replies; less is refused)",
-    )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    p.add_argument(
-        "--no-skills", action="store_true", help="train without a skill bank (ablation run)"
-    )
-    p.add_argument(
-        "--max-prompt-tokens",
-        type=int,
-        help="prompt budget: the view and history shrink to fit it, nothing else is cut "
-        "(default: 1536; avalon 3072; diplomacy 8192)",
-    )
-    p.add_argument("--lora-dropout", type=float, default=0.05)
-    p.add_argument("--dtype", default="float32", help="base model dtype (e.g. bfloat16 on GPU)")
-    p.add_argument("--device", default="cpu", help="where the model runs: cpu or cuda")
-    p.add_argument(
         "--env-kwarg",
         action="append",
         default=[],
         metavar="KEY=VALUE",
         help="env keyword (repeatable; VALUE read as JSON, else text), e.g. max_phases=4",
     )
-    p.add_argument(
-        "--train-opponents",
-        help="avalon/diplomacy: agent for the other seats of training episodes "
-        "(default: self-play, every seat the trained agent)",
-    )
-    p.add_argument("--train-opponent-llm", help="the training opponent's llm, e.g. openai:MODEL")
-    p.add_argument("--train-opponent-base-url", help="the training opponent's server URL")
-    p.add_argument(
-        "--validation-opponents",
-        default="scripted",
-        help="avalon/diplomacy: fixed agent for the other seats in validation and evaluation",
-    )
-    p.add_argument(
-        "--rollout-server",
-        metavar="URL",
-        help="OpenAI-compatible server serving the adapters by name (vLLM --enable-lora with "
-        "VLLM_ALLOW_RUNTIME_LORA_UPDATING=True), e.g. http://127.0.0.1:8000/v1: rollouts, "
-        "validation and evaluation play there, and adapters are pushed after each GRPO step",
-    )
-    p.add_argument(
-        "--adapter-dir",
-        type=Path,
-        help="where pushed adapters are written, readable by the server "
-        "(default RUN_DIR/served-adapters)",
-    )
-    p.add_argument(
-        "--adapter-dir-on-server",
-        metavar="PATH",
-        help="the --adapter-dir folder's path as the server sees it (default: the same path)",
-    )
-    p.add_argument(
-        "--stale-retries",
-        type=int,
-        default=1,
-        help="times a reply from an older adapter version is asked again before the run stops",
-    )
-    p.add_argument(
-        "--teacher-trajectories",
-        nargs="*",
-        default=(),
-        help="MCAP files/folders of a stronger agent's runs, added to the cold-start data",
-    )
+    for key, text in _OPPONENT_OPTIONS.items():
+        p.add_argument(f"--train-opponent-{key.replace('_', '-')}", help=text)
+    _add_threads(p)
+
+
+def _add_threads(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
 
 
 def add_coevolve_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -194,22 +106,8 @@ def coevolve_command(args: argparse.Namespace) -> int:
         return 2
 
     torch.set_num_threads(args.threads)
-    grpo = {
-        "lr": args.lr,
-        "kl_coef": args.kl_coef,
-        "epochs": args.epochs,
-        "minibatch": args.minibatch,
-    }
-    opponent = {"llm": args.train_opponent_llm, "base_url": args.train_opponent_base_url}
     try:
-        cfg = _build_config(
-            args,
-            grpo,
-            env_kwargs=_env_kwargs(args.env_kwarg),
-            train_opponents=args.train_opponents,
-            train_opponent_options={k: v for k, v in opponent.items() if v is not None},
-            validation_opponents=args.validation_opponents,
-        )
+        cfg = _build_config(args)
         summary = coevolve(cfg, log=lambda line: print(line, file=sys.stderr))
     except (KeyError, ValueError, FileNotFoundError) as exc:
         print(f"cosplay coevolve: {exc}", file=sys.stderr)
@@ -235,41 +133,23 @@ def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
     return out
 
 
-def _build_config(args: argparse.Namespace, grpo: dict[str, Any], **extra: Any) -> CoevolveConfig:
-    """The run's config from the parsed arguments (``extra``: the multi-player settings)."""
+def _build_config(args: argparse.Namespace, grpo: dict[str, Any] | None = None) -> CoevolveConfig:
+    """The run's config from the parsed arguments (``grpo``: overrides in place of the flags').
+
+    Raises:
+        ValueError: a bad ``--env-kwarg``, or settings the config refuses.
+    """
+    fields = _RUN_FLAGS.values(args)
+    fields["run_dir"] = fields["run_dir"] or Path(f"runs/coevolve-{args.game}")
+    overrides = _GRPO_FLAGS.values(args) if grpo is None else grpo
+    opponent = {key: getattr(args, f"train_opponent_{key}") for key in _OPPONENT_OPTIONS}
     return CoevolveConfig(
-        game=args.game,
-        run_dir=args.run_dir or Path(f"runs/coevolve-{args.game}"),
-        model=args.model,
-        iterations=args.iterations,
-        episodes_per_iteration=args.episodes_per_iteration,
-        checkpoint_interval=args.checkpoint_interval,
-        group_size=args.group_size,
-        group_states=args.group_states,
-        lookahead=args.lookahead,
-        max_steps=args.max_steps,
+        **fields,
+        lora=LoraSettings(**_LORA_FLAGS.values(args)),
         adapters=AdapterMap.merged() if args.adapters == "merged" else DEFAULT_ADAPTERS,
-        bank_window=args.bank_window,
-        validation_seeds=args.validation_seeds,
-        eval_seeds=args.eval_seeds,
-        sft_episodes=args.sft_episodes,
-        sft_epochs=args.sft_epochs,
-        sft_decision_weight=args.sft_decision_weight,
-        bank_sft_episodes=args.bank_sft_episodes,
-        seed=args.seed,
-        lora=LoraSettings(r=args.lora_r, alpha=args.lora_alpha, dropout=args.lora_dropout),
-        teacher_trajectories=tuple(args.teacher_trajectories),
-        dtype=args.dtype,
-        device=args.device,
-        grpo={k: v for k, v in grpo.items() if v is not None},
-        max_new_tokens=args.max_new_tokens,
-        max_prompt_tokens=args.max_prompt_tokens,
-        skills=not args.no_skills,
-        rollout_server=args.rollout_server,
-        adapter_dir=args.adapter_dir,
-        adapter_dir_on_server=args.adapter_dir_on_server,
-        stale_retries=args.stale_retries,
-        **extra,
+        grpo={k: v for k, v in overrides.items() if v is not None},
+        env_kwargs=_env_kwargs(args.env_kwarg),
+        train_opponent_options={k: v for k, v in opponent.items() if v is not None},
     )
 
 
@@ -283,7 +163,7 @@ def configure_ablations_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--merged-run", type=Path, default=None, help="a 'coevolve --adapters merged' run"
     )
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    _add_threads(p)
 
 
 def ablations_command(args: argparse.Namespace) -> int:

@@ -26,6 +26,9 @@ _PROMPT_TOKENS = {"avalon": 3072, "diplomacy": 8192}
 class CoevolveConfig:
     """Everything a co-evolution run depends on (recorded in ``run_dir/config.json``).
 
+    Each entry below is also the ``--help`` of its ``cosplay coevolve`` flag, whose name, type
+    and default come from the field (:mod:`cosplay_agents.training.cli`): one text, two readers.
+
     Attributes:
         game: any game name (2048, tetris, candy, mario, avalon, diplomacy).
         run_dir: output folder (checkpoints, rollouts, metrics, plots).
@@ -71,7 +74,8 @@ class CoevolveConfig:
             and the final evaluation, never the moving self-play policy (default: the
             scripted bots).
         max_view_chars: how much of the env's text view the agent's prompt shows.
-        skills: False trains without a skill bank (the "GRPO without skills" ablation run).
+        skills: train with a skill bank (``--no-skills``: without one, the "GRPO without skills"
+            ablation run).
         bank_groups: most sampled groups per skill-bank stage per iteration.
         bank_window: iterations of trajectories each bank update re-decodes.
         bank_sft_episodes: scripted episodes the skill-bank cold start decodes (they also
@@ -134,7 +138,8 @@ class CoevolveConfig:
     stale_retries: int = 1
 
     def __post_init__(self) -> None:
-        self.game = resolve_game(self.game).key
+        game = resolve_game(self.game)
+        self.game = game.key
         self._check_rollout_server()
         if set(self.validation_seeds) & set(self.eval_seeds):
             both = sorted(set(self.validation_seeds) & set(self.eval_seeds))
@@ -142,8 +147,7 @@ class CoevolveConfig:
                 "validation seeds choose the best checkpoint and must be disjoint from the "
                 f"evaluation seeds; both hold {both}"
             )
-        multiplayer = resolve_game(self.game).multiplayer
-        if not multiplayer and (self.train_opponents or self.train_opponent_options):
+        if not game.multiplayer and (self.train_opponents or self.train_opponent_options):
             raise ValueError(f"{self.game} is single-player; train_opponents apply to "
                              "avalon and diplomacy")  # fmt: skip
         if self.train_opponent_options and not self.train_opponents:

@@ -39,6 +39,7 @@ from typing import Any
 
 from cosplay_agents.core.adapters import AdapterMap
 from cosplay_agents.core.atomic import write_text_atomic
+from cosplay_agents.core.config_flags import Flags
 from cosplay_agents.training.evaluate.retention_stats import compare
 from cosplay_agents.training.optim.models import load_base
 
@@ -326,6 +327,20 @@ def _limit(text: str) -> int | float:
     return int(value) if value >= 1 and value.is_integer() else value
 
 
+def _batch_size(text: str) -> int | str:
+    return int(text) if text.isdigit() else text
+
+
+#: The flags of :func:`evaluate_retention`'s keyword parameters, read from its signature and
+#: ``Args:`` (``--num-fewshot`` from ``num_fewshot: int | None = None``). Parameters of more
+#: than one type name the function that reads their flag.
+_FLAGS = Flags(
+    evaluate_retention,
+    exclude=("run_dir", "tasks", "log"),
+    parsers={"include_path": str, "checkpoint": str, "limit": _limit, "batch_size": _batch_size},
+)
+
+
 def configure_retention_parser(p: argparse.ArgumentParser) -> None:
     """Add the ``retention`` arguments to ``p``."""
     p.add_argument("run_dir", type=Path, help="a 'cosplay coevolve' run folder")
@@ -335,15 +350,7 @@ def configure_retention_parser(p: argparse.ArgumentParser) -> None:
         type=lambda s: [t.strip() for t in s.split(",") if t.strip()],
         help="comma-separated lm-eval tasks (e.g. mmlu_pro,minerva_math500 or your own)",
     )
-    p.add_argument("--include-path", help="folder of your own lm-eval task YAML files")
-    p.add_argument("--checkpoint", help="iteration number or checkpoint folder (default: best)")
-    p.add_argument("--limit", type=_limit, help="documents per task (a smoke test, not a score)")
-    p.add_argument("--batch-size", default="1", help="lm-eval batch size (an int or 'auto')")
-    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda, ...)")
-    p.add_argument("--num-fewshot", type=int, help="few-shot examples (default: the task's)")
-    p.add_argument(
-        "--apply-chat-template", action="store_true", help="use the tokenizer's chat template"
-    )
+    _FLAGS.add_to(p)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
 
 
@@ -360,18 +367,11 @@ def retention_command(args: argparse.Namespace) -> int:
         return 2
 
     torch.set_num_threads(args.threads)
-    batch = int(args.batch_size) if str(args.batch_size).isdigit() else args.batch_size
     try:
         report = evaluate_retention(
             args.run_dir,
             args.tasks,
-            include_path=args.include_path,
-            checkpoint=args.checkpoint,
-            limit=args.limit,
-            batch_size=batch,
-            device=args.device,
-            num_fewshot=args.num_fewshot,
-            apply_chat_template=args.apply_chat_template,
+            **_FLAGS.values(args),
             log=lambda line: print(line, file=sys.stderr),
         )
     except RetentionError as exc:
