@@ -23,6 +23,7 @@ from cosplay_agents.core.records import DecisionRecord
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.report.stats import t_ci
+from cosplay_agents.training.rollout.agent import TRAINING_HISTORY
 from cosplay_agents.training.rollout.chat import TrainerChatBackend
 from cosplay_agents.training.rollout.episodes import TeacherAgent, TeacherBackend, play_episodes
 from cosplay_envs.core import restore_env, snapshot_env
@@ -169,13 +170,15 @@ def evaluate_episodes(
 ) -> dict[str, Any]:
     """Whole 2048 episodes (the harness loop) at ``horizon``: each seed's game score.
 
-    The agent keeps its intention and a 3-step history, as in training and in the bench;
+    The agent keeps its intention and training's history (``TRAINING_HISTORY`` steps);
     the fallback rate and truncations are over every decision of every episode.
     """
     started = time.perf_counter()
     episodes = play_episodes(
         "2048",
-        lambda seed, k: condition.agent(tokens, limit, derive_seed("episode", seed), history=3),
+        lambda seed, k: condition.agent(
+            tokens, limit, derive_seed("episode", seed), history=TRAINING_HISTORY
+        ),
         seeds,
         horizon,
     )

@@ -21,9 +21,9 @@ import gymnasium as gym
 from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.adapters import AdapterMap
 from cosplay_agents.core.records import DecisionRecord
-from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.suite.entries import default_cap
+from cosplay_agents.training.rollout.agent import training_agent
 from cosplay_agents.training.rollout.episodes import TeacherAgent, TeacherBackend, play_episodes
 
 __all__ = ["Horizon", "ReplyBudget", "horizon", "reply_budget"]
@@ -52,6 +52,8 @@ class Horizon:
 
 def horizon(game: str, requested: int | None) -> Horizon:
     """The env's step cap, or ``requested`` (labelled reduced when it is shorter).
+
+    ``game`` is any name the game table accepts.
 
     Raises:
         ValueError: ``requested`` < 1, or no cap is registered and none was given.
@@ -100,29 +102,14 @@ def reply_budget(
     :class:`~cosplay_agents.training.rollout.episodes.TeacherAgent` renders the reply the agent
     should have given), and each reply's tokens (end-of-turn included) are counted. The budget is
     that maximum plus a quarter (at least 8 tokens), since a sampled reply phrases its intention in
-    its own words.
+    its own words. ``game`` is any name the game table accepts.
 
     Raises:
         ValueError: ``requested`` is set but cannot hold the longest teacher reply; the
             message names the number needed.
     """
-
-    def teacher(seed: int, k: int) -> TeacherAgent:
-        agent = SkillAgent(
-            TeacherBackend(adapters), game, skills="none", use_adapters=True,
-            adapters=adapters, history=0, name="teacher",
-        )  # fmt: skip
-        return TeacherAgent(make_baseline("scripted", game, seed), agent)
-
-    episodes = play_episodes(game, teacher, seeds, _PROBE_STEPS)
-    replies = {
-        call.completion
-        for ep in episodes
-        for step in ep.result.steps
-        if (record := DecisionRecord.from_extras(step.extras)) is not None
-        for call in record.calls
-        if call.completion
-    }
+    key = game_spec(game).key  # resolved here, the public entry; the probe takes the key
+    replies = _teacher_replies(key, adapters, seeds)
     if not replies:
         raise ValueError(f"the {game} teacher gave no reply to measure the reply budget on")
     counted = [(len(tokenizer(r, add_special_tokens=False).input_ids) + 1, r) for r in replies]
@@ -137,3 +124,22 @@ def reply_budget(
             )
         budget = requested
     return ReplyBudget(budget, needed, longest)
+
+
+def _teacher_replies(game: str, adapters: AdapterMap, seeds: tuple[int, ...]) -> set[str]:
+    """Every distinct reply the scripted teacher renders in a few probe episodes of ``game``."""
+
+    def teacher(seed: int, k: int) -> TeacherAgent:
+        # Only replies are measured, so the prompts carry no history and default sizes.
+        agent = training_agent(TeacherBackend(adapters), game, adapters, name="teacher", history=0)
+        return TeacherAgent(make_baseline("scripted", game, seed), agent)
+
+    episodes = play_episodes(game, teacher, seeds, _PROBE_STEPS)
+    return {
+        call.completion
+        for ep in episodes
+        for step in ep.result.steps
+        if (record := DecisionRecord.from_extras(step.extras)) is not None
+        for call in record.calls
+        if call.completion
+    }

@@ -47,12 +47,12 @@ from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import write_mcap
 from cosplay_agents.decision.agent import SkillAgent
-from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.games import GAMES
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.training.credit.groups import SnapshotRecorder
 from cosplay_agents.training.credit.rewards import ActionTakingWeights
 from cosplay_agents.training.credit.seat_groups import AECSnapshotRecorder
-from cosplay_agents.training.defaults import horizon, reply_budget
+from cosplay_agents.training.defaults import Horizon, horizon, reply_budget
 from cosplay_agents.training.optim.adapters import AdapterModel
 from cosplay_agents.training.optim.checkpoint import (
     latest_checkpoint,
@@ -61,9 +61,10 @@ from cosplay_agents.training.optim.checkpoint import (
 )
 from cosplay_agents.training.optim.distributed import DataParallel
 from cosplay_agents.training.optim.grpo import GRPOTrainer
-from cosplay_agents.training.optim.grpo_config import game_schedule
+from cosplay_agents.training.optim.grpo_config import GAME_SCHEDULES
 from cosplay_agents.training.optim.sft import SFTConfig, train_sft
 from cosplay_agents.training.plots import plot_run
+from cosplay_agents.training.rollout.agent import training_agent
 from cosplay_agents.training.rollout.chat import TrainerChatBackend
 from cosplay_agents.training.rollout.cold_start import cold_start_data
 from cosplay_agents.training.rollout.episodes import (
@@ -92,6 +93,31 @@ __all__ = [
 ]
 
 
+def _run_horizon(cfg: CoevolveConfig, log: Callable[[str], None]) -> Horizon:
+    """The run's horizon; the log says when it, or the env, is not the paper's protocol."""
+    run_horizon = horizon(cfg.game, cfg.max_steps)
+    if run_horizon.reduced:
+        log(
+            f"reduced horizon: {run_horizon.steps} steps of the env's "
+            f"{run_horizon.env_cap or 'rules-defined end'} (not the paper's protocol)"
+        )
+    if cfg.env_kwargs:
+        log(f"env settings {cfg.env_kwargs} (the paper's runs use the env defaults)")
+    return run_horizon
+
+
+def _load_model(cfg: CoevolveConfig, parallel: DataParallel | None) -> AdapterModel:
+    """The base model with the run's adapters, on this process's device."""
+    return AdapterModel.from_pretrained(
+        cfg.model,
+        names=cfg.adapters.names(),
+        settings=cfg.lora,
+        dtype=cfg.dtype,
+        device=str(parallel.device) if parallel is not None else cfg.device,
+        seed=cfg.seed,
+    )
+
+
 class _Run:
     """State of one run (built by :func:`coevolve`)."""
 
@@ -109,26 +135,12 @@ class _Run:
                 "--rollout-server with several training processes is not supported yet: "
                 "run the trainer in one process beside the server, or drop --rollout-server"
             )
-        schedule = game_schedule(cfg.game)
+        schedule = GAME_SCHEDULES[cfg.game]  # cfg.game is the key the config resolved
         self.iterations = cfg.iterations or schedule.total_steps
         self.interval = cfg.checkpoint_interval or schedule.checkpoint_interval
-        self.multiplayer = game_spec(cfg.game).multiplayer
-        self.horizon = horizon(cfg.game, cfg.max_steps)
-        if self.horizon.reduced:
-            log(
-                f"reduced horizon: {self.horizon.steps} steps of the env's "
-                f"{self.horizon.env_cap or 'rules-defined end'} (not the paper's protocol)"
-            )
-        if cfg.env_kwargs:
-            log(f"env settings {cfg.env_kwargs} (the paper's runs use the env defaults)")
-        self.model = AdapterModel.from_pretrained(
-            cfg.model,
-            names=cfg.adapters.names(),
-            settings=cfg.lora,
-            dtype=cfg.dtype,
-            device=str(self.parallel.device) if self.parallel is not None else cfg.device,
-            seed=cfg.seed,
-        )
+        self.multiplayer = GAMES[cfg.game].multiplayer
+        self.horizon = _run_horizon(cfg, log)
+        self.model = _load_model(cfg, self.parallel)
         self.reply = reply_budget(
             cfg.game, self.model.tokenizer, cfg.adapters, requested=cfg.max_new_tokens
         )
@@ -169,26 +181,21 @@ class _Run:
             "grpo": asdict(self.trainer.config),
         }
 
-    def agent(
-        self, bank: Any, seed: int, adapters: bool = True, greedy: bool = False
-    ) -> SkillAgent:
+    def agent(self, bank: SkillBank | None, seed: int, greedy: bool = False) -> SkillAgent:
         """The decision agent over the training model (``bank=None``: no skills).
 
-        ``greedy`` is evaluation's decoding (see :class:`TrainerChatBackend`).
+        ``greedy`` is evaluation's decoding (see :class:`TrainerChatBackend`); the prompt
+        budget is the backend's (the run's ``max_prompt_tokens``).
         """
-        cfg = self.cfg
-        return SkillAgent(
+        return training_agent(
             self.backend(greedy),
-            cfg.game,
-            bank=bank,
-            skills="bank" if bank is not None else "none",
-            use_adapters=adapters,
-            adapters=cfg.adapters,
-            max_tokens=self.reply.tokens,
-            max_view_chars=cfg.max_view_chars,
-            history=3,
-            seed=seed,
+            self.cfg.game,
+            self.cfg.adapters,
             name="cosplay-train",
+            bank=bank,
+            max_tokens=self.reply.tokens,
+            max_view_chars=self.cfg.max_view_chars,
+            seed=seed,
         )
 
     def current_bank(self) -> SkillBank | None:

@@ -12,7 +12,7 @@ from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.training.optim.adapters import LoraSettings
-from cosplay_agents.training.optim.grpo_config import game_schedule
+from cosplay_agents.training.optim.grpo_config import GAME_SCHEDULES
 from cosplay_envs.catalog import resolve_game
 
 __all__ = ["CoevolveConfig"]
@@ -177,7 +177,7 @@ class CoevolveConfig:
 
     def train_seeds(self, iteration: int) -> list[int]:
         """Training seeds of an iteration (disjoint from validation and evaluation seeds)."""
-        k = self.episodes_per_iteration or game_schedule(self.game).episodes_per_step
+        k = self.episodes_per_iteration or GAME_SCHEDULES[self.game].episodes_per_step
         seeds = [iteration * k + j for j in range(k)]
         if set(seeds) & (set(self.validation_seeds) | set(self.eval_seeds)):
             raise ValueError("training seeds overlap validation/evaluation seeds")

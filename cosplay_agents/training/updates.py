@@ -15,7 +15,7 @@ from cosplay_agents.core.adapters import BANK_FUNCTIONS
 from cosplay_agents.core.chat import ChatBackend
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Trajectory, read_mcap
-from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.games import GAMES
 from cosplay_agents.harness.run.episode import make_env
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.skills.pipeline import SkillBankAgent
@@ -120,10 +120,11 @@ def _action_groups(
     """Same-prompt groups of the action adapter (single-player or one seat's decisions)."""
     assert cfg.adapters.action is not None and cfg.lookahead is not None
     seed = derive_seed(cfg.seed, "groups", it)
-    env = make_env(game_spec(cfg.game), max_steps, cfg.env_kwargs)
+    spec = GAMES[cfg.game]  # cfg.game is the key the config resolved
+    env = make_env(spec, max_steps, cfg.env_kwargs)
     try:
         env.reset(seed=eps[0].seed)
-        if game_spec(cfg.game).multiplayer:
+        if spec.multiplayer:
             config = SeatGroupConfig(states=cfg.group_states, lookahead=cfg.lookahead)
             return seat_groups(
                 trainer, cfg.adapters.action, cfg.game, eps, env, contracts, config,

@@ -32,8 +32,13 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
-from cosplay_agents.decision.agent import SkillAgent
-from cosplay_agents.harness.games import AVALON_ROLES, DIPLOMACY_POWERS, game_spec
+from cosplay_agents.harness.games import (
+    AVALON_ROLES,
+    DIPLOMACY_POWERS,
+    GAMES,
+    GameSpec,
+    game_spec,
+)
 from cosplay_agents.harness.report.build import own_counts
 from cosplay_agents.harness.report.stats import Bounds, t_ci
 from cosplay_agents.harness.run.runner import run_suite
@@ -42,6 +47,7 @@ from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
 from cosplay_agents.training.optim.checkpoint import load_checkpoint
 from cosplay_agents.training.optim.grpo import GRPOTrainer
+from cosplay_agents.training.rollout.agent import training_agent
 from cosplay_agents.training.rollout.chat import TrainerChatBackend
 
 __all__ = [
@@ -99,6 +105,10 @@ def trained_agent(
 ) -> Any:
     """The decision agent of a saved run (the harness builds it as ``module:function``).
 
+    It is training's own agent (:func:`~cosplay_agents.training.rollout.agent.training_agent`)
+    with the run's sizes, decoding greedily with a frozen bank, named ``"cosplay"`` (a harness
+    record names the row by its label).
+
     Args:
         seed: the harness's policy seed (sampling seeds derive from it).
         game: the game key.
@@ -111,23 +121,26 @@ def trained_agent(
     adapters = AdapterMap.from_mapping(cfg.get("adapters") or {})
     dtype = str(cfg.get("dtype", "float32"))
     trainer = _trainer(cfg["model"], cfg["lora"], checkpoint, dtype, adapters)
-    skill_bank = None
-    if bank is not None and (Path(bank) / "bank.json").is_file():
-        skill_bank = SkillBank.from_dict(json.loads((Path(bank) / "bank.json").read_text()))
     budget = int(cfg["max_prompt_tokens"])
-    backend = TrainerChatBackend(trainer, max_prompt_tokens=budget, greedy=True)
-    return SkillAgent(
-        backend,
+    return training_agent(
+        TrainerChatBackend(trainer, max_prompt_tokens=budget, greedy=True),
         game,
-        bank=skill_bank,
-        skills="fixed" if skill_bank is not None else "none",
+        adapters,
+        name="cosplay",
+        bank=_saved_bank(bank),
+        frozen_bank=True,
         use_adapters=checkpoint is not None,
-        adapters=adapters,
         max_tokens=int(cfg["derived"]["reply_budget"]["tokens"]),
         max_view_chars=int(cfg["max_view_chars"]),
-        history=3,
         seed=seed,
     )
+
+
+def _saved_bank(checkpoint: str | None) -> SkillBank | None:
+    """The skill bank saved in ``checkpoint`` (``None``: no folder, or it saved no bank)."""
+    if checkpoint is None or not (Path(checkpoint) / "bank.json").is_file():
+        return None
+    return SkillBank.from_dict(json.loads((Path(checkpoint) / "bank.json").read_text()))
 
 
 def _best(run: Path) -> Path:
@@ -138,6 +151,11 @@ def _best(run: Path) -> Path:
     return run / "checkpoints" / f"iter-{int(it):04d}"
 
 
+#: Each row's checkpoint folders: whose adapters act and whose bank it plays with (``None``:
+#: the base model, or no skills).
+RowPlan = dict[str, tuple[Path | None, Path | None]]
+
+
 def ablation_suite(
     run_dir: str | Path,
     no_skills_run: str | Path | None = None,
@@ -146,10 +164,29 @@ def ablation_suite(
     """The harness suite of the seven rows (and the merged row) on the run's evaluation seeds."""
     run = Path(run_dir).resolve()
     cfg = json.loads((run / "config.json").read_text())
+    plan, row_runs = _row_plan(run, no_skills_run, merged_run)
+    agents = [
+        _row_agent(row, cfg["game"], row_runs.get(row, run), adapters, bank)
+        for row, (adapters, bank) in plan.items()
+    ]
+    return parse_suite(
+        {
+            "name": "ablation",
+            "agents": agents,
+            "games": {cfg["game"]: _suite_game(cfg)},
+            "concurrency": 1,
+        }
+    )
+
+
+def _row_plan(
+    run: Path, no_skills_run: str | Path | None, merged_run: str | Path | None
+) -> tuple[RowPlan, dict[str, Path]]:
+    """Every row's checkpoints, and the rows played from another run than ``run`` (its folder)."""
     ck = run / "checkpoints"
     sft, first, best = ck / "iter-0000", ck / "iter-0001", _best(run)
     grpo_ns = _best(Path(no_skills_run).resolve()) if no_skills_run else best
-    plan = {
+    plan: RowPlan = {
         "base": (None, None),
         "sft_no_skills": (sft, None),
         "sft_first_bank": (sft, first),
@@ -158,38 +195,46 @@ def ablation_suite(
         "grpo_first_bank": (best, first),
         "full": (best, best),
     }
-    other_runs = {}
+    row_runs = {}
     if no_skills_run:
-        other_runs["grpo_no_skills"] = Path(no_skills_run).resolve()
+        row_runs["grpo_no_skills"] = Path(no_skills_run).resolve()
     if merged_run:
         merged_best = _best(Path(merged_run).resolve())
         plan[MERGED_ROW[0]] = (merged_best, merged_best)
-        other_runs[MERGED_ROW[0]] = Path(merged_run).resolve()
-    agents = []
-    for row, (adapters, bank) in plan.items():
-        options: dict[str, Any] = {"game": cfg["game"], "run_dir": str(other_runs.get(row, run))}
-        if adapters is not None:
-            options["checkpoint"] = str(adapters)
-        if bank is not None:
-            options["bank"] = str(bank)
-        agents.append(
-            {
-                "name": "cosplay_agents.training.evaluate.ablation:trained_agent",
-                "label": row,
-                "options": options,
-            }
-        )
+        row_runs[MERGED_ROW[0]] = Path(merged_run).resolve()
+    return plan, row_runs
+
+
+def _row_agent(
+    row: str, game: str, run: Path, adapters: Path | None, bank: Path | None
+) -> dict[str, Any]:
+    """The harness agent entry of one row: :func:`trained_agent` with that row's folders."""
+    options: dict[str, Any] = {"game": game, "run_dir": str(run)}
+    if adapters is not None:
+        options["checkpoint"] = str(adapters)
+    if bank is not None:
+        options["bank"] = str(bank)
+    return {
+        "name": "cosplay_agents.training.evaluate.ablation:trained_agent",
+        "label": row,
+        "options": options,
+    }
+
+
+def _suite_game(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The suite's game entry: the run's evaluation seeds and horizon (and opponents).
+
+    ``cfg["game"]`` is the key the run resolved when it started.
+    """
     steps = cfg["derived"]["horizon"]["steps"]
     game: dict[str, Any] = {"seeds": list(cfg["eval_seeds"])}
     if steps is not None:
         game["max_steps"] = int(steps)
-    if game_spec(cfg["game"]).multiplayer:  # every seat in turn, against the fixed bots
+    if GAMES[cfg["game"]].multiplayer:  # every seat in turn, against the fixed bots
         game["opponents"] = str(cfg.get("validation_opponents") or "scripted")
         if cfg.get("env_kwargs"):
             game["env_kwargs"] = dict(cfg["env_kwargs"])
-    return parse_suite(
-        {"name": "ablation", "agents": agents, "games": {cfg["game"]: game}, "concurrency": 1}
-    )
+    return game
 
 
 def _cell(values: list[float], bounds: Bounds = (None, None), digits: int = 1) -> str:
@@ -239,43 +284,56 @@ def _fallback(records: list[dict[str, Any]]) -> str:
 def ablation_table(out_dir: str | Path, game: str, note: str = "", merged: bool = False) -> str:
     """Markdown table (rows x game, mean +- 95% CI of the return) from the harness records.
 
-    Avalon and Diplomacy get the paper's per-seat breakdown instead: the win rate (%) of the
-    agent per role it was dealt, or its final supply centres per power it played, each row
-    against the same fixed opponents (named under the table).
+    ``game`` is any name the game table accepts. Avalon and Diplomacy get the paper's
+    per-seat breakdown instead: the win rate (%) of the agent per role it was dealt, or its
+    final supply centres per power it played, each row against the same fixed opponents
+    (named under the table).
     """
     rows = dict(ROWS) | (dict([MERGED_ROW]) if merged else {})
     records = [r for r in _records(out_dir) if r["agent"] in rows]
-    key = game_spec(game).key
-    if key in ("avalon", "diplomacy"):
-        return _seat_table(records, key, rows, note)
+    spec = game_spec(game)  # resolved here, the public entry; the seat table takes the spec
+    if spec.key in ("avalon", "diplomacy"):
+        return _seat_table(records, spec, rows, note)
     lines = [f"| Model | {game} | fallback % | n |", "|---|---|---|---|"]
     for row, label in rows.items():
         mine = [r for r in records if r["agent"] == row]
-        cell = _cell([float(r["return"]) for r in mine], game_spec(game).bounds)
+        cell = _cell([float(r["return"]) for r in mine], spec.bounds)
         lines.append(f"| {label} | {cell} | {_fallback(mine)} | {len(mine)} |")
     text = "\n".join(lines) + "\n"
     return text + (f"\n{note}\n" if note else "")
 
 
-def _seat_table(records: list[dict[str, Any]], game: str, rows: dict[str, str], note: str) -> str:
-    """Per-role win rates (Avalon) or per-power supply centres (Diplomacy), rows x seats."""
-    if game == "avalon":
-        columns = list(AVALON_ROLES)
+#: What a seat table reads from a record: its column (role or power), and its value there.
+SeatReader = Callable[[dict[str, Any]], Any]
 
-        def column(rec: dict[str, Any]) -> str:
+
+def _seat_columns(game: str) -> tuple[list[str], SeatReader, SeatReader]:
+    """The columns of ``game``'s seat table and how a record is read: Avalon, else Diplomacy."""
+    if game == "avalon":
+
+        def role(rec: dict[str, Any]) -> str:
             return str(rec.get("outcome", {}).get("role", ""))
 
-        def value(rec: dict[str, Any]) -> float:
+        def won(rec: dict[str, Any]) -> float:
             return 100.0 * bool(rec.get("outcome", {}).get("won"))
-    else:
-        columns = list(DIPLOMACY_POWERS)
 
-        def column(rec: dict[str, Any]) -> str:
-            return str(rec.get("seat", ""))
+        return list(AVALON_ROLES), role, won
 
-        def value(rec: dict[str, Any]) -> float:
-            return float(rec.get("outcome", {}).get("centres", rec.get("score") or 0))
+    def power(rec: dict[str, Any]) -> str:
+        return str(rec.get("seat", ""))
 
+    def centres(rec: dict[str, Any]) -> float:
+        return float(rec.get("outcome", {}).get("centres", rec.get("score") or 0))
+
+    return list(DIPLOMACY_POWERS), power, centres
+
+
+def _seat_table(
+    records: list[dict[str, Any]], spec: GameSpec, rows: dict[str, str], note: str
+) -> str:
+    """Per-role win rates (Avalon) or per-power supply centres (Diplomacy), rows x seats."""
+    game = spec.key
+    columns, column, value = _seat_columns(game)
     what = "win rate % per role" if game == "avalon" else "final supply centres per power"
     lines = [
         f"| Model ({game}, {what}) | "
@@ -285,8 +343,7 @@ def _seat_table(records: list[dict[str, Any]], game: str, rows: dict[str, str], 
     ]
     for row, label in rows.items():
         mine = [r for r in records if r["agent"] == row]
-        bounds = game_spec(game).bounds
-        cells = [_cell([value(r) for r in mine if column(r) == c], bounds) for c in columns]
+        cells = [_cell([value(r) for r in mine if column(r) == c], spec.bounds) for c in columns]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {_fallback(mine)} | {len(mine)} |")
     opponents = sorted({str(o) for r in records for o in (r.get("opponents") or {}).values()})
     text = "\n".join(lines) + "\n"

@@ -14,14 +14,13 @@ in the selection format, so all five adapters have cold-start data.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.trajectory import Trajectory
-from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.training.optim.sft import SFTExample, examples_from_trajectories
+from cosplay_agents.training.rollout.agent import training_agent
 from cosplay_agents.training.rollout.bank_teacher import scripted_bank_examples
 from cosplay_agents.training.rollout.episodes import (
     TeacherAgent,
@@ -59,27 +58,7 @@ def teacher_seeds(episodes: int) -> list[int]:
 def cold_start_data(cfg: CoevolveConfig, max_steps: int | None) -> ColdStartData:
     """Play ``cfg.sft_episodes`` scripted-teacher episodes and turn them into SFT data."""
     seeds = teacher_seeds(cfg.sft_episodes)
-
-    def teacher(seed: int, k: int, bank: SkillBank | None = None) -> TeacherAgent:
-        agent = SkillAgent(
-            TeacherBackend(cfg.adapters),
-            cfg.game,
-            bank=bank,
-            skills="none" if bank is None else "bank",
-            use_adapters=True,
-            adapters=cfg.adapters,
-            max_view_chars=cfg.max_view_chars,
-            max_prompt_tokens=cfg.max_prompt_tokens,
-            history=3,
-            name="teacher",
-        )
-        return TeacherAgent(make_baseline("scripted", cfg.game, seed), agent)
-
-    episodes = play_episodes(cfg.game, teacher, seeds, max_steps, env_kwargs=cfg.env_kwargs)
-    trajectories = [
-        episode_trajectory(f"teacher-{e.seed}", cfg.game, e, "scripted") for e in episodes
-    ]
-    trajectories += recorded_trajectories(cfg.teacher_trajectories, cfg.game)
+    trajectories = _teacher_trajectories(cfg, seeds, max_steps)
     data = ColdStartData(examples_from_trajectories(trajectories, adapters=cfg.adapters))
     if cfg.skills:
         bank_examples, data.bank, data.bank_trajectories = scripted_bank_examples(
@@ -92,13 +71,39 @@ def cold_start_data(cfg: CoevolveConfig, max_steps: int | None) -> ColdStartData
             env_kwargs=cfg.env_kwargs,
         )
         data.examples += bank_examples
-        data.examples += _retrieval_examples(cfg, teacher, seeds, max_steps, data.bank)
+        data.examples += _retrieval_examples(cfg, seeds, max_steps, data.bank)
     return data
+
+
+def _teacher(cfg: CoevolveConfig, seed: int, bank: SkillBank | None = None) -> TeacherAgent:
+    """The scripted teacher answering the training agent's prompts (with ``bank``'s skills)."""
+    agent = training_agent(
+        TeacherBackend(cfg.adapters),
+        cfg.game,
+        cfg.adapters,
+        name="teacher",
+        bank=bank,
+        max_view_chars=cfg.max_view_chars,
+        max_prompt_tokens=cfg.max_prompt_tokens,  # the teacher's backend carries none
+    )
+    return TeacherAgent(make_baseline("scripted", cfg.game, seed), agent)
+
+
+def _teacher_trajectories(
+    cfg: CoevolveConfig, seeds: list[int], max_steps: int | None
+) -> list[Trajectory]:
+    """The teacher's episodes without a bank, then the recorded teacher trajectories."""
+    episodes = play_episodes(
+        cfg.game, lambda seed, k: _teacher(cfg, seed), seeds, max_steps, env_kwargs=cfg.env_kwargs
+    )
+    trajectories = [
+        episode_trajectory(f"teacher-{e.seed}", cfg.game, e, "scripted") for e in episodes
+    ]
+    return trajectories + recorded_trajectories(cfg.teacher_trajectories, cfg.game)
 
 
 def _retrieval_examples(
     cfg: CoevolveConfig,
-    teacher: Callable[[int, int, SkillBank | None], TeacherAgent],
     seeds: list[int],
     max_steps: int | None,
     bank: SkillBank | None,
@@ -112,7 +117,11 @@ def _retrieval_examples(
     if bank is None or not bank.active_skills():
         return []
     episodes = play_episodes(
-        cfg.game, lambda s, k: teacher(s, k, bank), seeds, max_steps, env_kwargs=cfg.env_kwargs
+        cfg.game,
+        lambda seed, k: _teacher(cfg, seed, bank),
+        seeds,
+        max_steps,
+        env_kwargs=cfg.env_kwargs,
     )
     trajectories = [
         episode_trajectory(f"teacher-bank-{e.seed}", cfg.game, e, "scripted") for e in episodes

@@ -38,7 +38,7 @@ from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.core.trajectory import Step, Trajectory, read_mcap
 from cosplay_agents.decision.state import rule_intention
 from cosplay_agents.harness.agents import make_agent
-from cosplay_agents.harness.games import game_spec
+from cosplay_agents.harness.games import GAMES
 from cosplay_agents.harness.run.episode import make_env, play_aec, play_gym
 from cosplay_agents.training.credit.reward_parts import satisfied_effects
 from cosplay_agents.training.credit.rewards import (
@@ -96,13 +96,13 @@ def rotating_seats(
     opponents: str,
     options: Mapping[str, Any] | None = None,
 ) -> SeatsFor:
-    """Seats of a multi-player episode of ``trained`` against a fixed agent.
+    """Seats of a multi-player episode of ``trained`` against a fixed agent in ``game`` (a key).
 
     Episode ``k`` gives the trained policy (``trained(seed, k)``) seat ``k mod n``, so a run
     of ``n`` episodes plays every seat once; every other seat is the harness agent
     ``opponents`` with ``options``, seeded per seat.
     """
-    seats = game_spec(game).seats
+    seats = GAMES[game].seats
 
     def seats_for(seed: int, k: int) -> tuple[dict[str, Any], list[str]]:
         mine = seats[k % len(seats)]
@@ -129,13 +129,14 @@ def play_episodes(
 ) -> list[Episode]:
     """Play one episode per seed through the harness loop (``policy_for(seed, k)`` builds it).
 
-    In a multi-player game every seat gets its own ``policy_for(derive_seed(seed, seat), k)``
-    (self-play: all seats trained) unless ``seats_for`` gives the seats' policies and which
-    of them are trained; ``max_steps`` then caps the decisions (``None``: the game's own end).
-    ``wrap`` wraps each fresh env (a snapshot recorder); an env with a ``snapshots`` list
-    leaves it on the episode.
+    ``game`` is the game key (a run resolves the name once, in its config). In a multi-player
+    game every seat gets its own ``policy_for(derive_seed(seed, seat), k)`` (self-play: all
+    seats trained) unless ``seats_for`` gives the seats' policies and which of them are
+    trained; ``max_steps`` then caps the decisions (``None``: the game's own end). ``wrap``
+    wraps each fresh env (a snapshot recorder); an env with a ``snapshots`` list leaves it on
+    the episode.
     """
-    spec = game_spec(game)
+    spec = GAMES[game]
     out = []
     for k, seed in enumerate(seeds):
         env = make_env(spec, max_steps if spec.kind == "gym" else None, dict(env_kwargs or {}))

@@ -1,7 +1,7 @@
 """The chat side of served rollouts: versioned adapter names, reply checks, the backend.
 
 A pushed adapter is served under a name that carries its version (``action_taking-v3``,
-:func:`served_name`); requests ask for the current one (:mod:`.rollout_server` pushes and
+:func:`served_name`); requests ask for the current one (:mod:`.server` pushes and
 knows which that is). :class:`ReplyCheck` judges each reply by the ``model`` it names:
 
 * the name asked for: accepted, and counted per served name (the run's records of who played);
