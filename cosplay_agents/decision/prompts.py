@@ -109,8 +109,8 @@ def annotate_options(view: str, options: Sequence[str]) -> tuple[str, list[str]]
 
     A view line describes option ``o`` when, stripped and without a leading integer id, it
     starts with ``o`` followed by ``:``, ``->`` or ``=`` (``rot0_col3: lines 0, new holes 0``,
-    ``9 ((1,1),(2,1)) -> 3``, ``up: legal, +0, 14 empty``); the longest such option wins and
-    the first line per option counts. Such lines leave the view (one note marks where they
+    ``9 ((1,1),(2,1)) -> 3``, ``up: merges 0, +0 points, 14 empty``); the longest such option
+    wins and the first line per option counts. Such lines leave the view (one note marks where they
     were) and the option's label becomes the line from the option's name on. Options without
     a line keep their bare name; a view without such lines is returned unchanged.
     """

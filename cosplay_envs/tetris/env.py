@@ -100,11 +100,18 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
     ``cosplay/Tetris-v0`` truncates after 200 steps (``max_episode_steps``).
 
     ## Info
-    ``valid_actions`` (names of legal placements), ``predicates``, ``score`` (cumulative score
-    under the chosen scoring), ``scoring``, ``nes_score``, ``lmgame_score`` (both tallies, so
-    results compare with either convention), ``lines``, ``level`` (lines // 10), ``pieces``,
-    ``current``, ``queue``, ``stack_height``, ``holes``, ``bumpiness``, ``lines_cleared``
-    (this step), ``illegal_actions`` (count so far) and, on an illegal step, ``illegal_reason``.
+    ``valid_actions`` (names of legal placements), ``action_effects`` (below), ``predicates``,
+    ``score`` (cumulative score under the chosen scoring), ``scoring``, ``nes_score``,
+    ``lmgame_score`` (both tallies, so results compare with either convention), ``lines``,
+    ``level`` (lines // 10), ``pieces``, ``current``, ``queue``, ``stack_height``, ``holes``,
+    ``bumpiness``, ``lines_cleared`` (this step), ``illegal_actions`` (count so far) and, on an
+    illegal step, ``illegal_reason``.
+
+    ``action_effects`` maps each name in ``valid_actions`` (same order) to what that placement
+    would do, computed by the rules (:func:`cosplay_envs.tetris.rules.preview_placements`) and
+    printed on its line of the text: ``{"lines": .., "new_holes": .., "height": ..}``, the rows
+    it clears, holes after minus holes before (negative when a clear uncovers a hole) and the
+    stack height after it and its clears, all ints; ``{}`` once the game is over.
 
     ## Predicates
     - ``holes`` (int), ``has_holes`` (bool): empty cells with a filled cell above them.
@@ -349,6 +356,7 @@ class TetrisEnv(gym.Env[dict[str, Any], np.int64]):
         predicates = view.predicates(game, previews)
         return {
             "valid_actions": [rules.ACTION_NAMES[a] for a in legal],
+            "action_effects": view.action_effects(previews),
             "predicates": predicates,
             "score": self._score,
             "scoring": self.scoring,

@@ -17,7 +17,7 @@ import numpy as np
 
 from cosplay_envs.tetris import rules
 
-__all__ = ["encode", "predicates", "render_text"]
+__all__ = ["action_effects", "encode", "predicates", "render_text"]
 
 
 def encode(game: rules.TetrisGame, size: int) -> np.ndarray:
@@ -31,6 +31,23 @@ def encode(game: rules.TetrisGame, size: int) -> np.ndarray:
     for slot, piece in enumerate([game.current, *game.queue]):
         numeric[base + slot * len(rules.PIECES) + piece] = 1
     return numeric
+
+
+def action_effects(previews: rules.Previews) -> dict[str, dict[str, int]]:
+    """``info["action_effects"]``: each legal placement's preview, keyed by its name.
+
+    The same numbers the text's placement lines print (``lines`` cleared, ``new_holes``,
+    stack ``height`` after), read off the previews the env computes anyway, in action-id
+    order like ``valid_actions``, as plain ints so the info stays JSON-safe.
+    """
+    legal = np.flatnonzero(previews.mask).tolist()
+    lines = previews.lines.tolist()
+    new_holes = previews.new_holes.tolist()
+    heights = previews.height_after.tolist()
+    return {
+        rules.ACTION_NAMES[a]: {"lines": lines[a], "new_holes": new_holes[a], "height": heights[a]}
+        for a in legal
+    }
 
 
 def predicates(game: rules.TetrisGame, previews: rules.Previews) -> dict[str, bool | int | str]:

@@ -37,6 +37,11 @@ _MASKS = [np.array(bits, dtype=np.int8) for bits in _LEGAL_BITS]
 _VALID = [
     tuple(n for n, ok in zip(rules.DIRECTIONS, bits, strict=True) if ok) for bits in _LEGAL_BITS
 ]
+#: (direction id, name) of each legal move, in action-id order: the keys of action_effects.
+_LEGAL_IDS = [
+    tuple((d, n) for d, (n, ok) in enumerate(zip(rules.DIRECTIONS, bits, strict=True)) if ok)
+    for bits in _LEGAL_BITS
+]
 _N_LEGAL = [len(v) for v in _VALID]
 _LEGAL_TEXT = [", ".join(v) if v else "none (game over)" for v in _VALID]
 
@@ -123,6 +128,13 @@ class TwentyFortyEightEnv(gym.Env):
 
     ## Info
     - ``valid_actions``: names of the legal moves, in action-id order;
+    - ``action_effects``: for each name in ``valid_actions`` (same order), what that slide
+      would do before the new tile spawns, computed by the rules
+      (:func:`cosplay_envs.twenty48.rules.slide_effects`, the same result as
+      :func:`~cosplay_envs.twenty48.rules.move`) and printed on its line of the text:
+      ``{"merges": .., "score": .., "empty": ..}``, the merges it makes (each turns two tiles
+      into one), the points they earn (the step's reward) and the empty cells right after the
+      slide; all ints, ``{}`` when the game is over;
     - ``predicates``: see below;
     - ``score``: cumulative merge score; ``step_score``: this step's reward;
     - ``max_tile``, ``empty_cells``: tile value and count of empty cells now;
@@ -140,8 +152,9 @@ class TwentyFortyEightEnv(gym.Env):
 
     ## Text format
     The board (tile values, ``.`` for empty), score, max tile, empty cells, and for each
-    direction whether it is legal, the merge score it would earn and the empty cells right
-    after the slide (before the new tile spawns). For the scenario
+    direction either that it is illegal or its ``action_effects``: the merges it would make,
+    the points they earn and the empty cells right after the slide (before the new tile
+    spawns). For the scenario
     ``{"board": [[2, 4, 8, 16], [0, 2, 8, 16], [0, 0, 2, 4], [0, 0, 0, 2]], "score": 60}``::
 
         2048 board (tile values, . = empty):
@@ -152,11 +165,11 @@ class TwentyFortyEightEnv(gym.Env):
         Score: 60
         Max tile: 16
         Empty cells: 6
-        Moves (merge score, empty cells after the slide):
-          up: legal, +48, 8 empty
+        Moves (tiles merged, points gained, empty cells after the slide):
+          up: merges 2, +48 points, 8 empty
           right: illegal (the board would not change)
-          down: legal, +48, 8 empty
-          left: legal, +0, 6 empty
+          down: merges 2, +48 points, 8 empty
+          left: merges 0, +0 points, 6 empty
         Legal moves: up, down, left
 
     ## Scenario format
@@ -292,6 +305,8 @@ class TwentyFortyEightEnv(gym.Env):
         #: Legal moves as a 4-bit index (bit 3 = up ... bit 0 = left) into the caches below.
         self._legal = (o[0][0] << 3) | (o[1][0] << 2) | (o[2][0] << 1) | o[3][0]
         self._empty = board.count(0)
+        #: Each move's (merges, points, empty after) or None: info's action_effects, the text.
+        self._effects = rules.slide_effects(board, o)
         self._text_cache: str | None = None
 
     def _observation(self) -> dict[str, Any]:
@@ -311,7 +326,7 @@ class TwentyFortyEightEnv(gym.Env):
             return self._text_cache
         b = self._board
         cell = _CELL_TEXT
-        o0, o1, o2, o3 = self._outcomes
+        e0, e1, e2, e3 = self._effects
         illegal = _ILLEGAL_TEXT
         # One f-string (a single BUILD_STRING) is about a third cheaper than %-formatting the
         # same text from a template, and this is most of a text-on step.
@@ -323,11 +338,11 @@ class TwentyFortyEightEnv(gym.Env):
             f"{cell[b[12]]}{cell[b[13]]}{cell[b[14]]}{cell[b[15]]}\n"
             f"Score: {self._score}\nMax tile: {_TILE_VALUES[self._top]}\n"
             f"Empty cells: {self._empty}\n"
-            "Moves (merge score, empty cells after the slide):\n"
-            f"{f'  up: legal, +{o0[1]}, {o0[2]} empty' if o0[0] else illegal[0]}\n"
-            f"{f'  right: legal, +{o1[1]}, {o1[2]} empty' if o1[0] else illegal[1]}\n"
-            f"{f'  down: legal, +{o2[1]}, {o2[2]} empty' if o2[0] else illegal[2]}\n"
-            f"{f'  left: legal, +{o3[1]}, {o3[2]} empty' if o3[0] else illegal[3]}\n"
+            "Moves (tiles merged, points gained, empty cells after the slide):\n"
+            f"{f'  up: merges {e0[0]}, +{e0[1]} points, {e0[2]} empty' if e0 else illegal[0]}\n"
+            f"{f'  right: merges {e1[0]}, +{e1[1]} points, {e1[2]} empty' if e1 else illegal[1]}\n"
+            f"{f'  down: merges {e2[0]}, +{e2[1]} points, {e2[2]} empty' if e2 else illegal[2]}\n"
+            f"{f'  left: merges {e3[0]}, +{e3[1]} points, {e3[2]} empty' if e3 else illegal[3]}\n"
             f"Legal moves: {_LEGAL_TEXT[self._legal]}"
         )
         self._text_cache = text
@@ -340,8 +355,13 @@ class TwentyFortyEightEnv(gym.Env):
         legal = self._legal
         can_up, can_right, can_down, can_left = _LEGAL_BITS[legal]
         max_tile = _TILE_VALUES[top]
+        effects = self._effects
         return {
             "valid_actions": list(_VALID[legal]),
+            "action_effects": {
+                name: {"merges": effects[d][0], "score": effects[d][1], "empty": effects[d][2]}
+                for d, name in _LEGAL_IDS[legal]
+            },
             "predicates": {
                 "max_tile": max_tile,
                 "max_tile_in_corner": top > 0

@@ -33,6 +33,7 @@ __all__ = [
     "SIZE",
     "UP",
     "Board",
+    "Effect",
     "Outcome",
     "empty_cells",
     "from_values",
@@ -44,6 +45,7 @@ __all__ = [
     "outcomes_small",
     "place",
     "result_board",
+    "slide_effects",
     "slide_line",
     "spawn",
     "to_values",
@@ -65,6 +67,9 @@ Line = tuple[int, int, int, int]
 #: the four result lines in that direction's reading order). A plain tuple because
 #: :func:`outcomes` builds four of them per board and speed is the point of this module.
 Outcome = tuple[bool, int, int, tuple[Line, Line, Line, Line]]
+#: What one legal slide does before the new tile spawns: (tiles merged, points gained,
+#: empty cells after the slide). See :func:`slide_effects`.
+Effect = tuple[int, int, int]
 
 
 class _Generator(Protocol):
@@ -223,6 +228,30 @@ def move(board: Board, direction: int) -> tuple[Board, int, bool]:
         )
     changed, score, _, results = outcomes(board)[direction]
     return result_board(direction, results), score, changed
+
+
+def slide_effects(
+    board: Board, moves: tuple[Outcome, Outcome, Outcome, Outcome] | None = None
+) -> tuple[Effect | None, Effect | None, Effect | None, Effect | None]:
+    """The :data:`Effect` of each move (up, right, down, left); ``None`` where it is illegal.
+
+    ``moves`` is ``outcomes(board)`` when the caller already has it (the env does, every
+    step), so this slides nothing: the points and the empty count are the outcome's, and the
+    merges follow from the empty count because every merge turns two tiles into one and
+    nothing else changes the number of tiles (two capped tiles do not merge, so they count
+    as no merge). The result is what :func:`move` would give, without building the boards.
+    """
+    (x0, s0, e0, _), (x1, s1, e1, _), (x2, s2, e2, _), (x3, s3, e3, _) = (
+        outcomes(board) if moves is None else moves
+    )
+    n = board.count(0)
+    # Written out, not a loop over the four: the env calls this on every step.
+    return (
+        (e0 - n, s0, e0) if x0 else None,
+        (e1 - n, s1, e1) if x1 else None,
+        (e2 - n, s2, e2) if x2 else None,
+        (e3 - n, s3, e3) if x3 else None,
+    )
 
 
 def empty_cells(board: Board) -> list[int]:

@@ -91,6 +91,55 @@ def test_scenario_info_and_predicates() -> None:
     assert "  rot1_col5: lines 0, new holes 0, height 5" in text
 
 
+def test_action_effects_of_a_line_clear_and_of_new_holes() -> None:
+    # Flat-down T (rot2) at column 1 drops its stem into the gap at (19, 2): row 19 clears
+    # and row 18 (column 0's cell and the T's top) falls to the floor, one high, no holes.
+    # T rot0 at column 0 rests on column 0's two cells and covers (18, 1), (18, 2) and
+    # (19, 2): three new holes, stack four high.
+    board = rows("#.........", "##.#######")
+    obs, info = TetrisEnv().reset(seed=0, options=scenario(board, "T"))
+    effects = info["action_effects"]
+    assert list(effects) == info["valid_actions"] and len(effects) == 34
+    assert effects["rot2_col1"] == {"lines": 1, "new_holes": 0, "height": 1}
+    assert effects["rot0_col0"] == {"lines": 0, "new_holes": 3, "height": 4}
+    # Only the placements that put a cell into (19, 2) clear; the upright T's keep a cell
+    # above the cleared row, so the stack is two high after them.
+    assert {name: e for name, e in effects.items() if e["lines"]} == {
+        "rot1_col2": {"lines": 1, "new_holes": 0, "height": 2},
+        "rot2_col1": {"lines": 1, "new_holes": 0, "height": 1},
+        "rot3_col1": {"lines": 1, "new_holes": 0, "height": 2},
+    }
+    for name, e in effects.items():  # the text prints the same numbers
+        line = f"  {name}: lines {e['lines']}, new holes {e['new_holes']}, height {e['height']}"
+        assert line in obs["text"].splitlines()
+    # A clear that uncovers two holes: vertical I in column 9 clears row 18 only.
+    board = rows("#########.", "..#######.")
+    _, info = TetrisEnv().reset(seed=0, options=scenario(board, "I"))
+    assert info["action_effects"]["rot1_col9"] == {"lines": 1, "new_holes": -2, "height": 3}
+
+
+def test_action_effects_keys_are_the_valid_actions_on_random_play() -> None:
+    env = TetrisEnv(text=False)
+    obs, info = env.reset(seed=7)
+    rng = np.random.default_rng(7)
+    games = 0
+    for _ in range(300):
+        effects = info["action_effects"]
+        assert list(effects) == info["valid_actions"]
+        assert all(type(v) is int for e in effects.values() for v in e.values())
+        best = max((e["lines"] for e in effects.values()), default=0)
+        assert best == info["predicates"]["best_lines"]
+        json.dumps(info)
+        legal = np.flatnonzero(obs["action_mask"])
+        if not legal.size:
+            assert effects == {}
+            obs, info = env.reset()
+            games += 1
+            continue
+        obs, *_, info = env.step(int(rng.choice(legal)))
+    assert games >= 1  # random play tops out, so the game-over info was checked too
+
+
 def test_single_line_reward_lmgame() -> None:
     env = TetrisEnv()
     env.reset(seed=0, options=scenario(rows("....######"), "I"))

@@ -190,3 +190,49 @@ def test_move_is_pure() -> None:
     for direction in itertools.chain(range(4), range(4)):
         rules.move(board, direction)
     assert board == snapshot
+
+
+def test_slide_effects_count_merges_points_and_empties() -> None:
+    # Left: row 0 merges 2+2 and 4+4 (+4 +8), row 1 cannot move; up cannot move anything.
+    board = rules.from_values([[2, 2, 4, 4], [8, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+    up, right, down, left = rules.slide_effects(board)
+    assert up is None
+    assert right == (2, 12, 13) and left == (2, 12, 13)
+    assert down == (0, 0, 11)  # 2 2 4 4 and the 8 fall to the bottom rows, nothing merges
+    assert rules.slide_effects(board, rules.outcomes(board)) == (up, right, down, left)
+
+
+def test_capped_tiles_count_as_no_merge() -> None:
+    cap = 1 << rules.MAX_EXPONENT
+    board = rules.from_values([[cap, cap, 0, 0]] + [[0] * 4] * 3)
+    up, right, down, left = rules.slide_effects(board)
+    assert (up, left) == (None, None)
+    assert right == (0, 0, 14) and down == (0, 0, 14)
+
+
+def merges_in(line: tuple[int, ...]) -> int:
+    """Merges a slide toward index 0 makes: equal neighbours pair from the front, below the cap."""
+    tiles = [e for e in line if e]
+    merges = i = 0
+    while i + 1 < len(tiles):
+        if tiles[i] == tiles[i + 1] and tiles[i] < rules.MAX_EXPONENT:
+            merges, i = merges + 1, i + 2
+        else:
+            i += 1
+    return merges
+
+
+def test_slide_effects_agree_with_move_on_random_boards() -> None:
+    """Each effect is what ``move`` gives, and the merges are counted line by line."""
+    rng = np.random.default_rng(4)
+    for n in range(400):
+        top = 18 if n % 4 == 0 else 12  # every fourth board takes the direct (slow) path
+        board = tuple(int(e) for e in rng.integers(0, top, 16) * (rng.random(16) < 0.7))
+        for direction, effect in enumerate(rules.slide_effects(board)):
+            after, score, changed = rules.move(board, direction)
+            if not changed:
+                assert effect is None
+                continue
+            lines = rules.LINES[direction]
+            merges = sum(merges_in(tuple(board[i] for i in line)) for line in lines)
+            assert effect == (merges, score, after.count(0)), (board, direction)

@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_envs.core import ScenarioError
+from cosplay_envs.twenty48 import rules
 from cosplay_envs.twenty48.env import TwentyFortyEightEnv
 
 GRID = [[2, 2, 0, 4], [0, 4, 4, 4], [2, 0, 2, 8], [2, 8, 0, 8]]
@@ -26,11 +27,11 @@ GRID_TEXT = """\
 Score: 100
 Max tile: 8
 Empty cells: 4
-Moves (merge score, empty cells after the slide):
-  up: legal, +28, 7 empty
-  right: legal, +32, 8 empty
-  down: legal, +28, 7 empty
-  left: legal, +32, 8 empty
+Moves (tiles merged, points gained, empty cells after the slide):
+  up: merges 3, +28 points, 7 empty
+  right: merges 4, +32 points, 8 empty
+  down: merges 3, +28 points, 7 empty
+  left: merges 4, +32 points, 8 empty
 Legal moves: up, right, down, left"""
 # Only "left" (merging the 2s) and "right" are legal; after "left" the board is full and
 # dead whichever tile spawns in the top-right corner (its neighbours are 16 and 32).
@@ -102,6 +103,60 @@ def test_scenario_text_and_predicates() -> None:
         "can_left": True,
         "game_over": False,
     }
+
+
+def test_action_effects_of_two_merging_pairs() -> None:
+    # Left and right merge 2+2 and 4+4 in row 0 (+4 +8); nothing can move up.
+    board = [[2, 2, 4, 4], [8, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]]
+    env = TwentyFortyEightEnv()
+    obs, info = env.reset(options=scenario(board))
+    assert info["valid_actions"] == ["right", "down", "left"]
+    assert info["action_effects"] == {
+        "right": {"merges": 2, "score": 12, "empty": 13},
+        "down": {"merges": 0, "score": 0, "empty": 11},
+        "left": {"merges": 2, "score": 12, "empty": 13},
+    }
+    assert list(info["action_effects"]) == info["valid_actions"]
+    moves = obs["text"].split("empty cells after the slide):\n", 1)[1].splitlines()[:4]
+    assert moves == [
+        "  up: illegal (the board would not change)",
+        "  right: merges 2, +12 points, 13 empty",
+        "  down: merges 0, +0 points, 11 empty",
+        "  left: merges 2, +12 points, 13 empty",
+    ]
+    _, reward, _, _, after = env.step(3)
+    assert reward == 12 and after["empty_cells"] == 13 - 1  # the spawn fills one of the 13
+
+
+def test_action_effects_leave_out_illegal_moves() -> None:
+    board = [[2, 4, 8, 16], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]]
+    _, info = TwentyFortyEightEnv().reset(options=scenario(board))
+    assert info["action_effects"] == {"down": {"merges": 0, "score": 0, "empty": 12}}
+    _, info = TwentyFortyEightEnv().reset(options=scenario(DEAD))
+    assert info["valid_actions"] == [] and info["action_effects"] == {}
+
+
+def test_action_effects_follow_the_rules_on_random_play() -> None:
+    """Keys are valid_actions in order; values are what rules.move does to the board."""
+    env = TwentyFortyEightEnv(text=False)
+    obs, info = env.reset(seed=21)
+    rng = np.random.default_rng(21)
+    for _ in range(400):
+        effects = info["action_effects"]
+        assert list(effects) == info["valid_actions"]
+        board = tuple(obs["observation"].reshape(-1).tolist())
+        for name, effect in effects.items():
+            after, score, changed = rules.move(board, rules.DIRECTIONS.index(name))
+            tiles_merged = after.count(0) - board.count(0)  # a merge makes one tile of two
+            assert changed and effect == {"merges": tiles_merged, "score": score,
+                                          "empty": after.count(0)}  # fmt: skip
+            assert all(type(v) is int for v in effect.values())
+        json.dumps(info)
+        legal = np.flatnonzero(obs["action_mask"])
+        if not legal.size:
+            obs, info = env.reset()
+            continue
+        obs, _, _, _, info = env.step(int(rng.choice(legal)))
 
 
 def test_legal_move_scores_and_spawns_one_tile() -> None:
