@@ -9,7 +9,7 @@ reference point against random play and LLM agents.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,10 +73,16 @@ def placement_features(
     shape = rules.SHAPES[piece][rotation]
     assert shape is not None
     landing = placed.landing_level + (shape.height - 1) / 2
-    padded_rows = np.pad(after, ((0, 0), (1, 1)), constant_values=1)
-    row_transitions = int(np.count_nonzero(np.diff(padded_rows, axis=1)))
-    padded_cols = np.pad(after, ((0, 1), (0, 0)), constant_values=1)
-    column_transitions = int(np.count_nonzero(np.diff(padded_cols, axis=0)))
+    # The walls and the floor are filled, so an empty edge cell beside one is a transition;
+    # counted directly rather than by padding the board (which doubled the cost of a call).
+    row_transitions = int(
+        np.count_nonzero(np.diff(after, axis=1))
+        + np.count_nonzero(after[:, 0] == 0)
+        + np.count_nonzero(after[:, -1] == 0)
+    )
+    column_transitions = int(
+        np.count_nonzero(np.diff(after, axis=0)) + np.count_nonzero(after[-1] == 0)
+    )
     new_heights = rules.column_heights(after)
     holes = rules.count_holes(after, new_heights)
     walls = np.concatenate([[rules.ROWS], new_heights, [rules.ROWS]])
@@ -118,21 +124,34 @@ class DellacheriePolicy:
             self.seed = seed
 
     def act(self, observation: Mapping[str, Any], info: Mapping[str, Any]) -> int:
-        """The legal placement whose resulting board scores highest."""
+        """The legal placement whose resulting board scores highest (the first on ties)."""
         numeric = np.asarray(observation["observation"])
         board = numeric[: rules.ROWS * rules.COLS].reshape(rules.ROWS, rules.COLS)
-        board = board.astype(np.uint8)
         piece = int(np.argmax(numeric[rules.ROWS * rules.COLS : rules.ROWS * rules.COLS + 7]))
-        heights = rules.column_heights(board)
         legal = np.flatnonzero(np.asarray(observation["action_mask"]))
         if legal.size == 0:
             return 0
         best_action, best_value = int(legal[0]), -np.inf
-        for action in legal:
-            features = placement_features(board, heights, piece, int(action))
-            if features is None:
-                continue
-            value = float(features.as_array() @ self.weights)
+        for action, value in self.placement_values(board, piece, legal).items():
             if value > best_value:
-                best_action, best_value = int(action), value
+                best_action, best_value = action, value
         return best_action
+
+    def placement_values(
+        self, board: np.ndarray, piece: int, actions: Iterable[int] | None = None
+    ) -> dict[int, float]:
+        """The weighted feature total of each legal placement (what :meth:`act` ranks).
+
+        Keyed by action id in the order of ``actions`` (default: all 40 ids, ascending);
+        illegal placements are left out. Public because the same numbers are the teacher's
+        judgement of every option a learner is offered, and they must be the ones the policy
+        itself maximises.
+        """
+        grid = np.asarray(board).reshape(rules.ROWS, rules.COLS).astype(np.uint8)
+        heights = rules.column_heights(grid)
+        values: dict[int, float] = {}
+        for action in range(rules.N_ACTIONS) if actions is None else actions:
+            features = placement_features(grid, heights, piece, int(action))
+            if features is not None:
+                values[int(action)] = float(features.as_array() @ self.weights)
+        return values

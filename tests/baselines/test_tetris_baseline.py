@@ -88,3 +88,19 @@ def test_scripted_clearly_beats_random() -> None:
 
 def test_scripted_is_deterministic() -> None:
     assert _play(DellacheriePolicy(), 9) == _play(DellacheriePolicy(seed=123), 9)
+
+
+def test_placement_values_are_what_act_ranks() -> None:
+    env = gym.make("cosplay/Tetris-v0")
+    board = [[0] * 10 for _ in range(17)] + [[1, 1, 0, 1, 1, 1, 0, 1, 1, 0]] * 3
+    state = {"board": board, "current": "J", "queue": list("TSZL")}
+    obs, info = env.reset(seed=0, options={"state": state})
+    policy = DellacheriePolicy()
+    piece = rules.piece_index("J")
+    values = policy.placement_values(np.array(board, dtype=np.uint8), piece)
+    assert [rules.ACTION_NAMES[a] for a in values] == info["valid_actions"]
+    best = max(values, key=lambda a: (values[a], -a))
+    assert policy.act(obs, info) == best
+    heights = rules.column_heights(np.array(board, dtype=np.uint8))
+    features = placement_features(np.array(board, dtype=np.uint8), heights, piece, best)
+    assert features is not None and values[best] == float(features.as_array() @ policy.weights)
