@@ -32,8 +32,9 @@ import gymnasium as gym
 from cosplay_agents.baselines.tetris import DellacheriePolicy
 from cosplay_agents.baselines.twenty48 import ExpectimaxPolicy
 from cosplay_agents.core.atomic import write_text_atomic
-from cosplay_agents.core.policy import Policy
+from cosplay_agents.core.policy import Policy, legal_action_ids
 from cosplay_envs.catalog import resolve_game
+from cosplay_envs.core import json_safe
 from cosplay_envs.tetris import rules as tetris_rules
 from cosplay_envs.twenty48 import rules as twenty48_rules
 
@@ -111,6 +112,13 @@ class LabelledState:
             ``None`` where the env gives none.
         values: the teacher's value of each action, aligned with ``valid_actions``.
         teacher: index of the best-valued action (the first of equal ones).
+        action_ids: the env action of each of ``valid_actions`` (the legal ids of the mask).
+        predicates: the env's ``info["predicates"]``, what the agent's state summary reads.
+        score: the env's ``info["score"]`` (None where it has none).
+
+    With ``action_ids``, ``predicates`` and ``score`` a state holds everything the decision
+    agent's option prompt is built from (:func:`cosplay_agents.decision.options.option_prompt`),
+    so training examples show exactly what the agent reads at that state.
     """
 
     game: str
@@ -122,6 +130,9 @@ class LabelledState:
     action_effects: dict[str, dict[str, int]] | None
     values: tuple[float, ...]
     teacher: int
+    action_ids: tuple[int, ...] = ()
+    predicates: dict[str, Any] | None = None
+    score: float | None = None
 
     def __post_init__(self) -> None:
         if not self.valid_actions:
@@ -153,6 +164,9 @@ class LabelledState:
                 "action_effects": self.action_effects,
                 "values": list(self.values),
                 "teacher": self.teacher,
+                "action_ids": list(self.action_ids),
+                "predicates": self.predicates,
+                "score": self.score,
             },
             allow_nan=False,
         )
@@ -191,6 +205,9 @@ class LabelledState:
             action_effects=effects,
             values=tuple(float(v) for v in values),
             teacher=_typed(data, "teacher", int),
+            action_ids=tuple(int(a) for a in _typed(data, "action_ids", list)),
+            predicates=data["predicates"],
+            score=None if data["score"] is None else float(data["score"]),
         )
 
 
@@ -211,10 +228,17 @@ def _typed(data: Mapping[str, Any], name: str, kind: type) -> Any:
 
 
 def _labelled(
-    key: str, env: Any, info: Mapping[str, Any], text: str, seed: int, step: int, source: str
+    key: str,
+    env: Any,
+    observation: Mapping[str, Any],
+    info: Mapping[str, Any],
+    seed: int,
+    step: int,
+    source: str,
 ) -> LabelledState | None:
     """The current state of ``env`` with its labels; ``None`` when no action is legal."""
     valid = tuple(str(name) for name in info["valid_actions"])
+    text = str(observation["text"])
     if not valid:
         return None
     values = action_values(key, env)
@@ -231,7 +255,14 @@ def _labelled(
     )
     ordered = tuple(values[name] for name in valid)
     best = max(range(len(ordered)), key=lambda i: (ordered[i], -i))
-    return LabelledState(key, seed, step, source, text, valid, copied, ordered, best)
+    ids = tuple(int(a) for a in legal_action_ids(observation))
+    score = info.get("score")
+    return LabelledState(
+        key, seed, step, source, text, valid, copied, ordered, best,
+        action_ids=ids,
+        predicates=json_safe(dict(info.get("predicates") or {})),
+        score=None if score is None else float(score),
+    )  # fmt: skip
 
 
 def collect_states(
@@ -275,7 +306,7 @@ def _play(
     step, done = 0, False
     while not done:
         if step % every == 0:
-            state = _labelled(key, env, info, str(observation["text"]), seed, step, source)
+            state = _labelled(key, env, observation, info, seed, step, source)
             if state is not None:
                 states.append(state)
         action = policy.act(observation, info)

@@ -1,0 +1,148 @@
+"""Examples per second of option-distribution SFT, by dtype and CPU threads, with peak memory.
+
+One epoch of :func:`~cosplay_agents.training.optim.choice.train_choice_sft` over
+``--examples`` decisions (chat prompts of ~``--prompt-tokens`` tokens ending in a list of
+lettered options, one-hot targets, batch 4) trains ``action_taking`` of the embedded
+SmolLM2-135M. Each configuration (float32 and bfloat16, where the CPU has bfloat16
+instructions, times each thread count) runs in a fresh process, so its peak RSS (the child's
+own ``ru_maxrss``) is the loaded model plus that training and nothing else; one warm-up step
+is left out of the timing. Issue 29's target is at most 0.5 s per example.
+
+    python benchmarks/choice_sft_speed.py                # SmolLM2-135M, ~1 minute
+    python benchmarks/choice_sft_speed.py --model tiny   # the tiny test model (float32 only)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+#: Issue 29's target: seconds of SFT per decision example.
+TARGET_SECONDS_PER_EXAMPLE = 0.5
+
+LINE = "Board: row 1 . . X X . . . . . . | row 2 . X X X X . X X . . | holes 2, height 7. "
+OPTIONS = "ABCDEFGH"
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def cpu_has_bfloat16() -> bool:
+    """Whether this CPU has native bfloat16 arithmetic (AVX-512 BF16 or AMX); Linux only.
+
+    Without it torch emulates bfloat16 on a CPU, which is slower than float32 and would
+    make the comparison say nothing about bfloat16 itself.
+    """
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "avx512_bf16" in flags or "amx_bf16" in flags
+
+
+def run_child(args: argparse.Namespace) -> dict[str, Any]:
+    """Load the model in ``args.dtype``, train one epoch; report time, loss and memory."""
+    import torch
+
+    from cosplay_agents.training.optim.adapters import AdapterModel
+    from cosplay_agents.training.optim.choice import ChoiceConfig, ChoiceExample, train_choice_sft
+
+    torch.set_num_threads(args.threads)
+    am = AdapterModel.from_pretrained(args.model, dtype=args.dtype)
+    loaded = _peak_mb()
+    tok = am.tokenizer
+    labels = []
+    for letter in OPTIONS:
+        ids = tok(letter, add_special_tokens=False).input_ids
+        if len(ids) != 1:
+            raise ValueError(f"option label {letter!r} is {len(ids)} tokens in this tokenizer")
+        labels.append(ids[0])
+    listing = " ".join(f"{letter}: drop at column {i}." for i, letter in enumerate(OPTIONS))
+
+    def prompt_ids(turn: int, lines: int) -> list[int]:
+        messages = [
+            {"role": "system", "content": "You play Tetris. Answer with one option letter."},
+            {"role": "user", "content": f"Turn {turn}. {LINE * lines}Options: {listing} Pick:"},
+        ]
+        prompt = tok.apply_chat_template(messages, add_generation_prompt=True, tokenize=True)
+        return prompt if isinstance(prompt, list) else list(prompt["input_ids"])
+
+    bare, per_line = len(prompt_ids(0, 0)), len(tok(LINE, add_special_tokens=False).input_ids)
+    lines = max(0, round((args.prompt_tokens - bare) / per_line))
+    examples = [  # the first one is the warm-up
+        ChoiceExample.one_hot(prompt_ids(i, lines), labels, i % len(OPTIONS))
+        for i in range(args.examples + 1)
+    ]
+    config = ChoiceConfig(epochs=1, batch_size=4)
+    train_choice_sft(am, "action_taking", examples[:1], config)
+    started = time.perf_counter()
+    losses = train_choice_sft(am, "action_taking", examples[1:], config)
+    seconds = time.perf_counter() - started
+    return {
+        "seconds": seconds,
+        "examples": args.examples,
+        "loaded_mb": loaded,
+        "loss": losses[0],
+        "prompt_tokens": len(examples[1].input_ids),
+    }
+
+
+def _child(args: argparse.Namespace, dtype: str, threads: int) -> dict[str, Any]:
+    command = [sys.executable, __file__, "--child", "--model", args.model,
+               "--examples", str(args.examples), "--prompt-tokens", str(args.prompt_tokens),
+               "--dtype", dtype, "--threads", str(threads)]  # fmt: skip
+    proc = subprocess.run(command, capture_output=True, text=True)
+    if proc.returncode != 0:  # killed for memory, most likely: say so, keep the other rows
+        return {"failed": f"exit {proc.returncode}: {proc.stderr.strip()[-300:]}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--model", default="smollm2", help="'smollm2' (embedded), 'tiny' or a folder")
+    p.add_argument("--examples", type=int, default=8, help="timed examples per configuration")
+    p.add_argument("--prompt-tokens", type=int, default=120)
+    p.add_argument("--dtypes", default="float32,bfloat16", help="comma-separated torch dtypes")
+    p.add_argument("--threads", default="1,2", help="comma-separated CPU thread counts")
+    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--dtype", default="float32", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.child:
+        args.threads = int(args.threads)
+        out = run_child(args)
+        out["peak_rss_mb"] = _peak_mb()
+        print(json.dumps(out))
+        return
+    dtypes = [d for d in args.dtypes.split(",") if d]
+    if "bfloat16" in dtypes and not cpu_has_bfloat16():
+        dtypes.remove("bfloat16")
+        print("bfloat16 left out: this CPU has no native bfloat16 (torch would emulate it)")
+    threads = [int(t) for t in args.threads.split(",") if t]
+    print(f"model={args.model} examples={args.examples} prompt~{args.prompt_tokens} tokens")
+    print(
+        f"{'dtype':9} {'threads':>7} {'prompt':>6} {'examples/s':>10} {'s/example':>9} "
+        f"{'loss':>7} {'peak RSS MB':>12}  target <= {TARGET_SECONDS_PER_EXAMPLE} s"
+    )
+    for dtype in dtypes:
+        for n in threads:
+            r = _child(args, dtype, n)
+            if "failed" in r:
+                print(f"{dtype:9} {n:7d} {r['failed']}")
+                continue
+            per = r["seconds"] / r["examples"]
+            met = "met" if per <= TARGET_SECONDS_PER_EXAMPLE else "missed"
+            print(
+                f"{dtype:9} {n:7d} {r['prompt_tokens']:6d} {1 / per:10.2f} {per:9.3f} "
+                f"{r['loss']:7.3f} {r['peak_rss_mb']:12.0f}  {met}"
+            )
+
+
+if __name__ == "__main__":
+    main()
