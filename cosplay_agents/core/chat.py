@@ -27,6 +27,7 @@ __all__ = [
     "ChatResult",
     "Message",
     "ModelNotFoundError",
+    "OptionChoice",
     "Usage",
     "UsageMeter",
     "GroupSampler",
@@ -122,6 +123,24 @@ class ChatResult:
     def choice(self) -> str | None:
         """The first sample's matched choice, or None."""
         return self.chosen[0] if self.chosen else None
+
+
+@dataclass(frozen=True)
+class OptionChoice:
+    """A pick among a prompt's lettered options, read off one next-token distribution.
+
+    Attributes:
+        index: the option picked (0 for ``A``), greedy or sampled.
+        logprobs: log-probability of each option under the model's next-token distribution
+            restricted to the option labels (temperature 1: the policy training acts on).
+        prompt_tokens: tokens in the prompt, chat template included.
+        cached_tokens: of those, how many came from a kept prefix instead of being run.
+    """
+
+    index: int
+    logprobs: tuple[float, ...]
+    prompt_tokens: int
+    cached_tokens: int = 0
 
 
 class UsageMeter:

@@ -43,6 +43,9 @@ class ChatRequest:
     adapter: str | None
     choices: list[str] | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
+    #: With options > 0 the request is a choice among that many lettered options, answered by
+    #: the backend's ``choose_option`` (one next-token distribution), not by a generated reply.
+    options: int = 0
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.chat import ChatBackend, ChatResult, UsageMeter
 from cosplay_agents.core.records import CallRecord, DecisionRecord
@@ -45,6 +47,7 @@ from cosplay_agents.decision.actions import (
 )
 from cosplay_agents.decision.budget import PromptBudget
 from cosplay_agents.decision.driver import ChatDriven, Decision
+from cosplay_agents.decision.options import option_prompt
 from cosplay_agents.decision.parsing import parse_choice, parse_intention
 from cosplay_agents.decision.prompts import (
     DEFAULT_VIEW_CHARS,
@@ -64,13 +67,18 @@ from cosplay_agents.decision.switching import SkillTracker, SwitchConfig
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_envs.catalog import resolve_game
 
-__all__ = ["SKILL_MODES", "ChatRequest", "SkillAgent"]
+__all__ = ["DECIDE_MODES", "SKILL_MODES", "ChatRequest", "SkillAgent"]
 
 #: ``"bank"``: use the bank (a path is re-read at every reset, so a co-evolving bank is seen);
 #: ``"fixed"``: a frozen copy taken once; ``"none"``: no skills at all (the ablation).
 SKILL_MODES = ("bank", "fixed", "none")
 
 _INTENTION_MODES = ("reply", "rules", "llm")
+
+#: ``"reply"``: the action is read from a generated reply (any backend); ``"option"``: it is
+#: the model's pick among lettered options, one next-token distribution
+#: (:mod:`cosplay_agents.decision.options`; a backend with ``choose_option``, i.e. local).
+DECIDE_MODES = ("reply", "option")
 
 #: How much of the env's text view (its first characters) joins the skill-retrieval query.
 #: The views open with the state (Tetris's board, piece and stack stats: 643 characters; 2048's
@@ -117,7 +125,10 @@ class SkillAgent(ChatDriven):
         adapters: which adapter serves each function (this agent asks for ``retrieval`` and
             ``action``); default: the paper's one adapter per function.
         intention: ``"reply"`` (the model states it in the action reply; one call per step),
-            ``"llm"`` (a separate base-model call, as in the paper), or ``"rules"``.
+            ``"llm"`` (a separate base-model call, as in the paper), or ``"rules"``. Default:
+            ``"reply"``, and ``"rules"`` with ``decide="option"`` (an option has no reply).
+        decide: one of :data:`DECIDE_MODES`: the action from a generated reply, or from the
+            model's distribution over lettered options (the Discrete games only).
         constrained: send the action options as ``choices`` so the backend constrains the
             reply (structured output / log-likelihood scoring) instead of free generation.
         top_k: skills shown to the model at a switch.
@@ -144,7 +155,8 @@ class SkillAgent(ChatDriven):
         skills: str = "bank",
         use_adapters: bool | str = "auto",
         adapters: AdapterMap = DEFAULT_ADAPTERS,
-        intention: str = "reply",
+        intention: str | None = None,
+        decide: str = "reply",
         constrained: bool = False,
         top_k: int = 3,
         switch: SwitchConfig | None = None,
@@ -161,8 +173,16 @@ class SkillAgent(ChatDriven):
             raise ValueError(f"skills must be one of {SKILL_MODES}, got {skills!r}")
         if use_adapters not in (True, False, "auto"):
             raise ValueError(f"use_adapters must be True, False or 'auto', got {use_adapters!r}")
+        if decide not in DECIDE_MODES:
+            raise ValueError(f"decide must be one of {DECIDE_MODES}, got {decide!r}")
+        if intention is None:
+            intention = "rules" if decide == "option" else "reply"
         if intention not in _INTENTION_MODES:
             raise ValueError(f"intention must be one of {_INTENTION_MODES}, got {intention!r}")
+        if decide == "option" and intention == "reply":
+            raise ValueError(
+                "decide='option' has no reply to state an intention in: use 'rules' or 'llm'"
+            )
         self.backend = backend
         self.game = resolve_game(game).key if game else ""
         self.skills_mode = skills
@@ -171,6 +191,7 @@ class SkillAgent(ChatDriven):
             raise TypeError(f"adapters must be an AdapterMap, got {type(adapters).__name__}")
         self.adapters = adapters
         self.intention_mode = intention
+        self.decide = decide
         self.constrained = constrained
         self.top_k = top_k
         self.switch_config = switch or SwitchConfig()
@@ -210,6 +231,8 @@ class SkillAgent(ChatDriven):
         """
         if seed is not None:
             self._seed = seed
+        # Orders each decision's options (decide="option"): its own seeded stream.
+        self._option_rng = np.random.default_rng(self._seed)
         if self.skills_mode == "bank" and self._bank_source is not None:
             self._bank = self._read_bank(self._bank_source)
         skills = [] if self.skills_mode == "none" or self._bank is None else None
@@ -350,6 +373,9 @@ class SkillAgent(ChatDriven):
         """Ask for the action with the action prompt and parse the reply (or fall back)."""
         skill = self.tracker.skill
         progress = self.tracker.progress(turn.predicates)
+        if self.decide == "option":
+            skill_text = skill_block(skill, progress) if skill is not None else ""
+            return (yield from self._ask_option(turn, intention, skill_text))
         context = {
             "summary": turn.summary.text,
             "intention": intention,
@@ -371,6 +397,28 @@ class SkillAgent(ChatDriven):
                 budget=self.budget,
             )
         )
+
+    def _ask_option(
+        self, turn: _Turn, intention: str, skill_text: str
+    ) -> Generator[ChatRequest, ChatResult, ActionChoice]:
+        """The action as the model's pick among the shuffled, merged options."""
+        messages, options = option_prompt(
+            turn.game,
+            turn.observation,
+            turn.info,
+            self._option_rng,
+            summary=turn.summary.text,
+            intention=intention,
+            skill_text=skill_text,
+        )
+        request = ChatRequest("action", messages, self._adapter("action"), options=len(options))
+        result = yield request
+        turn.calls.append(call_record(request, result))
+        k = options.labels.index(result.text)
+        return ActionChoice(
+            options.actions[k], options.names[k], "option", 0, result,
+            list(options.names), list(options.actions),
+        )  # fmt: skip
 
     def _adopt_stated_intention(
         self, choice: ActionChoice, intention: str, source: str

@@ -9,6 +9,9 @@
   (imported lazily; needs the ``local`` extra).
 - :class:`~cosplay_agents.llm.fake_server.FakeChatServer`: a scripted stdlib server for tests,
   with profiles that behave like real servers (``vllm``, ``transformers``, ``ollama``).
+- :mod:`~cosplay_agents.llm.options`: choice among lettered options from one next-token
+  distribution (:func:`option_logits`, :class:`PrefixCache`), which
+  :meth:`LocalBackend.choose_option` plays with and the choice trainers train.
 - :func:`make_backend`: ``"smollm2"``, ``"local:PATH"``, ``"openai:MODEL"``, ``"fake"``.
 - :func:`apreflight`: a server's reachability, model and structured output, before a run.
 - :func:`episode_ledger`: what the HTTP backends did for one episode (calls, retries, faults).
@@ -28,6 +31,7 @@ from cosplay_agents.core.chat import (
     ChatResult,
     Message,
     ModelNotFoundError,
+    OptionChoice,
     Usage,
     UsageMeter,
 )
@@ -41,6 +45,12 @@ from cosplay_agents.llm.openai_backend import (
     ModelMismatchWarning,
     OpenAIBackend,
 )
+from cosplay_agents.llm.options import (
+    OPTION_LABELS,
+    PrefixCache,
+    label_token_ids,
+    option_logits,
+)
 from cosplay_agents.llm.preflight import PreflightError, PreflightReport, apreflight
 from cosplay_agents.llm.stats import episode_ledger
 
@@ -50,6 +60,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "GENERIC_HTTP_OPTIONS",
+    "OPTION_LABELS",
     "PROFILES",
     "SPEC_FORMS",
     "AuthenticationError",
@@ -63,16 +74,20 @@ __all__ = [
     "ModelMismatchWarning",
     "ModelNotFoundError",
     "OpenAIBackend",
+    "OptionChoice",
     "PreflightError",
     "PreflightReport",
+    "PrefixCache",
     "ServerProfile",
     "Usage",
     "UsageMeter",
     "apreflight",
     "episode_ledger",
     "is_http_spec",
+    "label_token_ids",
     "make_backend",
     "match_choice",
+    "option_logits",
 ]
 
 

@@ -16,6 +16,12 @@ one forward pass over the prompt's key/value cache (:mod:`cosplay_agents.llm.log
 takes the best (or samples from the softmax of the scores at ``temperature > 0``). The reply
 can therefore never be outside ``choices``.
 
+Option choice (:meth:`LocalBackend.choose_option`) is cheaper still: the prompt ends with
+lettered options and one forward pass gives the next token's distribution over the letters
+(:mod:`cosplay_agents.llm.options`). A :class:`~cosplay_agents.llm.options.PrefixCache` per
+adapter keeps the last prompts' key/value caches, so a game's next decision runs only the
+tokens after what it shares with the previous one (the system message and instructions).
+
 torch, transformers and peft are imported only when a backend is built.
 """
 
@@ -37,6 +43,7 @@ from cosplay_agents.core.chat import (
     ChatResult,
     Message,
     ModelNotFoundError,
+    OptionChoice,
     Usage,
     UsageMeter,
     check_options,
@@ -44,6 +51,7 @@ from cosplay_agents.core.chat import (
 )
 from cosplay_agents.llm.embedded import ensure_embedded_model
 from cosplay_agents.llm.loglik import score_batch, score_tree
+from cosplay_agents.llm.options import PrefixCache, label_token_ids, option_logits
 
 __all__ = ["LocalBackend"]
 
@@ -67,12 +75,14 @@ class LocalBackend:
         model_path: a Hugging Face model folder (config, weights, tokenizer with a chat template).
         adapters: ``{name: folder}`` of PEFT adapters to load now (more via :meth:`load_adapter`).
         device: a torch device string.
-        dtype: torch dtype name for the weights; float32 is the fast and exact choice on CPU.
+        dtype: torch dtype name for the weights (``"float32"``, ``"bfloat16"``, ...).
         seed: seeds the backend's own generator, which supplies per-call seeds when a call
             gives none.
         max_batch: most sequences one forward pass holds (conversations x samples, or choices).
         choice_scoring: ``"sum"`` (log-probability of the whole reply) or ``"mean"`` (per token).
-        threads: torch intra-op threads (None leaves torch's setting alone).
+        threads: torch intra-op threads for the whole process (None leaves torch's setting).
+        prefix_slots: prompts whose key/value cache :meth:`choose_option` keeps per adapter
+            for the next call to reuse (0: none, every call runs its whole prompt).
     """
 
     def __init__(
@@ -87,6 +97,7 @@ class LocalBackend:
         choice_scoring: str = "sum",
         threads: int | None = None,
         name: str | None = None,
+        prefix_slots: int = 2,
     ) -> None:
         torch = _torch()
         from transformers import (  # optional `local` extra (torch), loaded on use
@@ -96,6 +107,10 @@ class LocalBackend:
 
         if choice_scoring not in ("sum", "mean"):
             raise ValueError(f"choice_scoring must be 'sum' or 'mean', got {choice_scoring!r}")
+        if not isinstance(getattr(torch, dtype, None), torch.dtype):
+            raise ValueError(f"dtype must name a torch dtype such as 'bfloat16', got {dtype!r}")
+        if isinstance(prefix_slots, bool) or not isinstance(prefix_slots, int) or prefix_slots < 0:
+            raise ValueError(f"prefix_slots must be an int >= 0, got {prefix_slots!r}")
         if not os.path.isdir(model_path):
             raise ModelNotFoundError(f"no model folder at {os.fspath(model_path)!r}")
         if threads is not None:
@@ -126,6 +141,9 @@ class LocalBackend:
         self._peft = False
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
+        self.prefix_slots = prefix_slots
+        self._prefix: dict[str | None, PrefixCache] = {}  # per adapter (None: the base model)
+        self._labels: dict[int, list[int]] = {}  # option count -> the labels' token ids
         vocab = self.tokenizer.get_vocab()
         ends = {self.tokenizer.eos_token_id, *(vocab[t] for t in END_OF_TURN if t in vocab)}
         self._stop_ids = sorted(i for i in ends if i is not None)
@@ -210,10 +228,61 @@ class LocalBackend:
             )
         return results
 
+    def choose_option(
+        self,
+        messages: Sequence[Message],
+        n_options: int,
+        *,
+        temperature: float = 0.0,
+        seed: int | None = None,
+        adapter: str | None = None,
+    ) -> OptionChoice:
+        """Pick one of the ``n_options`` lettered options the conversation's last message lists.
+
+        The prompt is the chat template with the generation prompt and nothing after it, so
+        the next token is the option's letter; its distribution restricted to the first
+        ``n_options`` labels is the policy. ``temperature=0`` takes the most likely option;
+        above 0 it samples from ``softmax(logits / temperature)`` with a generator seeded by
+        ``seed`` (or, when none is given, the next seed of the backend's own generator), so
+        the global torch RNG is neither read nor disturbed.
+        """
+        check_options(messages, 1, temperature, 1.0, 1, None)
+        labels = self._labels.get(n_options)
+        if labels is None:
+            labels = self._labels[n_options] = label_token_ids(self.tokenizer, n_options)
+        seed = seed if seed is not None else int(self._rng.integers(2**31))
+        ids = self.tokenizer(self._prompt(messages), add_special_tokens=False)["input_ids"]
+        torch = _torch()
+        start = time.perf_counter()
+        with self._lock, torch.inference_mode(), self._adapter(adapter):
+            cache = None
+            if self.prefix_slots:
+                cache = self._prefix.setdefault(adapter, PrefixCache(self.prefix_slots))
+            logits = option_logits(self.model, ids, labels, cache=cache).cpu()
+            cached = cache.last_reused if cache is not None else 0
+            logprobs = torch.log_softmax(logits, dim=0).tolist()
+            if temperature > 0:
+                probs = torch.softmax(logits / temperature, dim=0)
+                gen = torch.Generator().manual_seed(seed)
+                index = int(torch.multinomial(probs, 1, generator=gen)[0])
+            else:
+                index = int(logits.argmax())
+        self.meter.record(Usage(len(ids), 0, time.perf_counter() - start), adapter)
+        return OptionChoice(index, tuple(logprobs), len(ids), cached)
+
+    def clear_prefix_cache(self) -> None:
+        """Forget the prompts :meth:`choose_option` kept, and their memory.
+
+        Weights changed in place are noticed without this; it is for timing cold calls.
+        """
+        with self._lock:
+            self._prefix.clear()
+
     def close(self) -> None:
         """Drop the model so its memory can be freed."""
         with self._lock:
             self.model = None
+            self._prefix.clear()
 
     def count_tokens(self, messages: Sequence[Message]) -> int:
         """The prompt's exact token count (chat template included), for prompt budgets."""

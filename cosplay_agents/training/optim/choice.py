@@ -30,7 +30,6 @@ torch stream is never advanced and the same seed gives the same losses.
 
 from __future__ import annotations
 
-import inspect
 import math
 import operator
 from collections.abc import Iterable, Iterator, Sequence
@@ -40,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from cosplay_agents.llm.options import option_logits
 from cosplay_agents.training.optim.adapters import AdapterModel
 
 __all__ = [
@@ -210,32 +210,11 @@ class ChoiceConfig:
             raise ValueError(f"ChoiceConfig.kl_coef must be a number >= 0, got {self.kl_coef!r}")
 
 
-def _option_logits(model: Any, input_ids: Sequence[int], label_ids: Sequence[int]) -> Any:
-    """Next-token logits at the prompt's end restricted to ``label_ids``, shape ``[n]``.
-
-    A stand-in for ``cosplay_agents.llm.options.option_logits`` (the same computation, which
-    the backend's ``choose_option`` uses to play), to be replaced by it. The LM head runs at
-    the last position only where the model's forward accepts ``logits_to_keep``.
-    """
-    import torch  # optional `local` extra (torch), loaded on use
-
-    base = model.get_base_model() if hasattr(model, "get_base_model") else model
-    keep = (
-        {"logits_to_keep": 1}
-        if "logits_to_keep" in inspect.signature(base.forward).parameters
-        else {}
-    )
-    device = next(model.parameters()).device
-    ids = torch.as_tensor(list(input_ids), dtype=torch.long, device=device).unsqueeze(0)
-    logits = model(input_ids=ids, use_cache=False, **keep).logits
-    return logits[0, -1, torch.as_tensor(list(label_ids), dtype=torch.long, device=device)]
-
-
 def _log_probs(model: Any, example: ChoiceExample) -> Any:
     """Log-probabilities of ``example``'s options under ``model`` (float32, differentiable)."""
     import torch  # optional `local` extra (torch), loaded on use
 
-    logits = _option_logits(model, example.input_ids, example.label_ids)
+    logits = option_logits(model, example.input_ids, example.label_ids)  # as the backend plays
     return torch.log_softmax(logits.float(), dim=-1)
 
 

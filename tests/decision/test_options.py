@@ -1,0 +1,77 @@
+"""The option prompt: merged identical effects, a seeded shuffle, the exact text."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosplay_agents.decision.options import build_options, effect_text, option_messages
+
+EFFECTS = {
+    "rot0 col0": {"lines": 0, "new_holes": 1, "height": 4},
+    "rot0 col1": {"lines": 0, "new_holes": 0, "height": 4},
+    "rot1 col0": {"lines": 0, "new_holes": 1, "height": 4},
+    "rot1 col1": {"lines": 1, "new_holes": 0, "height": 3},
+}
+NAMES = list(EFFECTS)
+IDS = [0, 1, 10, 11]
+
+
+def test_identical_effects_merge_into_one_option_played_by_the_first() -> None:
+    options = build_options(NAMES, IDS, EFFECTS, rng=None)
+    assert options.labels == ("A", "B", "C")
+    assert options.names == ("rot0 col0", "rot0 col1", "rot1 col1")
+    assert options.actions == (0, 1, 11)
+    assert options.members == (("rot0 col0", "rot1 col0"), ("rot0 col1",), ("rot1 col1",))
+    assert options.index_of("rot1 col0") == 0
+    with pytest.raises(KeyError, match="rot9"):
+        options.index_of("rot9 col9")
+
+
+def test_the_shuffle_is_the_generator_s_and_only_the_generator_s() -> None:
+    many = {f"a{k}": {"v": k} for k in range(12)}
+    names, ids = list(many), list(range(12))
+    first = build_options(names, ids, many, np.random.default_rng(7))
+    again = build_options(names, ids, many, np.random.default_rng(7))
+    other = build_options(names, ids, many, np.random.default_rng(8))
+    assert first == again
+    assert first.actions != other.actions
+    assert sorted(first.actions) == ids  # a permutation: every action is offered once
+
+
+def test_without_effects_every_action_is_an_option_named_as_the_env_names_it() -> None:
+    options = build_options(["up", "left"], [0, 3], None, rng=None)
+    assert options.names == ("up", "left") and options.effects == (None, None)
+    text = option_messages("2048", options)[1]["content"]
+    assert "A: up\nB: left\n" in text
+
+
+def test_the_prompt_text_is_exact() -> None:
+    options = build_options(NAMES, IDS, EFFECTS, rng=None)
+    messages = option_messages(
+        "tetris", options, summary="stack 4, holes 0", intention="[SETUP] keep it flat"
+    )
+    assert messages[0] == {
+        "role": "system",
+        "content": "You play a game. Answer with the letter of one option.",
+    }
+    assert messages[1]["content"] == (
+        "Game: tetris.\n"
+        "State: stack 4, holes 0\n"
+        "Intention: [SETUP] keep it flat\n"
+        "Options:\n"
+        "A: lines 0, new holes 1, height 4\n"
+        "B: lines 0, new holes 0, height 4\n"
+        "C: lines 1, new holes 0, height 3\n"
+        "Answer with the letter of the best option."
+    )
+    assert effect_text({"merges": 2, "score": 8}) == "merges 2, score 8"
+
+
+def test_bad_input_is_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="at least one legal action"):
+        build_options([], [], None, rng=None)
+    with pytest.raises(ValueError, match="differ in length"):
+        build_options(["a", "b"], [0], None, rng=None)
+    with pytest.raises(ValueError, match="more than the 52 labels"):
+        build_options([f"a{k}" for k in range(53)], list(range(53)), None, rng=None)

@@ -1,0 +1,95 @@
+"""The constrained-choice recipe: examples show what the agent saw; train, save, play back."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("peft")
+
+from cosplay_agents.decision.agent import SkillAgent  # noqa: E402
+from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
+from cosplay_agents.training.optim.choice import ChoiceConfig  # noqa: E402
+from cosplay_agents.training.optim.models import tiny_causal_lm  # noqa: E402
+from cosplay_agents.training.option_recipe import (  # noqa: E402
+    OPTION_ADAPTER,
+    RECIPE_FILE,
+    OptionRecipe,
+    label_states,
+    option_examples,
+    play_option_agent,
+    train_option_adapter,
+)
+from cosplay_agents.training.rollout.teacher_values import collect_states  # noqa: E402
+
+pytestmark = pytest.mark.local
+
+RECIPE = OptionRecipe(
+    model="tiny",
+    train_seeds=(5, 6),
+    max_steps=6,
+    sft=ChoiceConfig(epochs=2, batch_size=4),
+    dtype="float32",
+)
+
+
+@pytest.fixture(scope="module")
+def tiny_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("tiny")
+    model, tokenizer = tiny_causal_lm(seed=0)
+    model.save_pretrained(folder)
+    tokenizer.save_pretrained(folder)
+    return folder
+
+
+def test_examples_show_exactly_what_the_option_agent_saw(tiny_folder: Path) -> None:
+    """The model's own play, labelled: each example's prompt is the agent's recorded prompt."""
+    backend = LocalBackend(tiny_folder)
+    agent = SkillAgent(backend, "tetris", skills="none", decide="option", seed=11)
+    states = collect_states("tetris", {"model": agent}, seeds=[11], max_steps=5)
+    examples = option_examples(states, backend.tokenizer, temperature=2.0, seed=11)
+    assert len(examples) == len(agent.records) == 5
+    for example, record in zip(examples, agent.records, strict=True):
+        text = backend.tokenizer.apply_chat_template(
+            record.prompt, add_generation_prompt=True, tokenize=False
+        )
+        assert (
+            list(example.input_ids)
+            == backend.tokenizer(text, add_special_tokens=False)["input_ids"]
+        )
+        assert len(example.label_ids) == len(record.options)
+    assert agent.counts["fallbacks"] == 0
+
+
+def test_soft_targets_are_distributions_that_sharpen_with_the_temperature() -> None:
+    states = label_states(RECIPE)
+    _, tokenizer = tiny_causal_lm(seed=0)
+    soft = option_examples(states, tokenizer, temperature=2.0, seed=0)
+    sharp = option_examples(states, tokenizer, temperature=1e-3, seed=0)
+    assert len(soft) == len(sharp) == len(states)
+    for warm, cold in zip(soft, sharp, strict=True):
+        assert warm.input_ids == cold.input_ids  # the same seed shuffles the same way
+        assert sum(warm.target) == pytest.approx(1.0) and min(warm.target) > 0
+        assert int(np.argmax(warm.target)) == int(np.argmax(cold.target))
+        assert max(cold.target) > 0.99 or sorted(cold.target)[-2] > 0.3  # one-hot, or a tie
+
+
+def test_train_save_and_play_back_the_adapter(tiny_folder: Path, tmp_path: Path) -> None:
+    summary = train_option_adapter(RECIPE, tmp_path)
+    saved = json.loads((tmp_path / RECIPE_FILE).read_text())
+    assert saved == summary and saved["examples"] == saved["states"] > 0
+    assert len(saved["sft_loss"]) >= 2
+    backend = LocalBackend(
+        tiny_folder, adapters={OPTION_ADAPTER: tmp_path / "adapters" / OPTION_ADAPTER}
+    )
+    rows = play_option_agent(backend, "tetris", [21, 22], 4, trained=True)
+    assert [r["seed"] for r in rows] == [21, 22]
+    for row in rows:
+        assert row["decisions"] == row["steps"] == 4 and row["fallbacks"] == 0
+        assert all(0 <= p < n for p, n in zip(row["picks"], row["options"], strict=True))
+    usage = backend.meter.drain()
+    assert OPTION_ADAPTER in usage["by_adapter"]
