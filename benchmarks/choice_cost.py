@@ -23,7 +23,6 @@ board, whose empty top rows repeat), so the prefix cache has something to reuse.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -31,11 +30,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from agent_episode import time_episode
 
 import cosplay_envs  # noqa: F401  (registers the envs)
 from cosplay_agents.baselines import make_baseline
 from cosplay_agents.decision import SkillAgent
-from cosplay_agents.harness.run.episode import play_gym
 from cosplay_agents.llm import OPTION_LABELS, LocalBackend
 from cosplay_envs.tetris import rules
 
@@ -143,16 +142,13 @@ def time_agent(backend: LocalBackend, decisions: int, threads: int) -> dict[str,
     """Today's path: the SkillAgent playing ``decisions`` moves with log-likelihood choice."""
     torch.set_num_threads(threads)
     agent = SkillAgent(backend, "tetris", seed=0, constrained=True)
-    env = gym.make(ENV_ID, max_episode_steps=decisions)
-    start = time.perf_counter()
-    try:
-        result = asyncio.run(play_gym(env, agent, seed=0))
-    finally:
-        env.close()
-    elapsed = time.perf_counter() - start
-    usage = agent.drain_usage()
-    n = max(1, result.decisions["player"])
-    return {"per_s": n / elapsed, "prompt": usage["prompt_tokens"] / n, "cached": 0.0, "n": n}
+    episode = time_episode(agent, ENV_ID, decisions)
+    return {
+        "per_s": episode.per_second,
+        "prompt": episode.per_decision("prompt_tokens"),
+        "cached": 0.0,
+        "n": episode.decisions,
+    }
 
 
 def main() -> None:

@@ -15,23 +15,17 @@ is left out of the timing. Issue 29's target is at most 0.5 s per example.
 from __future__ import annotations
 
 import argparse
-import json
-import resource
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from fresh_process import benchmark_parser, peak_rss_mb, print_child_row, run_row
 
 #: Issue 29's target: seconds of SFT per decision example.
 TARGET_SECONDS_PER_EXAMPLE = 0.5
 
 LINE = "Board: row 1 . . X X . . . . . . | row 2 . X X X X . X X . . | holes 2, height 7. "
 OPTIONS = "ABCDEFGH"
-
-
-def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def cpu_has_bfloat16() -> bool:
@@ -56,7 +50,7 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
 
     torch.set_num_threads(args.threads)
     am = AdapterModel.from_pretrained(args.model, dtype=args.dtype)
-    loaded = _peak_mb()
+    loaded = peak_rss_mb()
     tok = am.tokenizer
     labels = []
     for letter in OPTIONS:
@@ -95,30 +89,21 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _child(args: argparse.Namespace, dtype: str, threads: int) -> dict[str, Any]:
-    command = [sys.executable, __file__, "--child", "--model", args.model,
-               "--examples", str(args.examples), "--prompt-tokens", str(args.prompt_tokens),
-               "--dtype", dtype, "--threads", str(threads)]  # fmt: skip
-    proc = subprocess.run(command, capture_output=True, text=True)
-    if proc.returncode != 0:  # killed for memory, most likely: say so, keep the other rows
-        return {"failed": f"exit {proc.returncode}: {proc.stderr.strip()[-300:]}"}
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return run_row(__file__, ["--model", args.model, "--examples", str(args.examples),
+                              "--prompt-tokens", str(args.prompt_tokens),
+                              "--dtype", dtype, "--threads", str(threads)])  # fmt: skip
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default="smollm2", help="'smollm2' (embedded), 'tiny' or a folder")
-    p.add_argument("--examples", type=int, default=8, help="timed examples per configuration")
+    p = benchmark_parser(__doc__.split("\n")[0], "timed examples per configuration")
     p.add_argument("--prompt-tokens", type=int, default=120)
     p.add_argument("--dtypes", default="float32,bfloat16", help="comma-separated torch dtypes")
     p.add_argument("--threads", default="1,2", help="comma-separated CPU thread counts")
-    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--dtype", default="float32", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
         args.threads = int(args.threads)
-        out = run_child(args)
-        out["peak_rss_mb"] = _peak_mb()
-        print(json.dumps(out))
+        print_child_row(lambda: run_child(args))
         return
     dtypes = [d for d in args.dtypes.split(",") if d]
     if "bfloat16" in dtypes and not cpu_has_bfloat16():

@@ -16,51 +16,15 @@ free.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import time
 
-import gymnasium as gym
+from agent_episode import time_episode
+from skill_banks import tetris_bank
 
-import cosplay_envs  # noqa: F401  (registers the envs)
 from cosplay_agents.decision import SkillAgent
-from cosplay_agents.harness.run.episode import play_gym
 from cosplay_agents.llm import make_backend
-from cosplay_agents.skills.bank import EffectContract, Skill, SkillBank, SkillProtocol
 
 ENV_IDS = {"2048": "cosplay/2048-v0", "tetris": "cosplay/Tetris-v0", "candy": "cosplay/Candy-v0"}
-
-#: The Tetris bank's skills: id, name, summary, preconditions, contract (add, delete), plan.
-TETRIS_SKILLS = (
-    ("S0001", "clear_lines", "Complete rows and clear lines to lower the stack.",
-     ("can_clear_line",), ("lines:up",), ("can_clear_line",),
-     ("Drop the piece into the gap that completes a row", "Repeat")),
-    ("S0002", "dig_holes", "Uncover buried holes under the stack.",
-     ("has_holes",), (), ("has_holes",), ("Clear the rows above the holes",)),
-    ("S0003", "build_flat", "Stack pieces flat and keep a well open for a tetris.",
-     ("surface=flat", "not has_holes"), ("tetris_ready",), (),
-     ("Place pieces low and flat", "Leave the rightmost column empty")),
-)  # fmt: skip
-
-
-def tetris_bank() -> SkillBank:
-    """Three hand-written Tetris skills with distinct texts and contracts, for retrieval to rank.
-
-    The benchmark's own: what it measures with lives beside the measurement, so a change to a
-    test fixture cannot move its figures. The skills are those it has always used (the
-    decision tests' bank, category ``"test"`` included, since retrieval indexes the category).
-    """
-    skills = [
-        Skill(
-            skill_id,
-            name,
-            "test",
-            1,
-            SkillProtocol(summary, pre, plan, (), (), 4, "template"),
-            EffectContract(add, delete, 5, 0.5),
-        )
-        for skill_id, name, summary, pre, add, delete, plan in TETRIS_SKILLS
-    ]
-    return SkillBank(game="tetris", skills={s.skill_id: s for s in skills}, next_id=4)
 
 
 def run(backend, game: str, steps: int, constrained: bool, max_tokens: int) -> dict[str, float]:
@@ -69,22 +33,15 @@ def run(backend, game: str, steps: int, constrained: bool, max_tokens: int) -> d
     agent = SkillAgent(
         backend, game, bank=bank, seed=0, constrained=constrained, max_tokens=max_tokens
     )
-    env = gym.make(ENV_IDS[game], max_episode_steps=steps)
-    start = time.perf_counter()
-    try:
-        result = asyncio.run(play_gym(env, agent, seed=0))
-    finally:
-        env.close()
-    wall = time.perf_counter() - start
-    usage = agent.drain_usage()
-    n = max(1, result.decisions["player"])
+    episode = time_episode(agent, ENV_IDS[game], steps)
+    n = episode.decisions
     return {
         "decisions": n,
-        "per_s": n / wall,
-        "prompt_tokens": usage["prompt_tokens"] / n,
-        "calls": usage["calls"] / n,
-        "fallback_rate": usage["counts"]["fallbacks"] / n,
-        "illegal": result.illegal["player"],
+        "per_s": episode.per_second,
+        "prompt_tokens": episode.per_decision("prompt_tokens"),
+        "calls": episode.per_decision("calls"),
+        "fallback_rate": episode.usage["counts"]["fallbacks"] / n,
+        "illegal": episode.result.illegal["player"],
     }
 
 

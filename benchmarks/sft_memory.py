@@ -20,18 +20,12 @@ peak memory and the time differ. The ratio printed last is the old peak over the
 from __future__ import annotations
 
 import argparse
-import json
-import resource
-import subprocess
-import sys
 import time
 from typing import Any
 
+from fresh_process import benchmark_parser, peak_rss_mb, print_child_row, run_row
+
 LINE = "Board (rows top to bottom, 0 = empty): 2 4 8 16 | 0 2 4 8 | 0 0 2 4 | 0 0 0 2. "
-
-
-def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def run_child(args: argparse.Namespace) -> dict[str, Any]:
@@ -43,7 +37,7 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
 
     torch.set_num_threads(args.threads)
     am = AdapterModel.from_pretrained(args.model)
-    loaded = _peak_mb()
+    loaded = peak_rss_mb()
     tokens = len(am.tokenizer(LINE)["input_ids"])
     prompt = LINE * max(1, args.prompt_tokens // tokens)
     examples = [
@@ -68,32 +62,22 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _child(args: argparse.Namespace, minibatch: int, checkpointing: bool) -> dict[str, Any]:
-    command = [sys.executable, __file__, "--child", "--model", args.model,
-               "--examples", str(args.examples), "--batch", str(args.batch),
-               "--prompt-tokens", str(args.prompt_tokens), "--threads", str(args.threads),
-               "--minibatch", str(minibatch)]  # fmt: skip
-    command += ["--checkpointing"] if checkpointing else []
-    proc = subprocess.run(command, capture_output=True, text=True)
-    if proc.returncode != 0:  # killed for memory, most likely: say so, keep the other rows
-        return {"failed": f"exit {proc.returncode}: {proc.stderr.strip()[-300:]}"}
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    flags = ["--model", args.model, "--examples", str(args.examples), "--batch", str(args.batch),
+             "--prompt-tokens", str(args.prompt_tokens), "--threads", str(args.threads),
+             "--minibatch", str(minibatch)]  # fmt: skip
+    return run_row(__file__, flags + (["--checkpointing"] if checkpointing else []))
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default="smollm2", help="'smollm2' (embedded), 'tiny' or a folder")
-    p.add_argument("--examples", type=int, default=8)
+    p = benchmark_parser(__doc__.split("\n")[0])
     p.add_argument("--batch", type=int, default=4, help="examples per optimiser step")
     p.add_argument("--prompt-tokens", type=int, default=740)
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--minibatch", type=int, default=1, help=argparse.SUPPRESS)
     p.add_argument("--checkpointing", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        out = run_child(args)
-        out["peak_rss_mb"] = _peak_mb()
-        print(json.dumps(out))
+        print_child_row(lambda: run_child(args))
         return
     configs = {
         f"minibatch={args.batch} (old)": (args.batch, False),

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
-from decision_banks import tetris_bank
 
 import cosplay_envs  # noqa: F401  (registers the ids)
+from benchmarks.skill_banks import tetris_bank
 from cosplay_agents.core.loops import run_owning_loop
 from cosplay_agents.core.policy import RandomPolicy
 from cosplay_agents.core.records import DecisionRecord

@@ -7,9 +7,9 @@ import importlib.util
 
 import gymnasium as gym
 import pytest
-from decision_banks import tetris_bank
 
 import cosplay_envs  # noqa: F401  (registers the ids)
+from benchmarks.skill_banks import tetris_bank
 from cosplay_agents.decision import SkillAgent
 from cosplay_agents.harness.run.episode import play_gym
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from decision_banks import skill, tetris_bank
 
+from benchmarks.skill_banks import skill, tetris_bank
 from cosplay_agents.decision.retrieval import (
     BM25,
     RetrievalWeights,

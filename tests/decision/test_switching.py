@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from decision_banks import skill
 
+from benchmarks.skill_banks import skill
 from cosplay_agents.decision.conditions import SkillContext, evaluate, signed_holds
 from cosplay_agents.decision.switching import SkillTracker, SwitchConfig
 

@@ -10,59 +10,27 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("transformers")
 pytest.importorskip("peft")
 
+from tiny_llama import chatml_tokenizer, save_lora, save_tiny_llama  # noqa: E402
+
 from cosplay_agents.llm import ModelNotFoundError  # noqa: E402
 from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
 
 pytestmark = pytest.mark.local
 
-CHATML = (
-    "{% for m in messages %}<|im_start|>{{ m['role'] }}\n{{ m['content'] }}<|im_end|>\n"
-    "{% endfor %}{% if add_generation_prompt %}<|im_start|>assistant\n{% endif %}"
-)
 MSG = [{"role": "user", "content": "The board shows a 2 and a 4. Which way?"}]
 CHOICES = ["left", "right", "up", "down"]
 
 
 def build_tiny_model(folder):
-    from peft import LoraConfig, get_peft_model
-    from tokenizers import Tokenizer, models, pre_tokenizers, trainers
-    from transformers import LlamaConfig, LlamaForCausalLM, PreTrainedTokenizerFast
-
-    specials = ["<|endoftext|>", "<|im_start|>", "<|im_end|>"]
+    """A tiny random Llama, its tokenizer and two LoRA adapters (distinct weights), saved."""
     corpus = [f"move {d} to merge {2**i} tiles on the board" for i in range(12)
               for d in CHOICES] * 4  # fmt: skip
-    raw = Tokenizer(models.BPE())
-    raw.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
-    raw.train_from_iterator(
-        # Only the corpus's (ASCII) bytes: every token then decodes to whole characters.
-        corpus, trainers.BpeTrainer(vocab_size=400, special_tokens=specials),
-    )  # fmt: skip
-    from tokenizers import decoders
-
-    raw.decoder = decoders.ByteLevel()
-    tok = PreTrainedTokenizerFast(
-        tokenizer_object=raw, eos_token="<|im_end|>", pad_token="<|endoftext|>",
-        bos_token=None, chat_template=CHATML,
-    )  # fmt: skip
-    torch.manual_seed(0)
-    config = LlamaConfig(
-        vocab_size=len(tok), hidden_size=32, intermediate_size=64, num_hidden_layers=2,
-        num_attention_heads=4, num_key_value_heads=2, max_position_embeddings=256,
-        tie_word_embeddings=True, eos_token_id=tok.eos_token_id, pad_token_id=tok.pad_token_id,
-        bos_token_id=None,
-    )  # fmt: skip
-    model = LlamaForCausalLM(config)
-    base = folder / "base"
-    model.save_pretrained(base)
-    tok.save_pretrained(base)
+    # Only the corpus's (ASCII) bytes: every token then decodes to whole characters.
+    base = save_tiny_llama(folder, chatml_tokenizer(corpus, 400), 256)
     adapters = {}
     for i, name in enumerate(["action_taking", "skill_selection"]):
-        torch.manual_seed(100 + i)
-        lora = LoraConfig(r=4, lora_alpha=16, target_modules=["q_proj", "v_proj", "down_proj"],
-                          init_lora_weights=False)  # fmt: skip
-        peft_model = get_peft_model(LlamaForCausalLM.from_pretrained(base), lora)
-        adapters[name] = folder / name
-        peft_model.save_pretrained(adapters[name])
+        targets = ["q_proj", "v_proj", "down_proj"]
+        adapters[name] = save_lora(base, folder / name, seed=100 + i, target_modules=targets)
     return base, adapters
 
 

@@ -8,6 +8,8 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("transformers")
 pytest.importorskip("peft")
 
+from tiny_llama import chatml_tokenizer, save_lora, save_tiny_llama  # noqa: E402
+
 from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
 from cosplay_agents.llm.options import (  # noqa: E402
     OPTION_LABELS,
@@ -18,10 +20,6 @@ from cosplay_agents.llm.options import (  # noqa: E402
 
 pytestmark = pytest.mark.local
 
-CHATML = (
-    "{% for m in messages %}<|im_start|>{{ m['role'] }}\n{{ m['content'] }}<|im_end|>\n"
-    "{% endfor %}{% if add_generation_prompt %}<|im_start|>assistant\n{% endif %}"
-)
 SYSTEM = (
     "You play Tetris. Each turn you see the board and a list of placements, one per letter. "
     "Clear lines, avoid new holes and keep the stack low. Answer with the letter only."
@@ -38,53 +36,15 @@ def _messages(seed: int) -> list[dict[str, str]]:
     return [{"role": "system", "content": SYSTEM}, {"role": "user", "content": _options(seed)}]
 
 
-def _train_tokenizer(corpus, *, doubled_letter=None):
-    """A byte-level BPE trained offline; ``doubled_letter`` becomes two tokens after training."""
-    from tokenizers import Tokenizer, decoders, models, normalizers, pre_tokenizers, trainers
-    from transformers import PreTrainedTokenizerFast
-
-    raw = Tokenizer(models.BPE())
-    raw.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
-    trainer = trainers.BpeTrainer(
-        vocab_size=600, special_tokens=["<|endoftext|>", "<|im_start|>", "<|im_end|>"],
-        initial_alphabet=pre_tokenizers.ByteLevel.alphabet(),
-    )  # fmt: skip
-    raw.train_from_iterator(corpus, trainer)
-    raw.decoder = decoders.ByteLevel()
-    if doubled_letter is not None:  # the corpus never had it doubled, so no merge joins it
-        raw.normalizer = normalizers.Replace(doubled_letter, doubled_letter * 2)
-    return PreTrainedTokenizerFast(
-        tokenizer_object=raw, eos_token="<|im_end|>", pad_token="<|endoftext|>",
-        bos_token=None, chat_template=CHATML,
-    )  # fmt: skip
-
-
 CORPUS = [SYSTEM] * 4 + [_options(s) for s in range(20)]
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """A tiny random Llama with a trained tokenizer and one LoRA adapter, saved offline."""
-    from peft import LoraConfig, get_peft_model
-    from transformers import LlamaConfig, LlamaForCausalLM
-
     folder = tmp_path_factory.mktemp("tiny_options")
-    tok = _train_tokenizer(CORPUS)
-    torch.manual_seed(0)
-    config = LlamaConfig(
-        vocab_size=len(tok), hidden_size=32, intermediate_size=64, num_hidden_layers=2,
-        num_attention_heads=4, num_key_value_heads=2, max_position_embeddings=512,
-        tie_word_embeddings=True, eos_token_id=tok.eos_token_id, pad_token_id=tok.pad_token_id,
-        bos_token_id=None,
-    )  # fmt: skip
-    base = folder / "base"
-    LlamaForCausalLM(config).save_pretrained(base)
-    tok.save_pretrained(base)
-    torch.manual_seed(1)
-    lora = LoraConfig(r=4, lora_alpha=16, target_modules=["q_proj", "v_proj"],
-                      init_lora_weights=False)  # fmt: skip
-    get_peft_model(LlamaForCausalLM.from_pretrained(base), lora).save_pretrained(folder / "act")
-    return base, folder / "act"
+    base = save_tiny_llama(folder, chatml_tokenizer(CORPUS, 600, byte_alphabet=True), 512)
+    return base, save_lora(base, folder / "act", seed=1, target_modules=["q_proj", "v_proj"])
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +82,7 @@ def test_label_token_ids_refuses_bad_counts_and_two_token_labels(backend):
     for bad in (0, -1, 53, True):
         with pytest.raises(ValueError, match=r"n must be an int in 1\.\.52"):
             label_token_ids(backend.tokenizer, bad)
-    split = _train_tokenizer(CORPUS, doubled_letter="C")
+    split = chatml_tokenizer(CORPUS, 600, byte_alphabet=True, doubled_letter="C")
     assert label_token_ids(split, 2) == label_token_ids(backend.tokenizer, 2)
     with pytest.raises(ValueError, match="option label 'C' is 2 tokens"):
         label_token_ids(split, 3)

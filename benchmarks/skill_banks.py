@@ -1,4 +1,10 @@
-"""Small hand-written skill banks for the decision-agent tests."""
+"""The small hand-written skill banks the decision-agent benchmark and tests retrieve from.
+
+Defined here, beside the measurement, so a benchmark's figures move only when its bank does;
+the decision tests import the same bank (``from benchmarks.skill_banks import ...``) rather
+than keep a copy. No sibling imports, so it loads both as ``benchmarks.skill_banks`` (tests)
+and as ``skill_banks`` (a script run as ``python benchmarks/X.py``).
+"""
 
 from __future__ import annotations
 
@@ -19,13 +25,17 @@ def skill(
     pass_rate: float = 0.5,
     plan: tuple[str, ...] = ("Play the obvious move", "Keep going"),
 ) -> Skill:
-    """One skill with the given protocol and contract."""
+    """One skill with the given protocol and contract (category ``"test"``, version 1).
+
+    The category stays ``"test"``: retrieval indexes it, so changing it would move the
+    benchmark's figures and the retrieval tests' rankings.
+    """
     protocol = SkillProtocol(summary, pre, plan, success, abort, duration, "template")
     return Skill(skill_id, name, "test", 1, protocol, EffectContract(add, delete, 5, pass_rate))
 
 
 def tetris_bank() -> SkillBank:
-    """Three Tetris skills with distinct texts and contracts."""
+    """Three Tetris skills with distinct texts and contracts, for retrieval to rank."""
     skills = [
         skill(
             "S0001",
