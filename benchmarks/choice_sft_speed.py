@@ -45,11 +45,13 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
     """Load the model in ``args.dtype``, train one epoch; report time, loss and memory."""
     import torch
 
-    from cosplay_agents.training.optim.adapters import AdapterModel
+    from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
     from cosplay_agents.training.optim.choice import ChoiceConfig, ChoiceExample, train_choice_sft
 
     torch.set_num_threads(args.threads)
-    am = AdapterModel.from_pretrained(args.model, dtype=args.dtype)
+    am = AdapterModel.from_pretrained(
+        args.model, settings=LoraSettings(top_layers=args.top_layers), dtype=args.dtype
+    )
     loaded = peak_rss_mb()
     tok = am.tokenizer
     labels = []
@@ -91,6 +93,7 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
 def _child(args: argparse.Namespace, dtype: str, threads: int) -> dict[str, Any]:
     return run_row(__file__, ["--model", args.model, "--examples", str(args.examples),
                               "--prompt-tokens", str(args.prompt_tokens),
+                              "--top-layers", str(args.top_layers),
                               "--dtype", dtype, "--threads", str(threads)])  # fmt: skip
 
 
@@ -99,6 +102,9 @@ def main() -> None:
     p.add_argument("--prompt-tokens", type=int, default=120)
     p.add_argument("--dtypes", default="float32,bfloat16", help="comma-separated torch dtypes")
     p.add_argument("--threads", default="1,2", help="comma-separated CPU thread counts")
+    p.add_argument(
+        "--top-layers", type=int, default=0, help="LoRA in the last N layers only (0: all)"
+    )
     p.add_argument("--dtype", default="float32", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
@@ -110,7 +116,10 @@ def main() -> None:
         dtypes.remove("bfloat16")
         print("bfloat16 left out: this CPU has no native bfloat16 (torch would emulate it)")
     threads = [int(t) for t in args.threads.split(",") if t]
-    print(f"model={args.model} examples={args.examples} prompt~{args.prompt_tokens} tokens")
+    print(
+        f"model={args.model} examples={args.examples} prompt~{args.prompt_tokens} tokens "
+        f"top_layers={args.top_layers or 'all'}"
+    )
     print(
         f"{'dtype':9} {'threads':>7} {'prompt':>6} {'examples/s':>10} {'s/example':>9} "
         f"{'loss':>7} {'peak RSS MB':>12}  target <= {TARGET_SECONDS_PER_EXAMPLE} s"

@@ -29,7 +29,11 @@ from cosplay_agents.harness.run.progress import make_progress
 from cosplay_agents.harness.run.records import trajectory_path
 from cosplay_agents.harness.run.runner import run_suite
 from cosplay_agents.harness.suite.load import Suite, SuiteError, load_suite
-from cosplay_agents.harness.suite.overrides import label_llm_rows, merge_options
+from cosplay_agents.harness.suite.overrides import (
+    label_checkpoint_rows,
+    label_llm_rows,
+    merge_options,
+)
 from cosplay_agents.llm.preflight import PreflightError
 from cosplay_agents.skills import cli as skills_cli
 from cosplay_agents.training import cli as training_cli
@@ -87,6 +91,12 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="environment variable holding the server's key (default: none is sent); keys are "
         "never taken on the command line",
+    )
+    llm.add_argument(
+        "--checkpoint",
+        metavar="NAME|PATH",
+        help="play a trained agent: a packaged checkpoint (tetris) or a checkpoint folder; "
+        "its rows play only its game",
     )
     _llm_transport_flags(llm, "")
     _configure_opponents(p, default=None)
@@ -169,6 +179,7 @@ def _agent_llm_options(args: argparse.Namespace) -> dict[str, str | float | int]
         ("api_key_env", args.api_key_env),
         ("llm_timeout", args.llm_timeout),
         ("llm_retries", args.llm_retries),
+        ("checkpoint", getattr(args, "checkpoint", None)),
     )
     return {key: value for key, value in flags if value is not None}
 
@@ -194,9 +205,12 @@ def _bench_suite(args: argparse.Namespace) -> Suite:
         agent_options={"cosplay": llm_options} if llm_options else None,
         opponent_options=_opponent_options(args),
     )
-    if args.llm is None:
-        return suite
-    return replace(suite, agents=label_llm_rows(suite.agents, loaded.agents, args.llm))
+    if args.llm is not None:
+        suite = replace(suite, agents=label_llm_rows(suite.agents, loaded.agents, args.llm))
+    if args.checkpoint is not None:
+        labelled = label_checkpoint_rows(suite.agents, loaded.agents, args.checkpoint)
+        suite = replace(suite, agents=labelled)
+    return suite
 
 
 def _run_bench(args: argparse.Namespace) -> int:

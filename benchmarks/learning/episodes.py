@@ -38,6 +38,7 @@ from cosplay_agents.decision.options import build_options
 from cosplay_agents.harness.report.stats import t_ci
 from cosplay_agents.llm.embedded import ensure_embedded_model
 from cosplay_agents.llm.local_backend import LocalBackend
+from cosplay_agents.training.optim.adapters import LoraSettings
 from cosplay_agents.training.optim.choice import ChoiceConfig
 from cosplay_agents.training.option_recipe import (
     OPTION_ADAPTER,
@@ -193,6 +194,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--temperature", type=float, default=2.0, help="soft-target T")
     parser.add_argument("--epochs", type=int, default=1)
     parser.add_argument("--lr", type=float, default=2e-4)
+    parser.add_argument("--top-layers", type=int, default=10, help="LoRA in the last N layers")
     parser.add_argument("--dtype", default="bfloat16")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/learning-episodes"))
@@ -206,6 +208,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         max_steps=args.train_steps,
         target_temperature=args.temperature,
         sft=ChoiceConfig(epochs=args.epochs, batch_size=8, lr=args.lr),
+        lora=LoraSettings(top_layers=args.top_layers),
         dtype=args.dtype,
     )
     args.out.mkdir(parents=True, exist_ok=True)

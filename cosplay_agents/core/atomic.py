@@ -15,12 +15,19 @@ from __future__ import annotations
 
 import itertools
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["FILE_MODE", "atomic_path", "write_bytes_atomic", "write_text_atomic"]
+__all__ = [
+    "FILE_MODE",
+    "atomic_directory",
+    "atomic_path",
+    "write_bytes_atomic",
+    "write_text_atomic",
+]
 
 
 def _creation_mode() -> int:
@@ -115,3 +122,28 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, fsync: bool = 
     empty file under the final name; records written by the thousand may skip it.
     """
     return write_bytes_atomic(path, text.encode("utf-8"), fsync=fsync)
+
+
+@contextmanager
+def atomic_directory(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary folder beside ``target``; on success it replaces ``target``.
+
+    A previous ``target`` is moved aside first and deleted only after the new one is in place,
+    so at every instant one complete version exists under ``target`` or its ``.old`` sibling.
+    On an exception the temporary folder is removed and ``target`` is untouched.
+    """
+    final = Path(target)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = final.with_name(final.name + ".old")
+    if old.exists():
+        shutil.rmtree(old)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(tmp, final)
+    shutil.rmtree(old, ignore_errors=True)

@@ -15,6 +15,12 @@ one, no key is sent (the ``COSPLAY_LLM_BASE_URL`` / ``COSPLAY_LLM_API_KEY`` pair
 backend's per-request timeout and retries; :func:`preflight_cosplay` checks an
 ``openai:MODEL`` server before a run (see :mod:`cosplay_agents.llm.preflight`).
 
+``checkpoint`` (``--checkpoint NAME|PATH``) plays a trained agent
+(:mod:`cosplay_agents.decision.checkpoints`): its adapters are loaded into the local backend,
+its skill bank (if any) is the agent's, and the options it was trained with (``decide``,
+``skills``...) are fixed; an option that contradicts them is refused, as is a checkpoint that
+is corrupt, of another base model than ``llm``, or (:func:`cosplay_games`) of another game.
+
 Backends are shared: loading a local model takes seconds and hundreds of MB, and an HTTP
 client holds a connection pool, so every agent built with the same ``(llm, base_url,
 backend_options)`` in one process uses one backend. That is safe because each agent keeps its
@@ -34,7 +40,8 @@ from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS, AdapterMap
 from cosplay_agents.core.chat import BackendError, ChatBackend
-from cosplay_agents.decision.agent import _INTENTION_MODES, SKILL_MODES, SkillAgent
+from cosplay_agents.decision.agent import _INTENTION_MODES, DECIDE_MODES, SKILL_MODES, SkillAgent
+from cosplay_agents.decision.checkpoints import AgentCheckpoint, CheckpointError, load_checkpoint
 from cosplay_agents.decision.switching import SwitchConfig
 from cosplay_agents.llm.factory import SPEC_FORMS, is_http_spec, make_backend
 from cosplay_agents.llm.fake_server import FakeChatServer
@@ -47,6 +54,7 @@ __all__ = [
     "check_cosplay_options",
     "close_shared_backends",
     "cosplay_availability",
+    "cosplay_games",
     "make_cosplay_agent",
     "preflight_cosplay",
     "shared_backend",
@@ -55,6 +63,7 @@ __all__ = [
 #: Options of :func:`make_cosplay_agent` itself (the rest go to :class:`SkillAgent`).
 _FACTORY_OPTIONS = (
     "llm", "base_url", "api_key_env", "backend_options", "switch", "llm_timeout", "llm_retries",
+    "checkpoint",
 )  # fmt: skip
 #: The agent functions whose adapters the decision agent asks for.
 _FUNCTIONS = ("retrieval", "action")
@@ -207,7 +216,10 @@ def check_cosplay_options(options: Mapping[str, Any]) -> None:
             raise CosplayOptionError(
                 f"switch.{key}", f"unknown threshold (accepted: {', '.join(sorted(fields))})"
             )
+    if "checkpoint" in options:
+        _checked_checkpoint(options, game=None)
     choices = {
+        "decide": DECIDE_MODES,
         "skills": SKILL_MODES,
         "intention": _INTENTION_MODES,
         "use_adapters": (True, False, "auto"),
@@ -221,6 +233,30 @@ def check_cosplay_options(options: Mapping[str, Any]) -> None:
             isinstance(value, bool) or not isinstance(value, int) or value < 0
         ):
             raise CosplayOptionError(key, f"must be an integer >= 0, got {value!r}")
+
+
+def _checked_checkpoint(options: Mapping[str, Any], game: str | None) -> AgentCheckpoint:
+    """The verified checkpoint ``options`` name, refused if the other options contradict it."""
+    spec = options["checkpoint"]
+    if not isinstance(spec, str) or not spec:
+        raise CosplayOptionError("checkpoint", f"must be a name or a folder, got {spec!r}")
+    try:
+        checkpoint = load_checkpoint(spec, game=game, llm=options.get("llm", "smollm2"))
+    except CheckpointError as exc:
+        raise CosplayOptionError("checkpoint", str(exc)) from None
+    for key, value in checkpoint.agent_options.items():
+        if key in options and options[key] != value:
+            raise CosplayOptionError(
+                key, f"checkpoint {spec!r} was trained with {key} = {value!r}, not {options[key]!r}"
+            )
+    return checkpoint
+
+
+def cosplay_games(options: Mapping[str, Any]) -> tuple[str, ...] | None:
+    """The one game a checkpoint's agent plays, or None (no checkpoint: any game)."""
+    if "checkpoint" not in options:
+        return None
+    return (_checked_checkpoint(options, game=None).game,)
 
 
 def cosplay_availability(options: Mapping[str, Any]) -> str | None:
@@ -277,6 +313,7 @@ def make_cosplay_agent(
     llm_timeout: float | None = None,
     llm_retries: int | None = None,
     switch: Mapping[str, Any] | SwitchConfig | None = None,
+    checkpoint: str | None = None,
     **options: Any,
 ) -> SkillAgent:
     """A :class:`SkillAgent` for one seat of ``game`` (the harness's ``"cosplay"`` factory).
@@ -292,9 +329,21 @@ def make_cosplay_agent(
         llm_timeout: seconds one HTTP request may take (the backend's ``timeout``).
         llm_retries: retries of a transient HTTP fault (the backend's ``max_retries``).
         switch: switching thresholds, as a table of :class:`SwitchConfig` fields.
+        checkpoint: a trained agent to play (a packaged name or a folder; module docstring).
         **options: :class:`SkillAgent` keywords (``bank``, ``skills``, ``use_adapters``,
             ``intention``, ``constrained``, ``top_k``, ``temperature``, ``max_tokens``...).
     """
+    if checkpoint is not None:
+        trained = _checked_checkpoint({**options, "llm": llm, "checkpoint": checkpoint}, game)
+        adapters = {name: str(path) for name, path in trained.adapters.items()}
+        backend_options = {
+            **trained.backend_options,
+            **(backend_options or {}),
+            "adapters": adapters,
+        }
+        options = {**options, **trained.agent_options}
+        if trained.bank is not None:
+            options.setdefault("bank", str(trained.bank))
     backend = _backend(
         llm, base_url, _api_key(api_key, api_key_env), backend_options, llm_timeout, llm_retries
     )

@@ -8,15 +8,19 @@ for training alike:
 
 * **One option per distinct effect.** Where the env describes each legal action's immediate
   effect (``info["action_effects"]``, computed by its rules and documented on its env card),
-  an option is printed as that effect (``lines 0, new holes 0, height 5``), and legal actions
-  whose effects are identical are merged into one option, played by the first of them in
-  ``valid_actions`` order: the model could not tell them apart, so a label between them would
-  be noise. Without effects, each legal action is an option named as the env names it.
+  an option is printed as that effect (``A: 0, 0, 5`` under the header ``Options (lines, new
+  holes, height):``), and legal actions whose effects are identical are merged into one
+  option, played by the first of them in ``valid_actions`` order: the model could not tell
+  them apart, so a label between them would be noise. Without effects, each legal action is
+  an option named as the env names it.
 * **No position to learn.** The options' order is shuffled per decision with the agent's own
   seeded generator: a model that learned "pick A" (the base model's habit) or "pick the last"
   gains nothing, and training examples built with another generator shuffle the same way.
-* **Short.** The state summary's first line, the intention and the active skill's line, then
-  the options: a few hundred tokens at most, instead of the reply prompt's full view.
+* **Short.** The score and the game's first summary fields (:data:`STATE_FIELDS` of them),
+  the intention and the active skill's line, then the options; the fixed instructions are
+  the system message, which every prompt shares (the prefix cache keeps it). About 100-200
+  tokens, against ~900 for the reply prompt's full view: the cost of a decision and of an SFT
+  example grows with it (``benchmarks/choice_cost.py`` prints both).
 """
 
 from __future__ import annotations
@@ -30,9 +34,26 @@ import numpy as np
 from cosplay_agents.core.policy import legal_action_ids
 from cosplay_agents.llm.options import OPTION_LABELS
 
-__all__ = ["OptionList", "build_options", "effect_text", "option_messages", "option_prompt"]
+__all__ = [
+    "OPTION_SYSTEM",
+    "STATE_FIELDS",
+    "OptionList",
+    "build_options",
+    "effect_columns",
+    "option_messages",
+    "option_prompt",
+]
 
-OPTION_SYSTEM = "You play a game. Answer with the letter of one option."
+OPTION_SYSTEM = (
+    "You play a game. Each option is one legal move and what it would do. "
+    "Answer with the letter of the best option."
+)
+
+#: How many ``|``-separated fields of the state summary's first line the prompt keeps: the
+#: score and the game's two lead predicates (``decision.state.GAME_KEYS``: Tetris stack
+#: height and holes, 2048 largest tile and empty cells). The rest of the summary repeats what
+#: the options print, at ~100 tokens a decision.
+STATE_FIELDS: int = 3
 
 
 @dataclass(frozen=True)
@@ -64,9 +85,19 @@ class OptionList:
         raise KeyError(f"{name!r} is not among the options' actions")
 
 
-def effect_text(effect: Mapping[str, int]) -> str:
-    """An effect as the prompt prints it: ``lines 0, new holes 0, height 5``."""
-    return ", ".join(f"{key.replace('_', ' ')} {value}" for key, value in effect.items())
+def effect_columns(effects: Sequence[Mapping[str, int] | None]) -> tuple[str, ...] | None:
+    """The effect keys every option shares, in order, or None where any option lacks them.
+
+    Printed once as the options' header (``Options (lines, new holes, height):``) so each
+    option line is only its numbers (``A: 0, 1, 4``): about half the tokens of naming every
+    number on every line, for the same information.
+    """
+    if not effects or any(effect is None for effect in effects):
+        return None
+    keys = tuple(effects[0])  # type: ignore[arg-type]
+    if any(tuple(effect) != keys for effect in effects):  # type: ignore[arg-type]
+        return None
+    return keys
 
 
 def build_options(
@@ -121,22 +152,30 @@ def option_messages(
 ) -> list[dict[str, str]]:
     """The option prompt: the state, the intention, the skill, then one line per option.
 
-    The state is the summary's first line: its ``changed:`` line is left out, since each
-    option already says what that move would change, and it would make every prompt differ
-    from its predecessor early (the prefix cache reuses what consecutive prompts share).
+    The state is the first :data:`STATE_FIELDS` fields of the summary's first line: its
+    ``changed:`` line is left out, since each option already says what that move would
+    change, and it would make every prompt differ from its predecessor early (the prefix
+    cache reuses what consecutive prompts share).
     """
     lines = [f"Game: {game}."]
-    state = summary.splitlines()[0] if summary else ""
+    first = summary.splitlines()[0] if summary else ""
+    state = " | ".join(first.split(" | ")[:STATE_FIELDS]) if first else ""
     if state:
         lines.append(f"State: {state}")
     if intention:
         lines.append(f"Intention: {intention}")
     if skill_text:
         lines.append(skill_text.strip())
-    lines.append("Options:")
-    for label, name, effect in zip(options.labels, options.names, options.effects, strict=True):
-        lines.append(f"{label}: {effect_text(effect) if effect is not None else name}")
-    lines.append("Answer with the letter of the best option.")
+    columns = effect_columns(options.effects)
+    if columns is None:
+        lines.append("Options:")
+        pairs = zip(options.labels, options.names, strict=True)
+        lines += [f"{label}: {name}" for label, name in pairs]
+    else:
+        lines.append(f"Options ({', '.join(key.replace('_', ' ') for key in columns)}):")
+        for label, effect in zip(options.labels, options.effects, strict=True):
+            numbers = ", ".join(str(effect[key]) for key in columns)  # type: ignore[index]
+            lines.append(f"{label}: {numbers}")
     return [
         {"role": "system", "content": OPTION_SYSTEM},
         {"role": "user", "content": "\n".join(lines)},

@@ -12,7 +12,9 @@ suite is loaded (raising :class:`OptionError` naming the option), and an
 fails on a typo before any episode runs and an agent without its extra is skipped loudly
 instead of failing every episode. An awaitable ``preflight(options)`` checks what the agent
 depends on outside this process (a model server) before the run's first episode, raising
-with one clear message, or returns a line saying what it found.
+with one clear message, or returns a line saying what it found. ``games(options)`` names the
+only games an agent with those options can play (a trained checkpoint's game), or None: the
+suite then plays it on those alone, and refuses an entry that lists another.
 
 ``"cosplay"`` is the LLM decision agent (:mod:`cosplay_agents.decision`); it is registered
 here lazily: nothing of it (and no torch) is imported until a cosplay agent is checked or built.
@@ -31,6 +33,7 @@ from cosplay_agents.core.policy import Policy
 from cosplay_agents.decision.factory import (
     check_cosplay_options,
     cosplay_availability,
+    cosplay_games,
     make_cosplay_agent,
     preflight_cosplay,
 )
@@ -39,6 +42,7 @@ __all__ = [
     "AgentFactory",
     "OptionError",
     "agent_availability",
+    "agent_games",
     "agent_names",
     "agent_preflight",
     "check_agent_name",
@@ -59,11 +63,14 @@ OptionCheck = Callable[[Mapping[str, Any]], None]
 Availability = Callable[[Mapping[str, Any]], "str | None"]
 #: ``preflight(options)``: raises when a run cannot work; else what it found, or ``None``.
 Preflight = Callable[[Mapping[str, Any]], Awaitable["str | None"]]
+#: ``games(options)``: the only game keys the agent can play with ``options``, or ``None``.
+GamesHook = Callable[[Mapping[str, Any]], "tuple[str, ...] | None"]
 
 _REGISTRY: dict[str, AgentFactory] = {}
 _CHECKS: dict[str, OptionCheck] = {}
 _AVAILABLE: dict[str, Availability] = {}
 _PREFLIGHTS: dict[str, Preflight] = {}
+_GAMES: dict[str, GamesHook] = {}
 
 
 class OptionError(ValueError):
@@ -83,6 +90,7 @@ def register_agent(
     check: OptionCheck | None = None,
     available: Availability | None = None,
     preflight: Preflight | None = None,
+    games: GamesHook | None = None,
 ) -> None:
     """Make ``name`` usable in suites and on the command line.
 
@@ -93,6 +101,7 @@ def register_agent(
         check: validates an options table at suite load time (see the module docstring).
         available: why the agent cannot run here, or None (see the module docstring).
         preflight: checks the agent's server before a run (see the module docstring).
+        games: the games the agent can play with given options (see the module docstring).
 
     Raises:
         ValueError: ``name`` is taken and ``replace`` is false (two packages silently
@@ -104,7 +113,7 @@ def register_agent(
         raise ValueError(f"agent {name!r} is already registered; pass replace=True to override")
     _REGISTRY[name] = factory
     hooks: tuple[tuple[dict[str, Any], Any], ...] = (
-        (_CHECKS, check), (_AVAILABLE, available), (_PREFLIGHTS, preflight),
+        (_CHECKS, check), (_AVAILABLE, available), (_PREFLIGHTS, preflight), (_GAMES, games),
     )  # fmt: skip
     for table, hook in hooks:
         table.pop(name, None)
@@ -215,6 +224,12 @@ def agent_availability(name: str, options: Mapping[str, Any]) -> str | None:
     return available(options) if available is not None else None
 
 
+def agent_games(name: str, options: Mapping[str, Any]) -> tuple[str, ...] | None:
+    """The only games agent ``name`` can play with ``options`` (checked options), or None."""
+    games = _GAMES.get(name)
+    return games(options) if games is not None else None
+
+
 async def agent_preflight(name: str, options: Mapping[str, Any]) -> str | None:
     """Run agent ``name``'s preflight with ``options`` (None: it has none, or found nothing).
 
@@ -286,6 +301,7 @@ register_agent(
     check=_cosplay_check,
     available=_cosplay_available,
     preflight=_cosplay_preflight,
+    games=cosplay_games,
 )
 
 

@@ -18,6 +18,9 @@ The recipe of issue 29, in the order it runs:
    settings beside it.
 4. **Evaluation** (:func:`play_option_agent`): whole episodes of the decision agent with
    ``decide="option"`` over the local backend, base model or trained adapter, greedy.
+5. **Shipping** (:func:`write_option_checkpoint`): the adapter, the options the agent was
+   measured with and the provenance, as a checkpoint an agent loads by name
+   (:mod:`cosplay_agents.decision.checkpoints`).
 
 Nothing here downloads: ``model`` is ``"smollm2"`` (the embedded SmolLM2-135M-Instruct), a
 local folder, or ``"tiny"`` for tests.
@@ -38,6 +41,7 @@ from cosplay_agents.baselines import make_baseline
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
 from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.decision.agent import SkillAgent
+from cosplay_agents.decision.checkpoints import AgentCheckpoint, write_checkpoint
 from cosplay_agents.decision.options import option_prompt
 from cosplay_agents.decision.state import rule_intention, summarize
 from cosplay_agents.llm.options import label_token_ids
@@ -54,6 +58,7 @@ __all__ = [
     "option_examples",
     "play_option_agent",
     "train_option_adapter",
+    "write_option_checkpoint",
 ]
 
 #: The adapter the decision agent asks for its action (the paper's ``action_taking``).
@@ -61,6 +66,15 @@ OPTION_ADAPTER: str = DEFAULT_ADAPTERS.adapter_for("action") or "action_taking"
 
 #: The file beside the saved adapters that says how they were trained.
 RECIPE_FILE = "recipe.json"
+
+#: How the option agent plays, in training, evaluation and from a checkpoint: its pick among
+#: the options, greedy, with the trained action adapter and no skill bank.
+OPTION_AGENT: dict[str, Any] = {
+    "decide": "option",
+    "skills": "none",
+    "temperature": 0.0,
+    "use_adapters": True,
+}
 
 
 @dataclass(frozen=True)
@@ -76,7 +90,10 @@ class OptionRecipe:
         target_temperature: ``T`` of the soft targets ``softmax(value / T)`` over the options
             (in the teacher's value units; small values approach the teacher's one-hot pick).
         sft: the optimiser settings of the SFT.
-        lora: the adapter's LoRA settings.
+        lora: the adapter's LoRA settings: the last 10 of SmolLM2's 30 layers by default,
+            which makes an SFT example ~2.5x cheaper than adapting every layer (0.38-0.42 s
+            against 0.96 s at ~210 prompt tokens, bf16, two threads; measured by
+            ``benchmarks/choice_sft_speed.py --top-layers``).
         dtype: the weights' dtype while training (``bfloat16`` where the CPU has it).
         seed: seeds the options' shuffle and the adapter's initialisation.
     """
@@ -88,7 +105,7 @@ class OptionRecipe:
     max_steps: int = 100
     target_temperature: float = 2.0
     sft: ChoiceConfig = field(default_factory=lambda: ChoiceConfig(epochs=1, batch_size=8))
-    lora: LoraSettings = field(default_factory=LoraSettings)
+    lora: LoraSettings = field(default_factory=lambda: LoraSettings(top_layers=10))
     dtype: str = "bfloat16"
     seed: int = 0
 
@@ -225,16 +242,8 @@ def play_option_agent(
     use_adapters = trained
 
     def agent_for(seed: int, k: int) -> SkillAgent:
-        return SkillAgent(
-            backend,
-            key,
-            skills="none",
-            decide="option",
-            use_adapters=use_adapters,
-            temperature=0.0,
-            seed=seed,
-            name="cosplay-option",
-        )
+        options = OPTION_AGENT | {"use_adapters": use_adapters}
+        return SkillAgent(backend, key, seed=seed, name="cosplay-option", **options)
 
     rows = []
     for episode in play_episodes(key, agent_for, list(seeds), max_steps):
@@ -251,3 +260,30 @@ def play_option_agent(
             }
         )
     return rows
+
+
+def write_option_checkpoint(
+    folder: str | Path,
+    run_dir: str | Path,
+    *,
+    base_model: str,
+    provenance: dict[str, Any],
+) -> AgentCheckpoint:
+    """Ship the adapter :func:`train_option_adapter` saved under ``run_dir`` as a checkpoint.
+
+    ``base_model`` is the backend spec the adapter belongs to (``"smollm2"``, or
+    ``"local:PATH"`` for the model folder the recipe's ``model`` names); ``provenance``
+    (the command, the seeds, the measured scores) is stored with the recipe's own summary.
+    """
+    run = Path(run_dir)
+    summary = json.loads((run / RECIPE_FILE).read_text())
+    recipe = summary["recipe"]
+    return write_checkpoint(
+        folder,
+        game=recipe["game"],
+        base_model=base_model,
+        adapters={OPTION_ADAPTER: run / "adapters" / OPTION_ADAPTER},
+        agent_options=OPTION_AGENT,
+        backend_options={"dtype": recipe["dtype"]},
+        provenance={**provenance, "recipe": summary},
+    )

@@ -32,7 +32,8 @@ class CoevolveConfig:
     Attributes:
         game: any game name (2048, tetris, candy, mario, avalon, diplomacy).
         run_dir: output folder (checkpoints, rollouts, metrics, plots).
-        model: local Hugging Face folder, ``"smollm2"`` (embedded) or ``"tiny"`` (random).
+        model: ``"smollm2"`` (the embedded SmolLM2-135M-Instruct), a local Hugging Face
+            folder, or ``"tiny"`` (a small random model: for tests, it learns nothing).
         iterations: co-evolution iterations (default: the game's Table 4 total).
         episodes_per_iteration: rollout episodes per iteration, one training seed each
             (default: Table 4's episodes per step).
@@ -101,7 +102,7 @@ class CoevolveConfig:
 
     game: str
     run_dir: Path
-    model: str = "tiny"
+    model: str = "smollm2"
     iterations: int | None = None
     episodes_per_iteration: int | None = None
     checkpoint_interval: int | None = None

@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosplay_agents.decision.options import build_options, effect_text, option_messages
+from cosplay_agents.decision.options import (
+    OPTION_SYSTEM,
+    build_options,
+    effect_columns,
+    option_messages,
+)
 
 EFFECTS = {
     "rot0 col0": {"lines": 0, "new_holes": 1, "height": 4},
@@ -43,29 +48,37 @@ def test_without_effects_every_action_is_an_option_named_as_the_env_names_it() -
     options = build_options(["up", "left"], [0, 3], None, rng=None)
     assert options.names == ("up", "left") and options.effects == (None, None)
     text = option_messages("2048", options)[1]["content"]
-    assert "A: up\nB: left\n" in text
+    assert text.endswith("Options:\nA: up\nB: left")
 
 
 def test_the_prompt_text_is_exact() -> None:
     options = build_options(NAMES, IDS, EFFECTS, rng=None)
     messages = option_messages(
-        "tetris", options, summary="stack 4, holes 0", intention="[SETUP] keep it flat"
+        "tetris",
+        options,
+        summary="score=7 | stack_height=4 | holes=0 | surface=flat\nchanged: holes: 1->0",
+        intention="[SETUP] keep it flat",
     )
-    assert messages[0] == {
-        "role": "system",
-        "content": "You play a game. Answer with the letter of one option.",
-    }
+    assert messages[0] == {"role": "system", "content": OPTION_SYSTEM}
     assert messages[1]["content"] == (
         "Game: tetris.\n"
-        "State: stack 4, holes 0\n"
+        "State: score=7 | stack_height=4 | holes=0\n"
         "Intention: [SETUP] keep it flat\n"
-        "Options:\n"
-        "A: lines 0, new holes 1, height 4\n"
-        "B: lines 0, new holes 0, height 4\n"
-        "C: lines 1, new holes 0, height 3\n"
-        "Answer with the letter of the best option."
+        "Options (lines, new holes, height):\n"
+        "A: 0, 1, 4\n"
+        "B: 0, 0, 4\n"
+        "C: 1, 0, 3"
     )
-    assert effect_text({"merges": 2, "score": 8}) == "merges 2, score 8"
+
+
+def test_effect_columns_are_shared_keys_or_none() -> None:
+    assert effect_columns([{"merges": 2, "score": 8}, {"merges": 0, "score": 0}]) == (
+        "merges",
+        "score",
+    )
+    assert effect_columns([{"merges": 2}, None]) is None
+    assert effect_columns([{"merges": 2}, {"score": 2}]) is None
+    assert effect_columns([]) is None
 
 
 def test_bad_input_is_a_clear_error() -> None:

@@ -46,7 +46,8 @@ def test_checkpoint_roundtrip_and_atomicity(tmp_path: Path) -> None:
     torch = pytest.importorskip("torch")
     from grpo_toy import build, digest, step_once
 
-    from cosplay_agents.training.optim.adapters import AdapterModel, atomic_directory
+    from cosplay_agents.core.atomic import atomic_directory
+    from cosplay_agents.training.optim.adapters import AdapterModel
     from cosplay_agents.training.optim.checkpoint import (
         latest_checkpoint,
         load_checkpoint,

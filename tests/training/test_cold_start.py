@@ -30,7 +30,7 @@ def test_teacher_backend_answers_a_selection_prompt_in_the_selection_format() ->
 def test_cold_start_has_retrieval_examples_from_a_teacher_pass_with_the_bank(
     tmp_path: Path,
 ) -> None:
-    cfg = CoevolveConfig("2048", tmp_path, sft_episodes=2)
+    cfg = CoevolveConfig("2048", tmp_path, model="tiny", sft_episodes=2)
     data = cold_start_data(cfg, 50)
     counts = Counter(e.adapter for e in data.examples)
     assert set(counts) == {
@@ -53,7 +53,7 @@ def test_cold_start_has_retrieval_examples_from_a_teacher_pass_with_the_bank(
 
 
 def test_cold_start_without_skills_has_no_retrieval_examples(tmp_path: Path) -> None:
-    cfg = CoevolveConfig("2048", tmp_path, sft_episodes=1, skills=False)
+    cfg = CoevolveConfig("2048", tmp_path, model="tiny", sft_episodes=1, skills=False)
     data = cold_start_data(cfg, 10)
     assert {e.adapter for e in data.examples} == {"action_taking"}
     assert data.bank is None

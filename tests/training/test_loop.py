@@ -44,6 +44,7 @@ def test_coevolve_runs_writes_artefacts_and_resumes(tmp_path: Path) -> None:
         return CoevolveConfig(
             game="2048",
             run_dir=tmp_path,
+            model="tiny",
             iterations=iterations,
             episodes_per_iteration=2,
             checkpoint_interval=5,
@@ -135,7 +136,7 @@ def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(
 
     def config(run_dir: Path) -> CoevolveConfig:
         return CoevolveConfig(
-            game="2048", run_dir=run_dir, iterations=3, episodes_per_iteration=1,
+            game="2048", run_dir=run_dir, model="tiny", iterations=3, episodes_per_iteration=1,
             checkpoint_interval=5, group_size=2, group_states=2, lookahead=1, max_steps=3,
             validation_seeds=(100_000,), eval_seeds=(200_000,), sft_episodes=1, sft_epochs=1,
             bank_sft_episodes=2, lora=LoraSettings(r=4, alpha=8),

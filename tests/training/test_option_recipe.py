@@ -23,6 +23,7 @@ from cosplay_agents.training.option_recipe import (  # noqa: E402
     option_examples,
     play_option_agent,
     train_option_adapter,
+    write_option_checkpoint,
 )
 from cosplay_agents.training.rollout.teacher_values import collect_states  # noqa: E402
 
@@ -93,3 +94,40 @@ def test_train_save_and_play_back_the_adapter(tiny_folder: Path, tmp_path: Path)
         assert all(0 <= p < n for p, n in zip(row["picks"], row["options"], strict=True))
     usage = backend.meter.drain()
     assert OPTION_ADAPTER in usage["by_adapter"]
+
+
+def test_a_shipped_checkpoint_plays_through_cosplay_bench(
+    tiny_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Train, ship, then ``cosplay bench --checkpoint``: the trained adapter plays, only Tetris."""
+    from cosplay_agents.cli import main
+    from cosplay_agents.decision.checkpoints import load_checkpoint
+    from cosplay_agents.harness.run.records import iter_records
+
+    train_option_adapter(RECIPE, tmp_path / "run")
+    llm = f"local:{tiny_folder}"
+    shipped = write_option_checkpoint(
+        tmp_path / "ck", tmp_path / "run", base_model=llm, provenance={"command": "test"}
+    )
+    assert shipped.agent_options["decide"] == "option"
+    assert load_checkpoint(tmp_path / "ck", game="tetris", llm=llm).provenance["command"] == "test"
+    run = tmp_path / "bench"
+    rc = main(["bench", "--suite", "smoke", "--agents", "cosplay", "--llm", llm,
+               "--checkpoint", str(tmp_path / "ck"), "--games", "tetris,2048",
+               "--episodes", "1", "--max-steps", "3", "--run-dir", str(run), "--quiet",
+               "--no-plots", "--no-trajectories"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert rc == 0
+    records = list(iter_records(run))
+    assert [r["game"] for r in records] == ["tetris"]  # a Tetris checkpoint plays no 2048
+    assert records[0]["agent"] == f"cosplay ({llm} + checkpoint ck)"
+    assert f"cosplay ({llm} + checkpoint ck)" in out
+    # A corrupt adapter is refused before any episode, naming the file.
+    weights = next((tmp_path / "ck" / "adapters").rglob("*.safetensors"))
+    weights.write_bytes(weights.read_bytes()[:-8])
+    rc = main(["bench", "--suite", "smoke", "--agents", "cosplay", "--llm", llm,
+               "--checkpoint", str(tmp_path / "ck"), "--games", "tetris",
+               "--run-dir", str(tmp_path / "bench2"), "--quiet"])  # fmt: skip
+    assert rc == 2
+    assert "adapter_model.safetensors is corrupt" in capsys.readouterr().err
+    assert not (tmp_path / "bench2" / "records").exists()

@@ -265,7 +265,7 @@ def served_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     lines: list[str] = []
     with FakeChatServer(_script, models=["tiny"], profile="vllm") as fake:
         cfg = CoevolveConfig(
-            game="2048", run_dir=run_dir, iterations=2, episodes_per_iteration=2,
+            game="2048", run_dir=run_dir, model="tiny", iterations=2, episodes_per_iteration=2,
             checkpoint_interval=5, group_size=3, group_states=3, lookahead=1, max_steps=3,
             validation_seeds=(100_000,), eval_seeds=(200_000,), sft_episodes=1, sft_epochs=1,
             lora=LoraSettings(r=4, alpha=8), rollout_server=fake.base_url,

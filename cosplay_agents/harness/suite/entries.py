@@ -14,6 +14,7 @@ env keywords against the env's constructor, secrets) follow here, with errors of
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from dataclasses import dataclass, field
 from functools import cache
@@ -21,7 +22,12 @@ from typing import Any
 
 import gymnasium as gym
 
-from cosplay_agents.harness.agents import OptionError, check_agent_name, check_agent_options
+from cosplay_agents.harness.agents import (
+    OptionError,
+    agent_games,
+    check_agent_name,
+    check_agent_options,
+)
 from cosplay_agents.harness.games import GameSpec, env_constructor, game_spec
 from cosplay_agents.harness.opponents import DEFAULT_OPPONENT, OpponentSpec
 from cosplay_agents.harness.secrets import find_secret, looks_secret
@@ -113,7 +119,7 @@ def agent_entry(item: str | AgentTable, key: str) -> AgentEntry:
         label = read_label(item.label, f"{key}.label")
     else:
         label = agent_label(name, episodes=item.episodes, max_steps=item.max_steps)
-    return AgentEntry(
+    entry = AgentEntry(
         name=name,
         label=label,
         options=options,
@@ -121,6 +127,28 @@ def agent_entry(item: str | AgentTable, key: str) -> AgentEntry:
         games=games,
         max_steps=item.max_steps,
     )
+    return playable_games(entry, f"{key}.games")
+
+
+def playable_games(entry: AgentEntry, key: str) -> AgentEntry:
+    """``entry`` restricted to the games its options can play (``agent_games``), if any.
+
+    An entry without ``games`` gets those games; one that lists another game is refused at
+    ``key``, since its episodes there could only fail.
+    """
+    only = agent_games(entry.name, entry.options)
+    if only is None:
+        return entry
+    if entry.games is None:
+        return dataclasses.replace(entry, games=tuple(only))
+    others = [g for g in entry.games if g not in only]
+    if others:
+        raise fail(
+            key,
+            f"agent {entry.label!r} can play only {', '.join(only)} with these options "
+            f"(not {', '.join(others)})",
+        )
+    return entry
 
 
 def read_agent_options(name: str, raw: Any, key: str) -> dict[str, Any]:

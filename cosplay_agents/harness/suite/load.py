@@ -60,6 +60,7 @@ from cosplay_agents.harness.suite.entries import (
     default_cap,
     game_entry,
     opponent_spec,
+    playable_games,
     read_agent_name,
 )
 from cosplay_agents.harness.suite.fields import (
@@ -259,7 +260,9 @@ class Suite:
 
 def _with_agents(suite: Suite, agents: list[str]) -> Suite:
     """``suite`` running ``agents`` (``--agents``): its own entry for a name it has."""
-    known = {a.name: a for a in suite.agents}
+    known: dict[str, AgentEntry] = {}
+    for agent in suite.agents:  # the suite's first entry of a name (its plain one)
+        known.setdefault(agent.name, agent)
     entries = tuple(known.get(name) or _named_agent(name) for name in agents)
     return replace(suite, agents=_unique_labels(entries, "--agents"))
 
@@ -279,7 +282,7 @@ def _with_agent_options(suite: Suite, name: str, extra: Mapping[str, Any]) -> Su
     for agent in suite.agents:
         if agent.name == name:
             options = merge_options(name, agent.options, extra, "", agent.label)
-            agent = replace(agent, options=options)
+            agent = playable_games(replace(agent, options=options), flags)
         entries.append(agent)
     return replace(suite, agents=tuple(entries))
 

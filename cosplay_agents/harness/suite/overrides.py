@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from cosplay_agents.harness.agents import OptionError, check_agent_options
@@ -30,6 +31,7 @@ from cosplay_agents.llm import GENERIC_HTTP_OPTIONS, is_http_spec
 __all__ = [
     "BACKEND_SETTINGS",
     "DEFAULT_LLM",
+    "label_checkpoint_rows",
     "label_llm_rows",
     "merge_options",
     "option_flag",
@@ -38,8 +40,9 @@ __all__ = [
 
 #: The backend of an agent entry whose options name no ``llm`` (the decision agent's default).
 DEFAULT_LLM = "smollm2"
-#: Agent options that configure a backend; an ``llm`` naming another backend drops them.
-BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options")
+#: Agent options that configure a backend (a checkpoint's adapters belong to one base model);
+#: an ``llm`` naming another backend drops them.
+BACKEND_SETTINGS = ("base_url", "api_key_env", "backend_options", "checkpoint")
 #: Agent options for any HTTP backend; kept when the new ``llm`` talks HTTP too.
 HTTP_SETTINGS = ("llm_timeout", "llm_retries")
 
@@ -156,6 +159,32 @@ def label_llm_rows(
     return tuple(
         new if new.label == old.label else replace(new, label=f"{old.label} [{llm}]")
         for new, old in zip(renamed, agents, strict=True)
+    )
+
+
+def label_checkpoint_rows(
+    agents: tuple[AgentEntry, ...], loaded: tuple[AgentEntry, ...], checkpoint: str
+) -> tuple[AgentEntry, ...]:
+    """``agents`` with each cosplay row that ``--checkpoint`` gave a new checkpoint named for it.
+
+    As :func:`label_llm_rows` does for a backend: a row that plays a trained agent must not
+    keep the label of the suite's untrained one (``"cosplay (smollm2 + checkpoint tetris)"``).
+    """
+    before = {entry.label: entry.options.get("checkpoint") for entry in loaded}
+    name = Path(checkpoint).name
+    return tuple(
+        replace(
+            entry,
+            label=agent_label(
+                entry.name,
+                llm=f"{entry.options.get('llm', DEFAULT_LLM)} + checkpoint {name}",
+                episodes=entry.episodes,
+                max_steps=entry.max_steps,
+            ),
+        )
+        if entry.name == "cosplay" and before.get(entry.label) != checkpoint
+        else entry
+        for entry in agents
     )
 
 

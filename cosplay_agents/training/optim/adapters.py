@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -24,10 +22,11 @@ from pathlib import Path
 from typing import Any
 
 from cosplay_agents.core.adapters import DEFAULT_ADAPTERS
+from cosplay_agents.core.atomic import atomic_directory
 from cosplay_agents.core.seeding import derive_seed
 from cosplay_agents.training.optim.models import load_base
 
-__all__ = ["MANIFEST", "AdapterModel", "LoraSettings", "atomic_directory"]
+__all__ = ["MANIFEST", "AdapterModel", "LoraSettings"]
 
 #: File naming the adapters and their settings inside a saved adapter folder.
 MANIFEST = "cosplay_adapters.json"
@@ -42,6 +41,11 @@ class LoraSettings:
         alpha: scaling numerator (the update is scaled by ``alpha / r``).
         dropout: dropout on the LoRA input.
         target_modules: names of the linear layers that get adapters (Llama/Qwen naming).
+        top_layers: adapt only the last ``top_layers`` decoder layers (0: every layer). The
+            layers below then hold no trainable weight, so autograd keeps none of their
+            activations and runs no backward pass through them: a training step costs about
+            a forward pass plus the top layers' backward (``benchmarks/choice_sft_speed.py
+            --top-layers`` measures it).
     """
 
     r: int = 16
@@ -55,43 +59,29 @@ class LoraSettings:
         "gate_proj",
         "up_proj",
     )
+    top_layers: int = 0
 
-    def peft_config(self) -> Any:
-        """The equivalent ``peft.LoraConfig``."""
+    def __post_init__(self) -> None:
+        if self.top_layers < 0:
+            raise ValueError(f"top_layers must be >= 0 (0: every layer), got {self.top_layers}")
+
+    def peft_config(self, num_layers: int | None = None) -> Any:
+        """The equivalent ``peft.LoraConfig`` for a model of ``num_layers`` decoder layers."""
         from peft import LoraConfig  # optional `local` extra (torch), loaded on use
 
+        layers = None
+        if self.top_layers:
+            if num_layers is None:
+                raise ValueError("top_layers needs the model's number of decoder layers")
+            layers = list(range(max(0, num_layers - self.top_layers), num_layers))
         return LoraConfig(
             r=self.r,
             lora_alpha=self.alpha,
             lora_dropout=self.dropout,
             target_modules=list(self.target_modules),
+            layers_to_transform=layers,
             task_type="CAUSAL_LM",
         )
-
-
-@contextmanager
-def atomic_directory(target: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary folder beside ``target``; on success it replaces ``target``.
-
-    A previous ``target`` is moved aside first and deleted only after the new one is in place,
-    so at every instant one complete version exists under ``target`` or its ``.old`` sibling.
-    On an exception the temporary folder is removed and ``target`` is untouched.
-    """
-    final = Path(target)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = final.with_name(final.name + ".old")
-    if old.exists():
-        shutil.rmtree(old)
-    if final.exists():
-        os.replace(final, old)
-    os.replace(tmp, final)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 class AdapterModel:
@@ -128,7 +118,7 @@ class AdapterModel:
             import torch  # optional `local` extra (torch), loaded on use
             from peft import get_peft_model  # optional `local` extra (torch), loaded on use
 
-            cfg = settings.peft_config()
+            cfg = settings.peft_config(getattr(model.config, "num_hidden_layers", None))
             device = next(model.parameters()).device  # fork the GPU's stream too (fork_rng)
             with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
                 torch.manual_seed(derive_seed(seed, "lora", self.names[0]))

@@ -30,8 +30,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from cosplay_agents.core.atomic import write_text_atomic
-from cosplay_agents.training.optim.adapters import MANIFEST, AdapterModel, atomic_directory
+from cosplay_agents.core.atomic import atomic_directory, write_text_atomic
+from cosplay_agents.training.optim.adapters import MANIFEST, AdapterModel
 from cosplay_agents.training.optim.grpo import GRPOTrainer
 
 __all__ = [

@@ -44,9 +44,10 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.core.atomic import atomic_directory
 from cosplay_agents.llm.openai_backend import OpenAIBackend
 from cosplay_agents.llm.wire import error_detail
-from cosplay_agents.training.optim.adapters import AdapterModel, atomic_directory
+from cosplay_agents.training.optim.adapters import AdapterModel
 from cosplay_agents.training.optim.grpo_config import GRPOConfig
 from cosplay_agents.training.rollout.served_chat import (
     ReplyCheck,
