@@ -1,201 +1,147 @@
-"""What one Tetris decision costs the embedded model: today's agent prompt against option choice.
+"""What a Tetris decision and an SFT example cost the embedded model, before and after issue 29.
 
-On real Tetris states (a few seeded games played by the baseline policies) with the embedded
-SmolLM2-135M-Instruct, it times in one run:
+With the embedded SmolLM2-135M-Instruct on this machine, in one run:
 
-(a) today's agent path: :class:`~cosplay_agents.decision.SkillAgent` with constrained choice
-    (its full prompt, every legal placement scored by log-likelihood), a handful of decisions
-    only since each takes seconds, from the start of seed 0's game; no skill bank, so only
-    the action call is paid (the cheapest form of today's path);
-(b) a compact option prompt (built here: the board, the piece, one line per distinct effect
-    ``A: lines 0, new holes 0, height 5``, shuffled) read by ``LocalBackend.choose_option``
-    in one forward pass over the recorded states in game order, for float32 and bfloat16
-    weights, 1 and 2 torch threads, with and without the prefix cache.
+* **decisions/s, before**: :class:`~cosplay_agents.decision.SkillAgent` deciding by reply with
+  constrained choice (its full prompt, every legal placement scored by log-likelihood; float32,
+  the backend's default), a handful of decisions from the start of seed 0's game, no bank;
+* **decisions/s, after**: the same agent with ``decide="option"`` (its own option prompt,
+  :func:`~cosplay_agents.decision.options.option_prompt`: one lettered option per distinct
+  effect, read from one next-token distribution) over ``--decisions`` moves, for float32 and
+  bfloat16 weights, 1 and 2 torch threads, with and without the prefix cache;
+* **SFT examples/s, before and after**: option-distribution SFT
+  (:func:`~cosplay_agents.training.optim.choice.train_choice_sft`) on the same decisions as
+  training builds them (:func:`~cosplay_agents.training.option_recipe.option_examples` of
+  teacher-labelled states), LoRA on every layer in float32 (before) against bfloat16 and the
+  recipe's top layers only (after).
 
-It prints prompt tokens, cached tokens and decisions per second per row, the ratio of each
-compact row to the agent path, and how often bfloat16 and the cache pick what float32 without
-a cache picks. The compact prompt puts what stays the same first (instructions, then the
-board, whose empty top rows repeat), so the prefix cache has something to reuse.
+Each row prints prompt tokens, cached tokens and the rate, and its ratio to the "before" row.
+Issue 29's targets: >= 5 decisions/s on two cores, <= 0.5 s an SFT example.
 
-    python benchmarks/choice_cost.py [--decisions 8] [--agent-decisions 3] [--seeds 0,1]
+    python benchmarks/choice_cost.py [--decisions 40] [--agent-decisions 3] [--examples 16]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
 import torch
 from agent_episode import time_episode
 
 import cosplay_envs  # noqa: F401  (registers the envs)
 from cosplay_agents.baselines import make_baseline
 from cosplay_agents.decision import SkillAgent
-from cosplay_agents.llm import OPTION_LABELS, LocalBackend
-from cosplay_envs.tetris import rules
+from cosplay_agents.llm import LocalBackend
+from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
+from cosplay_agents.training.optim.choice import ChoiceConfig, train_choice_sft
+from cosplay_agents.training.option_recipe import OPTION_ADAPTER, OptionRecipe, option_examples
+from cosplay_agents.training.rollout.teacher_values import collect_states
 
 ENV_ID = "cosplay/Tetris-v0"
-SYSTEM = (
-    "You play Tetris on a 10x20 board. Each turn you place the current piece. Good placements "
-    "clear lines, make no new holes and keep the stack low. The user lists the distinct "
-    "placements by letter with their effect. Answer with the letter of the best one only."
-)
-#: Policies that play the games the states come from, by seed (alternating).
-POLICIES = ("scripted", "random")
+#: Issue 29's targets.
+TARGET_DECISIONS_PER_S, TARGET_SECONDS_PER_EXAMPLE = 5.0, 0.5
 
 
-@dataclass(frozen=True)
-class State:
-    """One decision point: the env's text and each legal placement's effect."""
-
-    text: str
-    effects: dict[str, dict[str, int]]
-
-
-def effects_of(env: Any, info: dict[str, Any]) -> dict[str, dict[str, int]]:
-    """``info["action_effects"]``, or the same numbers from the env's placement previews."""
-    if "action_effects" in info:
-        return info["action_effects"]
-    game = env.unwrapped._game
-    previews = rules.preview_placements(game.board, game.heights, game.current)
-    return {
-        rules.ACTION_NAMES[a]: {
-            "lines": int(previews.lines[a]),
-            "new_holes": int(previews.new_holes[a]),
-            "height": int(previews.height_after[a]),
-        }
-        for a in np.flatnonzero(previews.mask)
-    }
-
-
-def collect_states(seeds: list[int], per_seed: int, skip: int) -> list[State]:
-    """``per_seed`` consecutive states of each seed's game, after ``skip`` warm-up moves."""
-    states = []
-    for k, seed in enumerate(seeds):
-        policy = make_baseline(POLICIES[k % len(POLICIES)], "tetris", seed=seed)
-        env = gym.make(ENV_ID)
-        obs, info = env.reset(seed=seed)
-        step = 0
-        while len(states) < (k + 1) * per_seed:
-            if step >= skip:
-                states.append(State(obs["text"], effects_of(env, info)))
-            obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
-            step += 1
-            if terminated or truncated:
-                obs, info = env.reset(seed=seed + 1000 + step)
-        env.close()
-    return states
-
-
-def compact_messages(state: State, rng: np.random.Generator) -> tuple[list[dict[str, str]], int]:
-    """The option prompt of ``state`` and its option count.
-
-    Placements with the same effect are one option (the model could not tell them apart);
-    the options are shuffled so no position means anything. The board and piece lines come
-    from the env's text, the score header (which changes every move) left out.
-    """
-    lines = state.text.splitlines()
-    board = lines[1 : lines.index(next(x for x in lines if x.startswith("Rotations of")))]
-    stack = next(x for x in lines if x.startswith("Stack height"))
-    distinct = sorted({(e["lines"], e["new_holes"], e["height"]) for e in state.effects.values()})
-    order = rng.permutation(len(distinct))
-    options = [
-        f"{OPTION_LABELS[i]}: lines {distinct[j][0]}, new holes {distinct[j][1]}, "
-        f"height {distinct[j][2]}"
-        for i, j in enumerate(order)
-    ]
-    user = "\n".join([*board, stack, "Placements:", *options, "Which letter?"])
-    return [{"role": "system", "content": SYSTEM}, {"role": "user", "content": user}], len(order)
-
-
-def time_compact(
-    backend: LocalBackend, cases: list[tuple[list[dict[str, str]], int]], threads: int, prefix: bool
-) -> dict[str, Any]:
-    """Time ``choose_option`` over ``cases`` in order (a game's decisions follow one another)."""
+def time_agent(backend: LocalBackend, decisions: int, threads: int, **options: Any) -> dict:
+    """The SkillAgent playing ``decisions`` moves of seed 0's game with ``options``."""
     torch.set_num_threads(threads)
-    backend.prefix_slots = 2 if prefix else 0
-    backend.choose_option(*cases[0])  # warm-up, not timed
-    backend.clear_prefix_cache()
-    picks, logprobs, prompt, cached = [], [], 0, 0
-    start = time.perf_counter()
-    for messages, n in cases:
-        choice = backend.choose_option(messages, n)
-        picks.append(choice.index)
-        logprobs.append(choice.logprobs)
-        prompt += choice.prompt_tokens
-        cached += choice.cached_tokens
-    elapsed = time.perf_counter() - start
-    return {
-        "per_s": len(cases) / elapsed,
-        "prompt": prompt / len(cases),
-        "cached": cached / len(cases),
-        "picks": picks,
-        "logprobs": logprobs,
-    }
+    agent = SkillAgent(backend, "tetris", seed=0, skills="none", **options)
+    cached: list[int] = []  # the usage meter has no cached-token count: read it off each choice
+    choose = backend.choose_option
 
+    def counting(*args: Any, **kwargs: Any) -> Any:
+        choice = choose(*args, **kwargs)
+        cached.append(choice.cached_tokens)
+        return choice
 
-def time_agent(backend: LocalBackend, decisions: int, threads: int) -> dict[str, Any]:
-    """Today's path: the SkillAgent playing ``decisions`` moves with log-likelihood choice."""
-    torch.set_num_threads(threads)
-    agent = SkillAgent(backend, "tetris", seed=0, constrained=True)
-    episode = time_episode(agent, ENV_ID, decisions)
+    backend.choose_option = counting  # type: ignore[method-assign]
+    try:
+        episode = time_episode(agent, ENV_ID, decisions)
+    finally:
+        del backend.choose_option  # the class's method again
     return {
         "per_s": episode.per_second,
         "prompt": episode.per_decision("prompt_tokens"),
-        "cached": 0.0,
+        "cached": sum(cached) / episode.decisions,
         "n": episode.decisions,
     }
 
 
+def time_sft(examples: list[Any], dtype: str, top_layers: int, threads: int) -> dict:
+    """Seconds per example of one SFT epoch (after one untimed warm-up step)."""
+    torch.set_num_threads(threads)
+    model = AdapterModel.from_pretrained(
+        "smollm2", (OPTION_ADAPTER,), LoraSettings(top_layers=top_layers), dtype=dtype
+    )
+    config = ChoiceConfig(epochs=1, batch_size=4)
+    train_choice_sft(model, OPTION_ADAPTER, examples[:1], config)
+    start = time.perf_counter()
+    train_choice_sft(model, OPTION_ADAPTER, examples[1:], config)
+    seconds = (time.perf_counter() - start) / (len(examples) - 1)
+    prompt = sum(len(e.input_ids) for e in examples) / len(examples)
+    return {"per_s": 1 / seconds, "seconds": seconds, "prompt": prompt, "cached": 0.0}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--decisions", type=int, default=8, help="compact decisions per row")
-    parser.add_argument("--agent-decisions", type=int, default=3, help="agent-path decisions")
-    parser.add_argument("--seeds", default="0,1", help="comma-separated game seeds")
-    parser.add_argument("--skip", type=int, default=8, help="moves played before recording")
+    parser.add_argument("--decisions", type=int, default=40, help="option-agent decisions a row")
+    parser.add_argument("--agent-decisions", type=int, default=3, help="reply-agent decisions")
+    parser.add_argument("--examples", type=int, default=16, help="SFT examples a row")
     args = parser.parse_args()
-    seeds = [int(s) for s in args.seeds.split(",")]
-    per_seed = -(-args.decisions // len(seeds))
-    states = collect_states(seeds, per_seed, args.skip)[: args.decisions]
-    rng = np.random.default_rng(0)
-    cases = [compact_messages(s, rng) for s in states]
     start = time.perf_counter()
     backends = {dtype: LocalBackend.embedded(dtype=dtype) for dtype in ("float32", "bfloat16")}
-    print(f"embedded SmolLM2-135M-Instruct loaded twice in {time.perf_counter() - start:.1f} s; "
-          f"{len(cases)} Tetris states from seeds {seeds} "
-          f"({', '.join(POLICIES[: len(seeds)])} play)")  # fmt: skip
+    print(f"embedded SmolLM2-135M-Instruct loaded twice in {time.perf_counter() - start:.1f} s")
     rows: list[tuple[str, str, int, str, dict[str, Any]]] = []
-    agent = time_agent(backends["float32"], args.agent_decisions, threads=2)
-    rows.append((f"agent ({agent['n']} dec)", "float32", 2, "-", agent))
+    before = time_agent(backends["float32"], args.agent_decisions, 2, constrained=True)
+    rows.append((f"reply agent ({before['n']} dec)", "float32", 2, "-", before))
     for dtype, backend in backends.items():
         for threads in (1, 2):
             for prefix in (False, True):
-                row = time_compact(backend, cases, threads, prefix)
-                rows.append(("compact", dtype, threads, "yes" if prefix else "no", row))
-    print(f"{'path':<16}{'dtype':<10}{'threads':>7}{'prefix':>8}{'prompt tok':>12}"
-          f"{'cached tok':>12}{'dec/s':>9}{'x agent':>9}")  # fmt: skip
+                backend.prefix_slots = 2 if prefix else 0
+                backend.clear_prefix_cache()
+                row = time_agent(backend, args.decisions, threads, decide="option")
+                rows.append(("option agent", dtype, threads, "yes" if prefix else "no", row))
+    print(f"{'decisions':<22}{'dtype':<10}{'threads':>7}{'prefix':>8}{'prompt tok':>12}"
+          f"{'cached tok':>12}{'dec/s':>9}{'x before':>10}")  # fmt: skip
     for path, dtype, threads, prefix, row in rows:
-        ratio = row["per_s"] / agent["per_s"]
-        print(f"{path:<16}{dtype:<10}{threads:>7}{prefix:>8}{row['prompt']:>12.0f}"
-              f"{row['cached']:>12.0f}{row['per_s']:>9.2f}{ratio:>8.1f}x")  # fmt: skip
-    compact = [r for r in rows if r[0] == "compact"]
-    reference = compact[0][4]  # float32, 1 thread, no cache
-    for _, dtype, threads, prefix, row in compact[1:]:
-        same = np.mean([a == b for a, b in zip(row["picks"], reference["picks"], strict=True)])
-        drift = max(
-            float(np.max(np.abs(np.subtract(a, b))))
-            for a, b in zip(row["logprobs"], reference["logprobs"], strict=True)
-        )
-        print(f"{dtype} {threads} thread(s) prefix {prefix}: same pick as float32 "
-              f"{same:.0%}, max |logprob diff| {drift:.4f}")  # fmt: skip
-    ratio = reference["prompt"] / agent["prompt"]
-    print(f"compact / agent prompt tokens: {ratio:.2f}")
+        ratio = row["per_s"] / before["per_s"]
+        print(f"{path:<22}{dtype:<10}{threads:>7}{prefix:>8}{row['prompt']:>12.0f}"
+              f"{row['cached']:>12.0f}{row['per_s']:>9.2f}{ratio:>9.1f}x")  # fmt: skip
+    best = max(r[4]["per_s"] for r in rows if r[2] == 2)
+    met = "met" if best >= TARGET_DECISIONS_PER_S else "missed"
+    print(
+        f"best on two threads: {best:.2f} decisions/s (target >= {TARGET_DECISIONS_PER_S}: {met})"
+    )
     for backend in backends.values():
         backend.close()
+
+    recipe = OptionRecipe(train_seeds=(300_000, 300_001), max_steps=args.examples)
+    states = collect_states(
+        "tetris",
+        {"scripted": make_baseline("scripted", "tetris", seed=0)},
+        seeds=recipe.train_seeds,
+        max_steps=args.examples,
+    )
+    tokenizer = LocalBackend.embedded().tokenizer
+    examples = option_examples(states, tokenizer, temperature=1.0, seed=0)[: args.examples + 1]
+    sft_rows = [
+        ("every layer (before)", "float32", 0),
+        ("every layer", "bfloat16", 0),
+        (f"top {recipe.lora.top_layers} layers (after)", "bfloat16", recipe.lora.top_layers),
+    ]
+    print(f"\n{'SFT':<26}{'dtype':<10}{'prompt tok':>12}{'s/example':>11}{'x before':>10}")
+    first = None
+    for name, dtype, top in sft_rows:
+        row = time_sft(examples, dtype, top, threads=2)
+        first = first or row
+        print(f"{name:<26}{dtype:<10}{row['prompt']:>12.0f}{row['seconds']:>11.3f}"
+              f"{first['seconds'] / row['seconds']:>9.1f}x")  # fmt: skip
+    met = "met" if row["seconds"] <= TARGET_SECONDS_PER_EXAMPLE else "missed"
+    print(
+        f"after: {row['seconds']:.3f} s an example (target <= {TARGET_SECONDS_PER_EXAMPLE}: {met})"
+    )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,16 +46,26 @@ from cosplay_agents.decision.options import option_prompt
 from cosplay_agents.decision.state import rule_intention, summarize
 from cosplay_agents.llm.options import label_token_ids
 from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
-from cosplay_agents.training.optim.choice import ChoiceConfig, ChoiceExample, train_choice_sft
+from cosplay_agents.training.optim.choice import (
+    ChoiceConfig,
+    ChoiceExample,
+    ChoiceGroup,
+    choice_grpo_step,
+    choice_optimizer,
+    train_choice_sft,
+)
 from cosplay_agents.training.rollout.episodes import play_episodes
 from cosplay_agents.training.rollout.teacher_values import LabelledState, collect_states
 from cosplay_envs.catalog import resolve_game
 
 __all__ = [
     "OPTION_ADAPTER",
+    "GrpoStage",
     "OptionRecipe",
+    "grpo_option_adapter",
     "label_states",
     "option_examples",
+    "option_groups",
     "play_option_agent",
     "train_option_adapter",
     "write_option_checkpoint",
@@ -117,6 +127,30 @@ class OptionRecipe:
             raise ValueError(f"target_temperature must be > 0, got {self.target_temperature}")
 
 
+@dataclass(frozen=True)
+class GrpoStage:
+    """GRPO after the SFT, on the states the SFT model reaches itself.
+
+    Attributes:
+        seeds: one episode of the SFT model per seed (greedy); disjoint from evaluation
+            seeds and from the SFT's training seeds.
+        max_steps: actions per such episode.
+        steps: GRPO updates.
+        groups_per_step: states per update, drawn without replacement per pass.
+        optim: the update's settings. ``kl_coef`` is 0: the reference a step can form is the
+            base model (every adapter off), which picks the first option whatever it says,
+            and a KL to it would pull the policy back to the habit the SFT removed.
+        seed: seeds the draw of the states and the options' shuffle.
+    """
+
+    seeds: tuple[int, ...] = tuple(range(310_000, 310_008))
+    max_steps: int = 100
+    steps: int = 24
+    groups_per_step: int = 16
+    optim: ChoiceConfig = field(default_factory=lambda: ChoiceConfig(lr=1e-4, kl_coef=0.0))
+    seed: int = 1
+
+
 def label_states(recipe: OptionRecipe) -> list[LabelledState]:
     """Every state of the sources' episodes, each legal action valued by the teacher."""
     policies = {name: make_baseline(name, recipe.game, seed=recipe.seed) for name in recipe.sources}
@@ -150,16 +184,21 @@ def option_examples(
     :func:`~cosplay_agents.training.rollout.teacher_values.collect_states` records them with
     ``every=1``. The options' order comes from one generator seeded by ``seed``.
     """
+    return [example for example, _ in _prompts(states, tokenizer, temperature, seed)]
+
+
+def _prompts(
+    states: Sequence[LabelledState], tokenizer: Any, temperature: float, seed: int
+) -> Iterator[tuple[ChoiceExample, tuple[float, ...]]]:
+    """Each state's example and option values, the summaries following each episode."""
     rng = np.random.default_rng(seed)
-    examples: list[ChoiceExample] = []
     for episode in _episodes(states):
         summary = None
         for state in episode:
             predicates = dict(state.predicates or {})
             summary = summarize(state.game, predicates, summary, score=state.score)
             intention = rule_intention(state.game, predicates)
-            examples.append(_example(state, summary.text, intention, rng, tokenizer, temperature))
-    return examples
+            yield _example(state, summary.text, intention, rng, tokenizer, temperature)
 
 
 def _example(
@@ -169,8 +208,11 @@ def _example(
     rng: np.random.Generator,
     tokenizer: Any,
     temperature: float,
-) -> ChoiceExample:
-    """One state's option prompt, tokenised as the local backend does, and its soft target."""
+) -> tuple[ChoiceExample, tuple[float, ...]]:
+    """One state's option prompt (tokenised as the local backend does) and its soft target.
+
+    Also returns the teacher's value of each option, in the prompt's order.
+    """
     if not state.action_ids:
         raise ValueError(f"state {state.source}/{state.seed}/{state.step} has no action ids")
     mask = np.zeros(max(state.action_ids) + 1, dtype=np.int8)
@@ -180,13 +222,28 @@ def _example(
         state.game, {"action_mask": mask}, info, rng, summary=summary, intention=intention
     )
     value = dict(zip(state.valid_actions, state.values, strict=True))
+    values = tuple(float(value[name]) for name in options.names)
     # Tokenised as LocalBackend.choose_option tokenises (the template's text, no extra tokens).
     text = tokenizer.apply_chat_template(messages, add_generation_prompt=True, tokenize=False)
-    return ChoiceExample(
+    example = ChoiceExample(
         input_ids=tuple(tokenizer(text, add_special_tokens=False)["input_ids"]),
         label_ids=tuple(label_token_ids(tokenizer, len(options))),
-        target=_soft_target([value[name] for name in options.names], temperature),
+        target=_soft_target(values, temperature),
     )
+    return example, values
+
+
+def option_groups(
+    states: Sequence[LabelledState], tokenizer: Any, *, seed: int
+) -> list[ChoiceGroup]:
+    """The states as GRPO groups: each state's options, each rewarded by its teacher value.
+
+    The prompts are exactly :func:`option_examples`' (same summaries, same shuffle for the
+    same ``seed``); a group's reward of an option is the value of the action it plays.
+    """
+    return [
+        ChoiceGroup(example, values) for example, values in _prompts(states, tokenizer, 1.0, seed)
+    ]
 
 
 def train_option_adapter(
@@ -287,3 +344,56 @@ def write_option_checkpoint(
         backend_options={"dtype": recipe["dtype"]},
         provenance={**provenance, "recipe": summary},
     )
+
+
+def grpo_option_adapter(
+    recipe: OptionRecipe,
+    stage: GrpoStage,
+    sft_dir: str | Path,
+    out_dir: str | Path,
+    *,
+    backend: Any,
+) -> dict[str, Any]:
+    """GRPO of the SFT adapter in ``sft_dir`` on its own play; saved under ``out_dir``.
+
+    ``backend`` is a local backend serving the SFT adapter as :data:`OPTION_ADAPTER`: it plays
+    the stage's seeds (whole episodes, greedy) and every state reached is valued by the
+    teacher (:func:`~cosplay_agents.training.rollout.teacher_values.collect_states`). Each
+    update takes ``groups_per_step`` of those states, the group of a state being its options
+    rewarded by their values (:func:`option_groups`), and one AdamW carries its moments
+    across the updates. Writes ``out_dir/adapters`` and ``out_dir/recipe.json`` (the SFT's
+    summary, the stage, the state count and each update's statistics); returns the latter.
+    """
+    out, sft = Path(out_dir), Path(sft_dir)
+    key = resolve_game(recipe.game).key
+    player = SkillAgent(backend, key, seed=stage.seed, name="cosplay-option", **OPTION_AGENT)
+    states = collect_states(key, {"sft": player}, seeds=stage.seeds, max_steps=stage.max_steps)
+    model = AdapterModel.from_pretrained(
+        recipe.model, (OPTION_ADAPTER,), recipe.lora, dtype=recipe.dtype, seed=recipe.seed
+    )
+    model.load_weights(sft / "adapters")
+    groups = option_groups(states, model.tokenizer, seed=stage.seed)
+    rng = np.random.default_rng(stage.seed)
+    optimizer = choice_optimizer(model, OPTION_ADAPTER, stage.optim)
+    order: list[int] = []
+    updates = []
+    for _ in range(stage.steps):
+        if len(order) < stage.groups_per_step:
+            order += [int(i) for i in rng.permutation(len(groups))]
+        batch, order = order[: stage.groups_per_step], order[stage.groups_per_step :]
+        updates.append(
+            choice_grpo_step(
+                model, OPTION_ADAPTER, [groups[i] for i in batch], stage.optim, optimizer=optimizer
+            )
+        )
+    model.save(out / "adapters")
+    summary = {
+        "sft": json.loads((sft / RECIPE_FILE).read_text()),
+        "recipe": asdict(recipe),
+        "grpo": asdict(stage),
+        "states": len(states),
+        "updates": updates,
+    }
+    text = json.dumps(summary, indent=1, sort_keys=True)
+    write_text_atomic(out / RECIPE_FILE, text)
+    return json.loads(text)

@@ -18,9 +18,12 @@ from cosplay_agents.training.optim.models import tiny_causal_lm  # noqa: E402
 from cosplay_agents.training.option_recipe import (  # noqa: E402
     OPTION_ADAPTER,
     RECIPE_FILE,
+    GrpoStage,
     OptionRecipe,
+    grpo_option_adapter,
     label_states,
     option_examples,
+    option_groups,
     play_option_agent,
     train_option_adapter,
     write_option_checkpoint,
@@ -131,3 +134,31 @@ def test_a_shipped_checkpoint_plays_through_cosplay_bench(
     assert rc == 2
     assert "adapter_model.safetensors is corrupt" in capsys.readouterr().err
     assert not (tmp_path / "bench2" / "records").exists()
+
+
+def test_grpo_trains_the_sft_adapter_on_its_own_play(tiny_folder: Path, tmp_path: Path) -> None:
+    train_option_adapter(RECIPE, tmp_path / "sft")
+    backend = LocalBackend(
+        tiny_folder, adapters={OPTION_ADAPTER: tmp_path / "sft" / "adapters" / OPTION_ADAPTER}
+    )
+    stage = GrpoStage(seeds=(41, 42), max_steps=4, steps=3, groups_per_step=3)
+    summary = grpo_option_adapter(
+        RECIPE, stage, tmp_path / "sft", tmp_path / "grpo", backend=backend
+    )
+    assert summary["states"] == 8 and len(summary["updates"]) == 3  # 2 episodes x 4 moves
+    assert summary["sft"]["examples"] > 0 and summary["grpo"]["steps"] == 3
+    for update in summary["updates"]:
+        assert set(update) == {"loss", "kl", "entropy", "expected_reward"}
+    sft = (
+        tmp_path / "sft" / "adapters" / OPTION_ADAPTER / "adapter_model.safetensors"
+    ).read_bytes()
+    grpo = tmp_path / "grpo" / "adapters" / OPTION_ADAPTER / "adapter_model.safetensors"
+    assert grpo.read_bytes() != sft  # the updates moved the weights
+    # The groups are the examples' prompts, rewarded by the option values behind the targets.
+    states = label_states(RECIPE)
+    _, tokenizer = tiny_causal_lm(seed=0)
+    groups = option_groups(states, tokenizer, seed=3)
+    examples = option_examples(states, tokenizer, temperature=1e-3, seed=3)
+    for group, example in zip(groups, examples, strict=True):
+        assert group.example.input_ids == example.input_ids
+        assert int(np.argmax(group.rewards)) == int(np.argmax(example.target))
