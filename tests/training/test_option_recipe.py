@@ -162,3 +162,40 @@ def test_grpo_trains_the_sft_adapter_on_its_own_play(tiny_folder: Path, tmp_path
     for group, example in zip(groups, examples, strict=True):
         assert group.example.input_ids == example.input_ids
         assert int(np.argmax(group.rewards)) == int(np.argmax(example.target))
+
+
+@pytest.mark.parametrize("with_bank", [True, False])
+def test_coevolution_with_and_without_the_bank(
+    tiny_folder: Path, tmp_path: Path, with_bank: bool
+) -> None:
+    from cosplay_agents.skills.bank import SkillBank
+    from cosplay_agents.training.option_coevolve import OptionCoevolution, coevolve_options
+
+    train_option_adapter(RECIPE, tmp_path / "sft")
+    schedule = OptionCoevolution(
+        with_bank=with_bank, iterations=3, seeds_per_iteration=2, first_seed=51, max_steps=12,
+        updates_per_iteration=2, groups_per_update=4,
+    )  # fmt: skip
+    lines: list[str] = []
+    summary = coevolve_options(
+        RECIPE, schedule, tmp_path / "sft", tmp_path / "cv",
+        backend_for=lambda adapters: LocalBackend(
+            tiny_folder, adapters={OPTION_ADAPTER: adapters / OPTION_ADAPTER}
+        ),
+        log=lines.append,
+    )  # fmt: skip
+    rounds = summary["rounds"]
+    assert [r["seeds"] for r in rounds] == [[51, 52], [53, 54], [55, 56]]
+    assert all(r["states"] > 0 and len(r["updates"]) == 2 for r in rounds)
+    assert len(lines) == 3 and lines[0].startswith("round 0: return ")
+    assert (tmp_path / "cv" / "adapters" / OPTION_ADAPTER).is_dir()
+    assert (tmp_path / "cv" / "bank.json").exists() == with_bank
+    if with_bank:  # the rules' stages found skills in the tiny model's 12-move games
+        assert SkillBank.load(tmp_path / "cv" / "bank.json").active_skills()
+        assert rounds[-1]["bank_skills"] > 0
+        assert rounds[0]["decisions_with_skill"] == 0  # the bank starts empty
+        for before, after in zip(rounds, rounds[1:]):  # a round retrieves what came before
+            assert (after["decisions_with_skill"] > 0) == (before["bank_skills"] > 0)
+        assert any(r["decisions_with_skill"] > 0 for r in rounds)
+    else:
+        assert all(r["bank_skills"] == r["decisions_with_skill"] == 0 for r in rounds)
