@@ -12,7 +12,10 @@ for training alike:
   holes, height):``), and legal actions whose effects are identical are merged into one
   option, played by the first of them in ``valid_actions`` order: the model could not tell
   them apart, so a label between them would be noise. Without effects, each legal action is
-  an option named as the env names it.
+  an option named as the env names it. In the games of :data:`NAMED_ACTIONS` the name means
+  something without the board (a 2048 slide's direction decides where the big tiles go, which
+  no effect number says), so there every legal action is its own option, named, with its
+  effect beside it (``A: left; 1, 4, 9``).
 * **No position to learn.** The options' order is shuffled per decision with the agent's own
   seeded generator: a model that learned "pick A" (the base model's habit) or "pick the last"
   gains nothing, and training examples built with another generator shuffle the same way.
@@ -36,6 +39,7 @@ from cosplay_agents.llm.options import OPTION_LABELS
 
 __all__ = [
     "OPTION_SYSTEM",
+    "NAMED_ACTIONS",
     "STATE_FIELDS",
     "OptionList",
     "build_options",
@@ -48,6 +52,10 @@ OPTION_SYSTEM = (
     "You play a game. Each option is one legal move and what it would do. "
     "Answer with the letter of the best option."
 )
+
+#: Games whose action names carry what the effects do not (a direction): options are not
+#: merged there, and each shows its name (:func:`build_options`).
+NAMED_ACTIONS: frozenset[str] = frozenset({"2048"})
 
 #: How many ``|``-separated fields of the state summary's first line the prompt keeps: the
 #: score and the game's two lead predicates (``decision.state.GAME_KEYS``: Tetris stack
@@ -66,6 +74,7 @@ class OptionList:
         names: the name (``valid_actions`` entry) of the action each option plays.
         effects: each option's printed effect, or None where the env gives none.
         members: every legal action name merged into each option (its own name first).
+        named: the prompt shows each option's name beside its effect (no merging).
     """
 
     labels: tuple[str, ...]
@@ -73,6 +82,7 @@ class OptionList:
     names: tuple[str, ...]
     effects: tuple[Mapping[str, int] | None, ...]
     members: tuple[tuple[str, ...], ...]
+    named: bool = False
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -105,6 +115,8 @@ def build_options(
     actions: Sequence[Any],
     effects: Mapping[str, Mapping[str, int]] | None,
     rng: np.random.Generator | None,
+    *,
+    named: bool = False,
 ) -> OptionList:
     """Merge legal actions with identical effects, then shuffle the options with ``rng``.
 
@@ -113,6 +125,7 @@ def build_options(
         actions: the env action of each name, in the same order.
         effects: ``info["action_effects"]`` (name -> effect), or None to list every action.
         rng: the generator that orders the options; None keeps ``valid_actions`` order.
+        named: every action is its own option, shown with its name (:data:`NAMED_ACTIONS`).
     """
     if len(valid_actions) != len(actions):
         raise ValueError(
@@ -123,7 +136,9 @@ def build_options(
     groups: dict[Any, list[int]] = {}
     for k, name in enumerate(valid_actions):
         effect = effects.get(name) if effects is not None else None
-        key = tuple(sorted(effect.items())) if effect is not None else ("action", name)
+        key = (
+            tuple(sorted(effect.items())) if effect is not None and not named else ("action", name)
+        )
         groups.setdefault(key, []).append(k)
     merged = list(groups.values())
     if len(merged) > len(OPTION_LABELS):
@@ -139,6 +154,7 @@ def build_options(
             effects.get(valid_actions[k]) if effects is not None else None for k in first
         ),
         members=tuple(tuple(str(valid_actions[k]) for k in group) for group in picked),
+        named=named,
     )
 
 
@@ -172,10 +188,12 @@ def option_messages(
         pairs = zip(options.labels, options.names, strict=True)
         lines += [f"{label}: {name}" for label, name in pairs]
     else:
-        lines.append(f"Options ({', '.join(key.replace('_', ' ') for key in columns)}):")
-        for label, effect in zip(options.labels, options.effects, strict=True):
+        header = ", ".join(key.replace("_", " ") for key in columns)
+        lines.append(f"Options (move; {header}):" if options.named else f"Options ({header}):")
+        rows = zip(options.labels, options.names, options.effects, strict=True)
+        for label, name, effect in rows:
             numbers = ", ".join(str(effect[key]) for key in columns)  # type: ignore[index]
-            lines.append(f"{label}: {numbers}")
+            lines.append(f"{label}: {name}; {numbers}" if options.named else f"{label}: {numbers}")
     return [
         {"role": "system", "content": OPTION_SYSTEM},
         {"role": "user", "content": "\n".join(lines)},
@@ -205,7 +223,8 @@ def option_prompt(
     valid = [str(v) for v in info.get("valid_actions") or []]
     names = valid if len(valid) == len(ids) else [str(i) for i in ids]
     effects = info.get("action_effects")
-    options = build_options(names, ids, effects if isinstance(effects, Mapping) else None, rng)
+    effects = effects if isinstance(effects, Mapping) else None
+    options = build_options(names, ids, effects, rng, named=game in NAMED_ACTIONS)
     messages = option_messages(
         game, options, summary=summary, intention=intention, skill_text=skill_text
     )

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from cosplay_agents.decision.options import (
+    NAMED_ACTIONS,
     OPTION_SYSTEM,
     build_options,
     effect_columns,
@@ -88,3 +89,14 @@ def test_bad_input_is_a_clear_error() -> None:
         build_options(["a", "b"], [0], None, rng=None)
     with pytest.raises(ValueError, match="more than the 52 labels"):
         build_options([f"a{k}" for k in range(53)], list(range(53)), None, rng=None)
+
+
+def test_named_games_keep_every_action_and_show_its_name() -> None:
+    effects = {"up": {"merges": 1, "score": 4}, "left": {"merges": 1, "score": 4}}
+    merged = build_options(["up", "left"], [0, 3], effects, rng=None)
+    named = build_options(["up", "left"], [0, 3], effects, rng=None, named=True)
+    assert merged.names == ("up",) and merged.members == (("up", "left"),)
+    assert named.names == ("up", "left") and named.named
+    text = option_messages("2048", named)[1]["content"]
+    assert text.endswith("Options (move; merges, score):\nA: up; 1, 4\nB: left; 1, 4")
+    assert "2048" in NAMED_ACTIONS and "tetris" not in NAMED_ACTIONS
