@@ -13,7 +13,10 @@
 4. GRPO of that adapter on the states the SFT model reaches itself (``--grpo-steps``; each
    state's options rewarded by their teacher values), then the same episodes again.
 
-``--ship DIR`` writes the better of SFT and SFT+GRPO as an agent checkpoint
+5. co-evolution from the SFT adapter, with the skill bank and without it (the paper's
+   ablation; :mod:`cosplay_agents.training.option_coevolve`), each then evaluated the same way.
+
+``--ship DIR`` writes the best trained condition as an agent checkpoint
 (:mod:`cosplay_agents.decision.checkpoints`) with the command, seeds, package versions and
 every row's score; the packaged ``tetris`` checkpoint is made so (docs/training.md).
 
@@ -50,6 +53,7 @@ from cosplay_agents.llm.embedded import ensure_embedded_model
 from cosplay_agents.llm.local_backend import LocalBackend
 from cosplay_agents.training.optim.adapters import LoraSettings
 from cosplay_agents.training.optim.choice import ChoiceConfig
+from cosplay_agents.training.option_coevolve import OptionCoevolution, coevolve_options
 from cosplay_agents.training.option_recipe import (
     OPTION_ADAPTER,
     RECIPE_FILE,
@@ -214,6 +218,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--top-layers", type=int, default=10, help="LoRA in the last N layers")
     parser.add_argument("--grpo-steps", type=int, default=GrpoStage.steps, help="0: no GRPO")
     parser.add_argument("--grpo-seeds", default="310000-310007", help="the SFT model's episodes")
+    parser.add_argument(
+        "--coevolve-iterations", type=int, default=OptionCoevolution.iterations, help="0: none"
+    )
+    parser.add_argument(
+        "--coevolve-seeds", type=int, default=OptionCoevolution.seeds_per_iteration,
+        help="the agent's episodes a co-evolution round",
+    )  # fmt: skip
     parser.add_argument("--dtype", default="bfloat16")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("runs/learning-episodes"))
@@ -319,9 +330,23 @@ def main(argv: Sequence[str] | None = None) -> None:
             grpo_option_adapter(recipe, stage, sft_dir, grpo_dir, backend=backend)
             write_text_atomic(grpo_dir / "settings.json", json.dumps(grpo_settings, default=str))
         _llm_condition(rows, GRPO, grpo_dir, grpo_settings, args, seeds)
-        by_name = {r["name"]: r for r in rows.rows}
-        if by_name[GRPO]["mean"] >= by_name[SFT]["mean"]:
-            best = (GRPO, grpo_dir)
+        best = _better(rows, best, (GRPO, grpo_dir))
+    if args.coevolve_iterations:
+        for name, with_bank in ((COEVOLVE_BANK, True), (COEVOLVE_NONE, False)):
+            schedule = OptionCoevolution(
+                with_bank=with_bank,
+                iterations=args.coevolve_iterations,
+                seeds_per_iteration=args.coevolve_seeds,
+                max_steps=args.train_steps,
+            )
+            run_dir = args.out / ("coevolve-bank" if with_bank else "coevolve-none")
+            settings = {**sft_settings, "coevolution": asdict(schedule)}
+            if not _trained(run_dir, settings, args.reuse):
+                coevolve_options(recipe, schedule, sft_dir, run_dir,
+                                 backend_for=lambda adapters: _backend(args, adapters))  # fmt: skip
+                write_text_atomic(run_dir / "settings.json", json.dumps(settings, default=str))
+            _llm_condition(rows, name, run_dir, settings, args, seeds)
+            best = _better(rows, best, (name, run_dir))
     _print(rows.rows, seeds, args)
     print(f"labels: {len(states)} states in {label_s:.0f} s")
     recipe_summary = json.loads((sft_dir / RECIPE_FILE).read_text())
@@ -355,6 +380,12 @@ def _llm_condition(
     rows.add(_llm_row(name, played, time.perf_counter() - started), settings)
     _print(rows.rows, seeds, args)
     return backend
+
+
+def _better(rows: Rows, best: tuple[str, Path], other: tuple[str, Path]) -> tuple[str, Path]:
+    """The condition of the two with the higher mean return (``best`` on a tie)."""
+    by_name = {r["name"]: r for r in rows.rows}
+    return other if by_name[other[0]]["mean"] > by_name[best[0]]["mean"] else best
 
 
 def _version(package: str) -> str:
@@ -393,6 +424,7 @@ def _ship(
 
 #: The LLM rows' names.
 BASE, SFT, GRPO = "base (smollm2, options)", "SFT (smollm2 + LoRA, options)", "SFT+GRPO (options)"
+COEVOLVE_BANK, COEVOLVE_NONE = "co-evolution, with bank", "co-evolution, no bank"
 
 
 def _print(rows: Sequence[Mapping[str, Any]], seeds: Sequence[int], args: Any) -> None:
@@ -406,7 +438,9 @@ def _print(rows: Sequence[Mapping[str, Any]], seeds: Sequence[int], args: Any) -
         pos = f"{r['pick_position_mean']:.2f}, {r['pick_first_share']:.0%}" if llm else "-"
         cell = f"{r['mean']:.1f} +- {r['ci']:.1f}"
         print(f"| {r['name']} | {cell} | {len(r['returns'])} | {fall} | {pos} |")
-    for first, second in ((SFT, BASE), (GRPO, BASE), (GRPO, SFT)):
+    pairs = ((SFT, BASE), (GRPO, BASE), (GRPO, SFT), (COEVOLVE_BANK, SFT), (COEVOLVE_NONE, SFT),
+             (COEVOLVE_BANK, COEVOLVE_NONE))  # fmt: skip
+    for first, second in pairs:
         a, b = by_name.get(first), by_name.get(second)
         if a and b:
             diff = t_ci(np.subtract(a["returns"], b["returns"]))

@@ -326,23 +326,30 @@ def write_option_checkpoint(
     base_model: str,
     provenance: dict[str, Any],
 ) -> AgentCheckpoint:
-    """Ship the adapter :func:`train_option_adapter` saved under ``run_dir`` as a checkpoint.
+    """Ship the adapter a run saved under ``run_dir`` (and its bank, if any) as a checkpoint.
 
-    ``base_model`` is the backend spec the adapter belongs to (``"smollm2"``, or
-    ``"local:PATH"`` for the model folder the recipe's ``model`` names); ``provenance``
-    (the command, the seeds, the measured scores) is stored with the recipe's own summary.
+    ``run_dir`` is what :func:`train_option_adapter`, :func:`grpo_option_adapter` or
+    :func:`~cosplay_agents.training.option_coevolve.coevolve_options` wrote; with a
+    ``bank.json`` there the agent retrieves from it (skill selection on the base model, whose
+    adapter is not trained). ``base_model`` is the backend spec the adapter belongs to
+    (``"smollm2"``, or ``"local:PATH"`` for the folder the recipe's ``model`` names);
+    ``provenance`` (the command, the seeds, the measured scores) is stored with the run's
+    own summary.
     """
     run = Path(run_dir)
     summary = json.loads((run / RECIPE_FILE).read_text())
     recipe = summary["recipe"]
+    bank = run / "bank.json"
+    agent = OPTION_AGENT | ({"skills": "bank", "use_adapters": "auto"} if bank.is_file() else {})
     return write_checkpoint(
         folder,
         game=recipe["game"],
         base_model=base_model,
         adapters={OPTION_ADAPTER: run / "adapters" / OPTION_ADAPTER},
-        agent_options=OPTION_AGENT,
+        agent_options=agent,
         backend_options={"dtype": recipe["dtype"]},
         provenance={**provenance, "recipe": summary},
+        bank=bank if bank.is_file() else None,
     )
 
 

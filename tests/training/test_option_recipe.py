@@ -194,7 +194,7 @@ def test_coevolution_with_and_without_the_bank(
         assert SkillBank.load(tmp_path / "cv" / "bank.json").active_skills()
         assert rounds[-1]["bank_skills"] > 0
         assert rounds[0]["decisions_with_skill"] == 0  # the bank starts empty
-        for before, after in zip(rounds, rounds[1:]):  # a round retrieves what came before
+        for before, after in zip(rounds[:-1], rounds[1:], strict=True):  # each sees the last
             assert (after["decisions_with_skill"] > 0) == (before["bank_skills"] > 0)
         assert any(r["decisions_with_skill"] > 0 for r in rounds)
     else:
