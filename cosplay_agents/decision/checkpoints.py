@@ -33,6 +33,7 @@ from cosplay_agents.core.atomic import atomic_directory
 from cosplay_envs.catalog import resolve_game
 
 __all__ = [
+    "AGENT_KEYS",
     "CHECKPOINT_FILE",
     "PACKAGED_DIR",
     "AgentCheckpoint",

@@ -143,3 +143,12 @@ def test_agent_options_check_the_checkpoint_before_any_episode(tmp_path):
     (folder / "provenance.json").write_text("{}")
     with pytest.raises(CosplayOptionError, match="provenance.json is corrupt"):
         check_cosplay_options(options)
+
+
+def test_a_checkpoint_given_by_flag_replaces_the_entrys_own_agent_options(tmp_path):
+    from cosplay_agents.harness.suite.overrides import merge_options
+
+    folder = _write(tmp_path)
+    entry = {"llm": "smollm2", "decide": "reply", "skills": "bank", "top_k": 2, "history": 3}
+    merged = merge_options("cosplay", entry, {"checkpoint": str(folder)}, "", "cosplay")
+    assert merged == {"llm": "smollm2", "history": 3, "checkpoint": str(folder)}

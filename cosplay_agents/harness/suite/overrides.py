@@ -20,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from cosplay_agents.decision.checkpoints import AGENT_KEYS as CHECKPOINT_OPTIONS
 from cosplay_agents.harness.agents import OptionError, check_agent_options
 from cosplay_agents.harness.games import game_spec
 from cosplay_agents.harness.opponents import OpponentSpec
@@ -88,6 +89,10 @@ def merge_options(
         for key in (*BACKEND_SETTINGS, *HTTP_SETTINGS):
             merged.pop(key, None)
         merged.update(kept)
+    if "checkpoint" in extra and extra["checkpoint"] != merged.get("checkpoint"):
+        # a trained agent brings the options it was trained with; the entry's give way
+        for key in CHECKPOINT_OPTIONS:
+            merged.pop(key, None)
     merged.update(extra)
     try:
         check_agent_options(name, merged)
