@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import json
+import resource
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -269,10 +270,18 @@ def _plain(settings: Mapping[str, Any]) -> Any:
     return json.loads(json.dumps(settings, default=str))
 
 
-def _trained(out: Path, settings: Mapping[str, Any], reuse: bool) -> bool:
-    """Whether ``out`` holds adapters trained with ``settings`` (and ``--reuse`` allows them)."""
-    saved = out / "settings.json"
-    return reuse and saved.is_file() and json.loads(saved.read_text()) == _plain(settings)
+def _train(out: Path, settings: Mapping[str, Any], reuse: bool, train: Callable[[], Any]) -> float:
+    """Run ``train`` (which writes ``out``); the seconds it took, then or now.
+
+    ``--reuse`` keeps an ``out`` trained with the same ``settings`` instead.
+    """
+    saved, timing = out / "settings.json", out / "timing.json"
+    if not (reuse and saved.is_file() and json.loads(saved.read_text()) == _plain(settings)):
+        started = time.perf_counter()
+        train()
+        write_text_atomic(timing, json.dumps(time.perf_counter() - started))
+        write_text_atomic(saved, json.dumps(_plain(settings)))
+    return float(json.loads(timing.read_text()))
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -314,23 +323,22 @@ def main(argv: Sequence[str] | None = None) -> None:
     if not args.skip_base:
         _llm_condition(rows, BASE, None, evaluation, args, seeds)
     sft_dir = args.out / "sft"
-    if not _trained(sft_dir, sft_settings, args.reuse):
-        started = time.perf_counter()
-        summary = train_option_adapter(recipe, sft_dir, states)
-        summary["train_seconds"] = time.perf_counter() - started
-        write_text_atomic(sft_dir / "timing.json", json.dumps(summary["train_seconds"]))
-        write_text_atomic(sft_dir / "settings.json", json.dumps(sft_settings, default=str))
+    seconds = {SFT: _train(sft_dir, sft_settings, args.reuse,
+                           lambda: train_option_adapter(recipe, sft_dir, states))}  # fmt: skip
     sft_backend = _llm_condition(rows, SFT, sft_dir, sft_settings, args, seeds)
     best = (SFT, sft_dir)
     if args.grpo_steps:
         grpo_dir = args.out / "sft+grpo"
         grpo_settings = {**sft_settings, "grpo": asdict(stage)}
-        if not _trained(grpo_dir, grpo_settings, args.reuse):
+
+        def grpo() -> None:
             backend = sft_backend or _backend(args, sft_dir / "adapters")
             grpo_option_adapter(recipe, stage, sft_dir, grpo_dir, backend=backend)
-            write_text_atomic(grpo_dir / "settings.json", json.dumps(grpo_settings, default=str))
+
+        seconds[GRPO] = _train(grpo_dir, grpo_settings, args.reuse, grpo)
         _llm_condition(rows, GRPO, grpo_dir, grpo_settings, args, seeds)
         best = _better(rows, best, (GRPO, grpo_dir))
+    sft_backend = None  # its weights are the SFT's; every row below loads its own
     if args.coevolve_iterations:
         for name, with_bank in ((COEVOLVE_BANK, True), (COEVOLVE_NONE, False)):
             schedule = OptionCoevolution(
@@ -341,20 +349,25 @@ def main(argv: Sequence[str] | None = None) -> None:
             )
             run_dir = args.out / ("coevolve-bank" if with_bank else "coevolve-none")
             settings = {**sft_settings, "coevolution": asdict(schedule)}
-            if not _trained(run_dir, settings, args.reuse):
-                coevolve_options(recipe, schedule, sft_dir, run_dir,
-                                 backend_for=lambda adapters: _backend(args, adapters))  # fmt: skip
-                write_text_atomic(run_dir / "settings.json", json.dumps(settings, default=str))
+            seconds[name] = _train(
+                run_dir, settings, args.reuse,
+                lambda: coevolve_options(recipe, schedule, sft_dir, run_dir,  # noqa: B023
+                                         backend_for=lambda a: _backend(args, a)),
+            )  # fmt: skip
             _llm_condition(rows, name, run_dir, settings, args, seeds)
             best = _better(rows, best, (name, run_dir))
     _print(rows.rows, seeds, args)
     print(f"labels: {len(states)} states in {label_s:.0f} s")
     recipe_summary = json.loads((sft_dir / RECIPE_FILE).read_text())
-    train_s = json.loads((sft_dir / "timing.json").read_text())
+    train_s = seconds[SFT]
     print(f"SFT: {recipe_summary['examples']} examples in {train_s:.0f} s "
           f"({train_s / recipe_summary['examples']:.2f} s/example), prompt "
           f"{recipe_summary['prompt_tokens_mean']:.0f} tokens, "
           f"{recipe_summary['options_mean']:.1f} options")  # fmt: skip
+    print("training seconds (each from the SFT adapter): "
+          + ", ".join(f"{name} {s:.0f}" for name, s in seconds.items()))  # fmt: skip
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
+    print(f"peak RSS of this process: {peak:.0f} MB (issue 29's target for training: 4096)")
     if args.ship is not None:
         _ship(args, best, rows.rows, argv)
 
