@@ -32,7 +32,6 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.core.atomic import write_text_atomic
 from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.llm.options import label_token_ids
 from cosplay_agents.skills.bank import SkillBank
@@ -50,6 +49,7 @@ from cosplay_agents.training.option_recipe import (
     OPTION_AGENT,
     RECIPE_FILE,
     OptionRecipe,
+    write_run_summary,
 )
 from cosplay_agents.training.rollout.episodes import episode_trajectory, play_episodes
 from cosplay_agents.training.rollout.teacher_values import LabelledState, collect_states
@@ -210,6 +210,4 @@ def coevolve_options(
         "coevolution": asdict(schedule),
         "rounds": rounds,
     }
-    text = json.dumps(summary, indent=1, sort_keys=True)
-    write_text_atomic(out / RECIPE_FILE, text)
-    return json.loads(text)
+    return write_run_summary(out, summary)

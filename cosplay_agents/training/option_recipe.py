@@ -69,6 +69,7 @@ __all__ = [
     "play_option_agent",
     "train_option_adapter",
     "write_option_checkpoint",
+    "write_run_summary",
 ]
 
 #: The adapter the decision agent asks for its action (the paper's ``action_taking``).
@@ -149,6 +150,13 @@ class GrpoStage:
     groups_per_step: int = 16
     optim: ChoiceConfig = field(default_factory=lambda: ChoiceConfig(lr=1e-4, kl_coef=0.0))
     seed: int = 1
+
+
+def write_run_summary(out: Path, summary: dict[str, Any]) -> dict[str, Any]:
+    """Write a training run's ``recipe.json`` atomically; its content as JSON reads it back."""
+    text = json.dumps(summary, indent=1, sort_keys=True)
+    write_text_atomic(out / RECIPE_FILE, text)
+    return json.loads(text)
 
 
 def label_states(recipe: OptionRecipe) -> list[LabelledState]:
@@ -275,9 +283,7 @@ def train_option_adapter(
         "options_mean": float(np.mean([len(e.label_ids) for e in examples])),
         "sft_loss": losses,
     }
-    text = json.dumps(summary, indent=1, sort_keys=True)
-    write_text_atomic(out / RECIPE_FILE, text)
-    return json.loads(text)
+    return write_run_summary(out, summary)
 
 
 def play_option_agent(
@@ -401,6 +407,4 @@ def grpo_option_adapter(
         "states": len(states),
         "updates": updates,
     }
-    text = json.dumps(summary, indent=1, sort_keys=True)
-    write_text_atomic(out / RECIPE_FILE, text)
-    return json.loads(text)
+    return write_run_summary(out, summary)
