@@ -218,6 +218,12 @@ def check_cosplay_options(options: Mapping[str, Any]) -> None:
             )
     if "checkpoint" in options:
         _checked_checkpoint(options, game=None)
+    if options.get("decide") == "option" and spec != "smollm2" and not spec.startswith("local:"):
+        raise CosplayOptionError(
+            "decide",
+            f"'option' reads the model's next-token distribution over the options, which only a "
+            f"local model gives (smollm2, local:PATH), not {spec!r}",
+        )
     choices = {
         "decide": DECIDE_MODES,
         "skills": SKILL_MODES,

@@ -7,6 +7,7 @@ import pytest
 
 import cosplay_envs  # noqa: F401
 from cosplay_agents.cli import _bench_suite, build_parser, main
+from cosplay_agents.harness import SuiteError
 from cosplay_agents.harness.games import availability, game_spec
 from cosplay_agents.harness.interactive import help_text, play
 from cosplay_agents.harness.run.progress import NullProgress, RichProgress, make_progress
@@ -188,12 +189,10 @@ URL = "http://127.0.0.1:1/v1"  # never reached: the suite is only built, not run
 @pytest.mark.parametrize(
     ("argv", "labels"),
     [
-        (["--suite", "default", "--llm", "openai:m", "--base-url", URL],
-         ["random", "scripted", "cosplay (openai:m; reduced: 1 episode, 10 steps)"]),
-        (["--suite", "default", "--llm", "fake"],
-         ["random", "scripted", "cosplay (fake; reduced: 1 episode, 10 steps)"]),
+        (["--suite", "default", "--llm", "local:/m"],
+         ["random", "scripted", "cosplay (local:/m)"]),
         (["--suite", "default", "--llm", "smollm2"],  # its own backend: the preset's label
-         ["random", "scripted", "cosplay-smollm2 (reduced: 1 episode, 10 steps)"]),
+         ["random", "scripted", "cosplay-smollm2 (base, options)"]),
         (["--suite", "smoke", "--llm", "openai:m", "--base-url", URL],
          ["random", "scripted", "cosplay (openai:m)"]),
         (["--suite", "smoke", "--llm", "smollm2"], ["random", "scripted", "cosplay (smollm2)"]),
@@ -206,9 +205,16 @@ URL = "http://127.0.0.1:1/v1"  # never reached: the suite is only built, not run
          ["cosplay (fake LLM)", "random"]),
     ],
 )  # fmt: skip
-def test_bench_llm_relabels_the_rows_it_moves(argv, labels):
+def test_bench_llm_relabels_the_rows_it_moves(argv, labels, monkeypatch):
+    monkeypatch.setattr("os.path.isdir", lambda path: True)  # local:/m is only named, not loaded
     suite = _bench_suite(build_parser().parse_args(["bench", *argv]))
     assert [a.label for a in suite.agents] == labels
+
+
+def test_the_default_suites_option_row_refuses_a_server_naming_why():
+    argv = ["bench", "--suite", "default", "--llm", "openai:m", "--base-url", URL]
+    with pytest.raises(SuiteError, match="decide: 'option' reads the model's next-token"):
+        _bench_suite(build_parser().parse_args(argv))
 
 
 def test_bench_llm_keeps_row_labels_apart_when_renaming_would_merge_them(tmp_path):

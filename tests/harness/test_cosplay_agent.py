@@ -261,17 +261,17 @@ def test_agent_budget_caps_steps_and_is_labelled():
     assert sum(1 for s in suite.episodes() if s.agent == reduced) == 3
 
 
-def test_default_preset_has_a_labelled_reduced_cosplay_row():
+def test_default_preset_has_a_full_budget_option_row_on_tetris():
     suite = load_suite("default")
     (entry,) = [a for a in suite.agents if a.name == "cosplay"]
-    assert entry.options["llm"] == "smollm2" and entry.options["constrained"] is True
-    assert "reduced" in entry.label
+    assert entry.options["llm"] == "smollm2" and entry.options["decide"] == "option"
     specs = [s for s in suite.episodes() if s.agent_name == "cosplay"]
-    assert sorted((s.game, s.max_steps) for s in specs) == [
-        ("2048", 10),
-        ("candy", 10),
-        ("tetris", 10),
+    baseline = [s for s in suite.episodes() if s.agent_name == "random" and s.game == "tetris"]
+    # the baselines' seeds and cap: its row is comparable with theirs
+    assert [(s.game, s.seed, s.max_steps) for s in specs] == [
+        (s.game, s.seed, s.max_steps) for s in baseline
     ]
+    assert len(specs) == 8 and specs[0].max_steps is None  # the env's own cap: 200
     # --agents cosplay keeps the preset's entry (label, budget, options)
     assert suite.override(agents=["cosplay"]).agents == (entry,)
 
@@ -314,7 +314,7 @@ def test_loading_suites_with_cosplay_imports_no_torch():
 def test_default_cosplay_row_runs_the_embedded_model_once(tmp_path):
     pytest.importorskip("torch")  # the local extra; CI installs it
     suite = load_suite("default").override(
-        agents=["cosplay"], games=["2048", "tetris"], max_steps=1, concurrency=2
+        agents=["cosplay"], games=["tetris"], seeds=[0, 1], max_steps=1, concurrency=2
     )
     summary = run_suite(suite, tmp_path)
     assert summary.failed == 0 and summary.ran == 2
@@ -325,4 +325,4 @@ def test_default_cosplay_row_runs_the_embedded_model_once(tmp_path):
         usage = record["usage"]["player"]
         assert usage["calls"] == 1 and usage["prompt_tokens"] > 100
         (step,) = read_mcap(tmp_path / record["trajectory"]).steps
-        assert step.extras["parse"].startswith("constrained:")  # a legal action, chosen
+        assert step.extras["parse"] == "option" and not step.extras["fallback"]

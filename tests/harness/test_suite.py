@@ -120,7 +120,7 @@ def test_agent_tables_with_label_and_budget():
 
 #: The presets' row labels: written into every record and table, so they never drift.
 PRESET_LABELS = {
-    "default": ["random", "scripted", "cosplay-smollm2 (reduced: 1 episode, 10 steps)"],
+    "default": ["random", "scripted", "cosplay-smollm2 (base, options)"],
     "smoke": ["random", "scripted", "cosplay (fake LLM)"],
     "paper": ["random", "scripted"],
 }

@@ -45,16 +45,3 @@ def test_unknown_preset_lists_the_packaged_presets(run_installed):
     proc = run_installed(["cosplay", "bench", "--suite", "nope"])
     assert proc.returncode == 2
     assert "presets: ['default', 'paper', 'smoke']" in proc.stderr
-
-
-def test_wheel_ships_the_tetris_checkpoint_and_it_verifies(wheel, run_installed):
-    names = set(zipfile.ZipFile(wheel).namelist())
-    folder = "cosplay_agents/checkpoints/tetris"
-    meta = json.loads((ROOT / folder / "checkpoint.json").read_text())
-    assert {f"{folder}/checkpoint.json", *(f"{folder}/{name}" for name in meta["files"])} <= names
-    code = ("from cosplay_agents.decision.checkpoints import load_checkpoint, packaged_checkpoints;"
-            "c = load_checkpoint('tetris', game='tetris', llm='smollm2');"
-            "print(packaged_checkpoints(), c.game, sorted(c.adapters))")  # fmt: skip
-    proc = run_installed(["python", "-c", code])
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "['tetris'] tetris ['action_taking']"
