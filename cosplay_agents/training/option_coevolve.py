@@ -113,6 +113,8 @@ def _group(state: LabelledState, record: Any, tokenizer: Any) -> ChoiceGroup:
     value = dict(zip(state.valid_actions, state.values, strict=True))
     text = tokenizer.apply_chat_template(record.prompt, add_generation_prompt=True, tokenize=False)
     options = list(record.options)
+    # A GRPO group reads only the prompt and the options (the rewards carry the signal); the
+    # example's target is never used, so any valid one does.
     example = ChoiceExample.one_hot(
         tokenizer(text, add_special_tokens=False)["input_ids"],
         label_token_ids(tokenizer, len(options)),
