@@ -57,6 +57,7 @@ from cosplay_agents.training.optim.choice import ChoiceConfig
 from cosplay_agents.training.option_coevolve import OptionCoevolution, coevolve_options
 from cosplay_agents.training.option_recipe import (
     OPTION_ADAPTER,
+    OPTION_AGENT,
     RECIPE_FILE,
     GrpoStage,
     OptionRecipe,
@@ -304,7 +305,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         max_steps=args.train_steps,
         steps=max(1, args.grpo_steps),
     )
-    evaluation = {"eval_seeds": args.eval_seeds, "max_steps": args.max_steps, "game": game}
+    evaluation = {
+        "eval_seeds": args.eval_seeds, "max_steps": args.max_steps, "game": game,
+        "agent": OPTION_AGENT,
+    }  # fmt: skip
     rows = Rows(args.out / "results.json", args.reuse)
     for name in ("random", "scripted"):
         policy = make_baseline(name, game, seed=0)

@@ -44,8 +44,10 @@ class ChatRequest:
     choices: list[str] | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
     #: With options > 0 the request is a choice among that many lettered options, answered by
-    #: the backend's ``choose_option`` (one next-token distribution), not by a generated reply.
+    #: the backend's ``choose_option`` (one forward pass), not by a generated reply.
     options: int = 0
+    #: Where ``choose_option`` reads the options' scores (``cosplay_agents.llm.READOUTS``).
+    readout: str = "letter"
 
 
 @dataclass(frozen=True)

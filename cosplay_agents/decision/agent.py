@@ -64,6 +64,7 @@ from cosplay_agents.decision.state import (
     tag_of,
 )
 from cosplay_agents.decision.switching import SkillTracker, SwitchConfig
+from cosplay_agents.llm.options import READOUTS
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_envs.catalog import resolve_game
 
@@ -129,6 +130,9 @@ class SkillAgent(ChatDriven):
             ``"reply"``, and ``"rules"`` with ``decide="option"`` (an option has no reply).
         decide: one of :data:`DECIDE_MODES`: the action from a generated reply, or from the
             model's distribution over lettered options (the Discrete games only).
+        readout: with ``decide="option"``, where each option's score is read
+            (:data:`~cosplay_agents.llm.options.READOUTS`: its letter after the list, or the
+            end of its own line).
         constrained: send the action options as ``choices`` so the backend constrains the
             reply (structured output / log-likelihood scoring) instead of free generation.
         top_k: skills shown to the model at a switch.
@@ -157,6 +161,7 @@ class SkillAgent(ChatDriven):
         adapters: AdapterMap = DEFAULT_ADAPTERS,
         intention: str | None = None,
         decide: str = "reply",
+        readout: str = "letter",
         constrained: bool = False,
         top_k: int = 3,
         switch: SwitchConfig | None = None,
@@ -175,6 +180,8 @@ class SkillAgent(ChatDriven):
             raise ValueError(f"use_adapters must be True, False or 'auto', got {use_adapters!r}")
         if decide not in DECIDE_MODES:
             raise ValueError(f"decide must be one of {DECIDE_MODES}, got {decide!r}")
+        if readout not in READOUTS:
+            raise ValueError(f"readout must be one of {list(READOUTS)}, got {readout!r}")
         if intention is None:
             intention = "rules" if decide == "option" else "reply"
         if intention not in _INTENTION_MODES:
@@ -192,6 +199,7 @@ class SkillAgent(ChatDriven):
         self.adapters = adapters
         self.intention_mode = intention
         self.decide = decide
+        self.readout = readout
         self.constrained = constrained
         self.top_k = top_k
         self.switch_config = switch or SwitchConfig()
@@ -411,7 +419,9 @@ class SkillAgent(ChatDriven):
             intention=intention,
             skill_text=skill_text,
         )
-        request = ChatRequest("action", messages, self._adapter("action"), options=len(options))
+        request = ChatRequest(
+            "action", messages, self._adapter("action"), options=len(options), readout=self.readout
+        )
         result = yield request
         turn.calls.append(call_record(request, result))
         k = options.labels.index(result.text)

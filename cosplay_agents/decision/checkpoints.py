@@ -51,7 +51,15 @@ PACKAGED_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 #: The layout version of ``checkpoint.json`` this module reads and writes.
 FORMAT = 1
 #: The options a checkpoint may fix for the agent (its other options stay the caller's).
-AGENT_KEYS = ("decide", "skills", "intention", "temperature", "top_k", "use_adapters")
+AGENT_KEYS = (
+    "decide",
+    "readout",
+    "skills",
+    "intention",
+    "temperature",
+    "top_k",
+    "use_adapters",
+)
 
 
 class CheckpointError(ValueError):

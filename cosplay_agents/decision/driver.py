@@ -92,6 +92,7 @@ class ChatDriven(ABC):
             temperature=kwargs["temperature"],
             seed=kwargs["seed"],
             adapter=kwargs["adapter"],
+            readout=request.readout,
         )
         label = OPTION_LABELS[picked.index]
         return ChatResult(

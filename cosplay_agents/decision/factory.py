@@ -47,6 +47,7 @@ from cosplay_agents.llm.factory import SPEC_FORMS, is_http_spec, make_backend
 from cosplay_agents.llm.fake_server import FakeChatServer
 from cosplay_agents.llm.local_backend import LocalBackend
 from cosplay_agents.llm.openai_backend import OpenAIBackend
+from cosplay_agents.llm.options import READOUTS
 from cosplay_agents.llm.preflight import PreflightError, PreflightReport, apreflight
 
 __all__ = [
@@ -226,6 +227,7 @@ def check_cosplay_options(options: Mapping[str, Any]) -> None:
         )
     choices = {
         "decide": DECIDE_MODES,
+        "readout": READOUTS,
         "skills": SKILL_MODES,
         "intention": _INTENTION_MODES,
         "use_adapters": (True, False, "auto"),

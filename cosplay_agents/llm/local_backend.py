@@ -17,10 +17,11 @@ takes the best (or samples from the softmax of the scores at ``temperature > 0``
 can therefore never be outside ``choices``.
 
 Option choice (:meth:`LocalBackend.choose_option`) is cheaper still: the prompt ends with
-lettered options and one forward pass gives the next token's distribution over the letters
-(:mod:`cosplay_agents.llm.options`). A :class:`~cosplay_agents.llm.options.PrefixCache` per
-adapter keeps the last prompts' key/value caches, so a game's next decision runs only the
-tokens after what it shares with the previous one (the system message and instructions).
+lettered options and one forward pass scores every option, by the next token's distribution
+over the letters or at the end of each option's line (:mod:`cosplay_agents.llm.options`).
+A :class:`~cosplay_agents.llm.options.PrefixCache` per adapter keeps the last prompts'
+key/value caches, so a game's next decision runs only the tokens after what it shares with
+the previous one (the system message and instructions).
 
 torch, transformers and peft are imported only when a backend is built.
 """
@@ -51,7 +52,7 @@ from cosplay_agents.core.chat import (
 )
 from cosplay_agents.llm.embedded import ensure_embedded_model
 from cosplay_agents.llm.loglik import score_batch, score_tree
-from cosplay_agents.llm.options import PrefixCache, label_token_ids, option_logits
+from cosplay_agents.llm.options import PrefixCache, option_logits, read_options
 
 __all__ = ["LocalBackend"]
 
@@ -143,7 +144,6 @@ class LocalBackend:
         self._lock = threading.Lock()
         self.prefix_slots = prefix_slots
         self._prefix: dict[str | None, PrefixCache] = {}  # per adapter (None: the base model)
-        self._labels: dict[int, list[int]] = {}  # option count -> the labels' token ids
         vocab = self.tokenizer.get_vocab()
         ends = {self.tokenizer.eos_token_id, *(vocab[t] for t in END_OF_TURN if t in vocab)}
         self._stop_ids = sorted(i for i in ends if i is not None)
@@ -236,29 +236,31 @@ class LocalBackend:
         temperature: float = 0.0,
         seed: int | None = None,
         adapter: str | None = None,
+        readout: str = "letter",
     ) -> OptionChoice:
         """Pick one of the ``n_options`` lettered options the conversation's last message lists.
 
-        The prompt is the chat template with the generation prompt and nothing after it, so
-        the next token is the option's letter; its distribution restricted to the first
-        ``n_options`` labels is the policy. ``temperature=0`` takes the most likely option;
+        The prompt is the chat template with the generation prompt and nothing after it; each
+        option's score is read as ``readout`` says (:data:`~cosplay_agents.llm.options.READOUTS`:
+        the next token's logit of its letter, or a fixed token's logit at the end of its line),
+        and the scores' softmax is the policy. ``temperature=0`` takes the most likely option;
         above 0 it samples from ``softmax(logits / temperature)`` with a generator seeded by
         ``seed`` (or, when none is given, the next seed of the backend's own generator), so
         the global torch RNG is neither read nor disturbed.
         """
         check_options(messages, 1, temperature, 1.0, 1, None)
-        labels = self._labels.get(n_options)
-        if labels is None:
-            labels = self._labels[n_options] = label_token_ids(self.tokenizer, n_options)
+        reading = read_options(self.tokenizer, messages, n_options, readout)
         seed = seed if seed is not None else int(self._rng.integers(2**31))
-        ids = self.tokenizer(self._prompt(messages), add_special_tokens=False)["input_ids"]
+        ids = list(reading.input_ids)
         torch = _torch()
         start = time.perf_counter()
         with self._lock, torch.inference_mode(), self._adapter(adapter):
             cache = None
             if self.prefix_slots:
                 cache = self._prefix.setdefault(adapter, PrefixCache(self.prefix_slots))
-            logits = option_logits(self.model, ids, labels, cache=cache).cpu()
+            logits = option_logits(
+                self.model, ids, reading.label_ids, positions=reading.positions, cache=cache
+            ).cpu()
             cached = cache.last_reused if cache is not None else 0
             logprobs = torch.log_softmax(logits, dim=0).tolist()
             if temperature > 0:

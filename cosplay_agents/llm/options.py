@@ -1,14 +1,25 @@
-"""Constrained choice among lettered options: one forward pass, the next token's distribution.
+"""Constrained choice among lettered options: one forward pass, one score per option.
 
 The local LLM decides by reading a prompt that ends with a list of options labelled ``A``,
-``B``, ... and taking its next-token logits **restricted to those labels** (the policy is their
-softmax). One forward pass over the prompt gives the whole distribution, nothing can fail to
-parse, and supervised and reinforcement training act on exactly the numbers play samples from.
+``B``, ... and scoring every option from that one forward pass (the policy is the scores'
+softmax). Nothing can fail to parse, and supervised and reinforcement training act on exactly
+the numbers play samples from. Two readouts (:data:`READOUTS`) say where the scores are read:
+
+* ``"letter"``, multiple-choice style: the next-token logits after the whole list,
+  **restricted to the option labels**. To pick, the model must compare every option at one
+  position.
+* ``"line"``: at the last token of each option's line, the logit of one fixed token
+  (:data:`LINE_SCORE_TEXT`). An option's score is computed where its own numbers are (from
+  the state and the lines above it), so what is learned is a function of one option's effect,
+  as a non-LLM learner over the printed effects learns it; issue 29 measured the letter
+  readout at chance on Tetris after thousands of examples.
 
 * :data:`OPTION_LABELS` are the labels in order; :func:`label_token_ids` finds the single token
   each is when it follows the prompt (a label that is two tokens would make "the next token"
   the wrong question, so it is an error).
-* :func:`option_logits` returns the restricted logits, differentiable when grad is on.
+* :func:`read_options` tokenises a prompt for a readout (the token ids, the token read for
+  each option and where); :func:`option_logits` returns the scores, differentiable when grad
+  is on.
 * :class:`PrefixCache` keeps the key/value cache of the last prompt(s), so the next call only
   runs the tokens after the prefix they share: consecutive decisions of one game repeat the
   system message and the instructions, often most of the prompt.
@@ -22,11 +33,28 @@ from __future__ import annotations
 import functools
 import inspect
 import string
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["OPTION_LABELS", "PrefixCache", "label_token_ids", "option_logits"]
+__all__ = [
+    "LINE_SCORE_TEXT",
+    "OPTION_LABELS",
+    "READOUTS",
+    "OptionReading",
+    "PrefixCache",
+    "label_token_ids",
+    "option_logits",
+    "read_options",
+]
+
+#: Where an option's score is read (module docstring): after the list, or at its line's end.
+READOUTS: tuple[str, ...] = ("letter", "line")
+
+#: The ``"line"`` readout's token: its logit after an option's line is that option's score.
+#: Any fixed token would do (an adapter learns to move it); the newline is one token in every
+#: tokenizer that can print the options' list, the tiny test tokenizer's too.
+LINE_SCORE_TEXT = "\n"
 
 #: Option labels in order: "A".."Z", then "a".."z" (52 options at most).
 OPTION_LABELS: tuple[str, ...] = tuple(string.ascii_uppercase + string.ascii_lowercase)
@@ -65,20 +93,92 @@ def label_token_ids(tokenizer: Any, n: int) -> list[int]:
     return ids
 
 
+@dataclass(frozen=True)
+class OptionReading:
+    """A prompt tokenised for scoring its options: what runs and what is read where.
+
+    Attributes:
+        input_ids: the prompt's token ids (the chat template's text, generation prompt
+            included, no extra special tokens).
+        label_ids: the token whose logit is each option's score.
+        positions: the token index each score is read at, per option; None reads every
+            score at the last token (the ``"letter"`` readout).
+    """
+
+    input_ids: tuple[int, ...]
+    label_ids: tuple[int, ...]
+    positions: tuple[int, ...] | None
+
+
+def read_options(
+    tokenizer: Any, messages: Sequence[Mapping[str, str]], n_options: int, readout: str
+) -> OptionReading:
+    """Tokenise ``messages`` (the last one's last ``n_options`` lines are the options).
+
+    The one place a prompt becomes token ids for a choice, so the backend that plays and the
+    trainers that train read the same tokens at the same positions.
+
+    Raises:
+        ValueError: an unknown ``readout``, a label or :data:`LINE_SCORE_TEXT` that is not one
+            token, or a last message with fewer than ``n_options`` lines.
+    """
+    if readout not in READOUTS:
+        raise ValueError(f"readout must be one of {list(READOUTS)}, got {readout!r}")
+    text = tokenizer.apply_chat_template(
+        [dict(m) for m in messages], add_generation_prompt=True, tokenize=False
+    )
+    if readout == "letter":
+        ids = tokenizer(text, add_special_tokens=False)["input_ids"]
+        return OptionReading(tuple(ids), tuple(label_token_ids(tokenizer, n_options)), None)
+    label_token_ids(tokenizer, n_options)  # the same bounds on n_options
+    score = tokenizer(LINE_SCORE_TEXT, add_special_tokens=False)["input_ids"]
+    if len(score) != 1:
+        raise ValueError(f"LINE_SCORE_TEXT {LINE_SCORE_TEXT!r} is {len(score)} tokens, not one")
+    content = str(messages[-1]["content"])
+    lines = content.split("\n")
+    if len(lines) < n_options:
+        raise ValueError(
+            f"the last message has {len(lines)} lines, fewer than the {n_options} options"
+        )
+    start = text.rfind(content)
+    if start < 0:
+        raise ValueError("the chat template does not reproduce the last message's content")
+    # Each option line's last character, in the rendered text.
+    ends, offset = [], start
+    for k, line in enumerate(lines):
+        offset += len(line)
+        if k >= len(lines) - n_options:
+            ends.append(offset - 1)
+        offset += 1  # the newline
+    encoded = tokenizer(text, add_special_tokens=False, return_offsets_mapping=True)
+    spans = encoded["offset_mapping"]
+    positions, t = [], 0
+    for end in ends:
+        while t < len(spans) and spans[t][1] <= end:
+            t += 1
+        if t == len(spans) or spans[t][0] > end:
+            raise ValueError(f"no token covers character {end} of the prompt (an option's end)")
+        positions.append(t)
+    return OptionReading(tuple(encoded["input_ids"]), tuple(score) * n_options, tuple(positions))
+
+
 def option_logits(
     model: Any,
     input_ids: Sequence[int] | Any,
     label_ids: Sequence[int] | Any,
     *,
+    positions: Sequence[int] | None = None,
     cache: PrefixCache | None = None,
 ) -> Any:
-    """The next-token logits at the end of ``input_ids``, restricted to ``label_ids``.
+    """Each option's score: the logit of ``label_ids[k]`` at ``positions[k]``.
 
     Args:
         model: a causal LM (transformers, or a PEFT model wrapping one); its active adapter is
             the one used.
         input_ids: the whole prompt's token ids, 1-D (list or tensor).
-        label_ids: the option labels' token ids (:func:`label_token_ids`).
+        label_ids: the token read for each option (:func:`read_options`).
+        positions: where each option's token is read; None: all at the last token (the
+            next-token logits restricted to ``label_ids``).
         cache: a :class:`PrefixCache` to reuse the prompt's shared prefix from earlier calls;
             only without grad (the cached prefix is a constant, its gradient would be lost).
 
@@ -94,13 +194,20 @@ def option_logits(
     labels = torch.as_tensor(label_ids, dtype=torch.long, device=device)
     if labels.ndim != 1 or labels.numel() == 0:
         raise ValueError("label_ids must be a non-empty 1-D sequence of token ids")
+    where = [len(ids) - 1] * labels.numel() if positions is None else [int(p) for p in positions]
+    if len(where) != labels.numel() or not all(0 <= p < len(ids) for p in where):
+        raise ValueError(
+            f"positions must give one index in 0..{len(ids) - 1} per label, got {positions!r}"
+        )
+    first = min(where)
     if cache is not None:
-        last = cache.next_token_logits(model, ids)
+        rows = cache.logits_from(model, ids, first)
     else:
-        keep = {"logits_to_keep": 1} if _forward_keywords(model)[1] else {}
+        keep = {"logits_to_keep": len(ids) - first} if _forward_keywords(model)[1] else {}
         out = model(input_ids=torch.tensor([ids], device=device), use_cache=False, **keep)
-        last = out.logits[0, -1]
-    return last.index_select(0, labels).float()
+        rows = out.logits[0, -(len(ids) - first) :]
+    at = torch.as_tensor([p - first for p in where], dtype=torch.long, device=device)
+    return rows[at, labels].float()
 
 
 def _forward_keywords(model: Any) -> tuple[str, bool]:
@@ -169,8 +276,11 @@ class PrefixCache:
         """Drop every kept prompt (their memory too)."""
         self._entries.clear()
 
-    def next_token_logits(self, model: Any, ids: list[int]) -> Any:
-        """The full next-token logits after ``ids``, reusing and then updating the cache."""
+    def logits_from(self, model: Any, ids: list[int], start: int) -> Any:
+        """The logits at positions ``start..`` of ``ids``, reusing and then updating the cache.
+
+        Only the prefix before ``start`` can come from the cache: the positions read must run.
+        """
         import torch  # optional `local` extra (torch), loaded on use
 
         if torch.is_grad_enabled():
@@ -181,8 +291,8 @@ class PrefixCache:
         stamp = _weights_stamp(model)
         self._entries = [e for e in self._entries if e.stamp == stamp]
         entry, shared = self._best(ids)
-        # At least the last token must run: its output is the logits asked for.
-        reuse = min(shared, len(ids) - 1)
+        # At least the positions read must run: their outputs are the logits asked for.
+        reuse = min(shared, start)
         if entry is not None and reuse >= self.min_shared:
             self._entries.remove(entry)
             extra = entry.kv.get_seq_length() - reuse
@@ -199,7 +309,7 @@ class PrefixCache:
             input_ids=torch.tensor([ids[reuse:]], device=device),
             use_cache=True,
             **({cache_kw: kv} if kv is not None else {}),
-            **({"logits_to_keep": 1} if keep else {}),
+            **({"logits_to_keep": len(ids) - start} if keep else {}),
         )
         if kv is None:
             kv = getattr(out, "cache", None)
@@ -210,7 +320,7 @@ class PrefixCache:
         self.last_reused = reuse
         self.reused_tokens += reuse
         self.computed_tokens += len(ids) - reuse
-        return out.logits[0, -1]
+        return out.logits[0, -(len(ids) - start) :]
 
     def _best(self, ids: list[int]) -> tuple[_Entry | None, int]:
         """The kept prompt sharing the longest prefix with ``ids``, and that length."""

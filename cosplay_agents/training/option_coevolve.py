@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from cosplay_agents.decision.agent import SkillAgent
-from cosplay_agents.llm.options import label_token_ids
+from cosplay_agents.llm.options import read_options
 from cosplay_agents.skills.bank import SkillBank
 from cosplay_agents.skills.pipeline import SkillBankAgent
 from cosplay_agents.training.optim.adapters import AdapterModel
@@ -111,15 +111,11 @@ class _Replay:
 def _group(state: LabelledState, record: Any, tokenizer: Any) -> ChoiceGroup:
     """The state's group: the prompt the agent read, its options rewarded by teacher value."""
     value = dict(zip(state.valid_actions, state.values, strict=True))
-    text = tokenizer.apply_chat_template(record.prompt, add_generation_prompt=True, tokenize=False)
     options = list(record.options)
+    reading = read_options(tokenizer, record.prompt, len(options), OPTION_AGENT["readout"])
     # A GRPO group reads only the prompt and the options (the rewards carry the signal); the
     # example's target is never used, so any valid one does.
-    example = ChoiceExample.one_hot(
-        tokenizer(text, add_special_tokens=False)["input_ids"],
-        label_token_ids(tokenizer, len(options)),
-        0,
-    )
+    example = ChoiceExample.one_hot(reading.input_ids, reading.label_ids, 0, reading.positions)
     return ChoiceGroup(example, tuple(float(value[name]) for name in options))
 
 

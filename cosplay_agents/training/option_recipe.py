@@ -44,7 +44,7 @@ from cosplay_agents.decision.agent import SkillAgent
 from cosplay_agents.decision.checkpoints import AgentCheckpoint, write_checkpoint
 from cosplay_agents.decision.options import option_prompt
 from cosplay_agents.decision.state import rule_intention, summarize
-from cosplay_agents.llm.options import label_token_ids
+from cosplay_agents.llm.options import read_options
 from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
 from cosplay_agents.training.optim.choice import (
     ChoiceConfig,
@@ -79,9 +79,11 @@ OPTION_ADAPTER: str = DEFAULT_ADAPTERS.adapter_for("action") or "action_taking"
 RECIPE_FILE = "recipe.json"
 
 #: How the option agent plays, in training, evaluation and from a checkpoint: its pick among
-#: the options, greedy, with the trained action adapter and no skill bank.
+#: the options, each scored at the end of its own line (the letter readout did not learn
+#: Tetris: docs/training.md), greedy, with the trained action adapter and no skill bank.
 OPTION_AGENT: dict[str, Any] = {
     "decide": "option",
+    "readout": "line",
     "skills": "none",
     "temperature": 0.0,
     "use_adapters": True,
@@ -231,14 +233,9 @@ def _example(
     )
     value = dict(zip(state.valid_actions, state.values, strict=True))
     values = tuple(float(value[name]) for name in options.names)
-    # Tokenised as LocalBackend.choose_option tokenises (the template's text, no extra tokens).
-    text = tokenizer.apply_chat_template(messages, add_generation_prompt=True, tokenize=False)
-    example = ChoiceExample(
-        input_ids=tuple(tokenizer(text, add_special_tokens=False)["input_ids"]),
-        label_ids=tuple(label_token_ids(tokenizer, len(options))),
-        target=_soft_target(values, temperature),
-    )
-    return example, values
+    # Read as LocalBackend.choose_option reads it.
+    reading = read_options(tokenizer, messages, len(options), OPTION_AGENT["readout"])
+    return ChoiceExample.from_reading(reading, _soft_target(values, temperature)), values
 
 
 def option_groups(

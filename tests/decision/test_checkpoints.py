@@ -36,7 +36,9 @@ def _write(tmp_path: Path, **changes) -> Path:
         "game": "Tetris",
         "base_model": "smollm2",
         "adapters": {"action_taking": _adapter(tmp_path / "src" / "action_taking")},
-        "agent_options": {"decide": "option", "skills": "none", "temperature": 0.0},
+        "agent_options": {
+            "decide": "option", "readout": "line", "skills": "none", "temperature": 0.0,
+        },  # fmt: skip
         "backend_options": {"dtype": "bfloat16"},
         "provenance": {"command": "python -m benchmarks.learning.episodes", "seeds": [1, 2]},
         "bank": bank,
@@ -54,7 +56,9 @@ def test_round_trip_keeps_every_field_and_file(tmp_path):
         bytes(range(256)) * 4
     )
     assert checkpoint.bank == folder / "bank.json"
-    assert checkpoint.agent_options == {"decide": "option", "skills": "none", "temperature": 0.0}
+    assert checkpoint.agent_options == {
+        "decide": "option", "readout": "line", "skills": "none", "temperature": 0.0,
+    }  # fmt: skip
     assert checkpoint.backend_options == {"dtype": "bfloat16"}
     assert checkpoint.provenance["seeds"] == [1, 2]
     meta = json.loads((folder / CHECKPOINT_FILE).read_text())
@@ -138,6 +142,10 @@ def test_agent_options_check_the_checkpoint_before_any_episode(tmp_path):
     assert cosplay_games({"llm": "smollm2"}) is None
     with pytest.raises(CosplayOptionError, match="trained with decide = 'option', not 'reply'"):
         check_cosplay_options({**options, "decide": "reply"})
+    with pytest.raises(CosplayOptionError, match="trained with readout = 'line', not 'letter'"):
+        check_cosplay_options({**options, "readout": "letter"})
+    with pytest.raises(CosplayOptionError, match=r"readout: must be one of \['letter', 'line'\]"):
+        check_cosplay_options({"llm": "smollm2", "readout": "column"})
     with pytest.raises(CosplayOptionError, match="checkpoint: .* cannot run on llm 'fake'"):
         check_cosplay_options({**options, "llm": "fake"})
     (folder / "provenance.json").write_text("{}")

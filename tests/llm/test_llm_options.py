@@ -12,10 +12,12 @@ from tiny_llama import chatml_tokenizer, save_lora, save_tiny_llama  # noqa: E40
 
 from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
 from cosplay_agents.llm.options import (  # noqa: E402
+    LINE_SCORE_TEXT,
     OPTION_LABELS,
     PrefixCache,
     label_token_ids,
     option_logits,
+    read_options,
 )
 
 pytestmark = pytest.mark.local
@@ -34,6 +36,14 @@ def _options(seed: int) -> str:
 
 def _messages(seed: int) -> list[dict[str, str]]:
     return [{"role": "system", "content": SYSTEM}, {"role": "user", "content": _options(seed)}]
+
+
+def _line_messages(seed: int) -> list[dict[str, str]]:
+    """A prompt whose last lines are its options, as ``decision.options`` builds them."""
+    return [
+        {"role": "system", "content": SYSTEM},
+        {"role": "user", "content": _options(seed).removesuffix("\nWhich?")},
+    ]
 
 
 CORPUS = [SYSTEM] * 4 + [_options(s) for s in range(20)]
@@ -257,3 +267,55 @@ def test_embedded_smollm2_chooses_and_caches():
     half = LocalBackend(ensure_embedded_model(), dtype="bfloat16", prefix_slots=0)
     assert half.choose_option(question, 3).index == 1  # bfloat16 picks what float32 picks
     half.close()
+
+
+def test_line_readout_reads_the_score_token_at_each_option_lines_end(backend):
+    tok = backend.tokenizer
+    messages = _line_messages(2)
+    reading = read_options(tok, messages, 4, "line")
+    lines = messages[-1]["content"].split("\n")[-4:]
+    for line, position in zip(lines, reading.positions, strict=True):
+        assert tok.decode(list(reading.input_ids[: position + 1])).endswith(line)
+        assert not tok.decode(list(reading.input_ids[:position])).endswith(line)
+    newline = tok(LINE_SCORE_TEXT, add_special_tokens=False)["input_ids"]
+    assert reading.label_ids == tuple(newline) * 4
+    assert list(reading.input_ids) == _prompt_ids(backend, messages)  # the text that plays
+    letter = read_options(tok, messages, 4, "letter")
+    assert letter.positions is None and letter.input_ids == reading.input_ids
+    assert list(letter.label_ids) == label_token_ids(tok, 4)
+    with pytest.raises(ValueError, match="readout must be one of"):
+        read_options(tok, messages, 4, "column")
+    with pytest.raises(ValueError, match="fewer than the 9 options"):
+        read_options(tok, [{"role": "user", "content": "A: 1\nB: 2"}], 9, "line")
+
+
+def test_line_scores_equal_a_plain_forward_with_and_without_the_cache(backend):
+    model = backend.model
+    readings = [read_options(backend.tokenizer, _line_messages(s), 4, "line") for s in (3, 4, 4)]
+    cache = PrefixCache()
+    with torch.inference_mode(), model.disable_adapter():
+        for k, reading in enumerate(readings):
+            ids, labels, where = list(reading.input_ids), reading.label_ids, reading.positions
+            full = model(input_ids=torch.tensor([ids])).logits[0]
+            plain = full[list(where), list(labels)].float()
+            assert torch.allclose(option_logits(model, ids, labels, positions=where), plain,
+                                  atol=1e-4)  # fmt: skip
+            cached = option_logits(model, ids, labels, positions=where, cache=cache)
+            assert torch.allclose(cached, plain, atol=1e-4)
+            assert cache.last_reused <= min(where)  # the positions read always run
+            if k == 2:  # the same prompt again: everything before its first option is reused
+                assert cache.last_reused == min(where)
+        with pytest.raises(ValueError, match="positions must give one index"):
+            option_logits(model, ids, labels, positions=where[:2])
+
+
+def test_choose_option_with_the_line_readout_is_the_argmax_of_the_line_scores(backend):
+    for seed in range(3):
+        messages = _line_messages(seed)
+        reading = read_options(backend.tokenizer, messages, 4, "line")
+        with torch.inference_mode(), backend.model.disable_adapter():  # the base model
+            scores = option_logits(backend.model, reading.input_ids, reading.label_ids,
+                                   positions=reading.positions)  # fmt: skip
+        picked = backend.choose_option(messages, 4, readout="line")
+        assert picked.index == int(scores.argmax())
+        assert picked.logprobs == pytest.approx(torch.log_softmax(scores, 0).tolist(), abs=1e-4)

@@ -99,6 +99,35 @@ def test_sft_on_soft_targets_approaches_the_target_distribution() -> None:
     assert kl_to_target() < 0.1 * start and kl_to_target() < 0.02
 
 
+def test_sft_at_line_ends_raises_the_target_option_where_its_line_ends() -> None:
+    am = _model()
+    newline = am.tokenizer("\n", add_special_tokens=False).input_ids[0]
+
+    def example(i: int) -> ChoiceExample:
+        lines = [f"{label}: {i}, {k}" for k, label in enumerate("ABCD")]
+        ids: list[int] = []
+        ends = []
+        for line in lines:
+            ids += am.tokenizer(line + "\n", add_special_tokens=False).input_ids
+            ends.append(len(ids) - 2)  # the line's last token, before its newline
+        return ChoiceExample.one_hot(ids, (newline,) * 4, i % 4, ends)
+
+    examples = [example(i) for i in range(4)]
+
+    def prob(ex: ChoiceExample) -> float:
+        with torch.no_grad():
+            am.activate("choice")
+            logits = am.peft(input_ids=torch.tensor([ex.input_ids])).logits[0]
+        scores = logits[list(ex.positions or ()), newline].float()
+        return float(torch.softmax(scores, -1)[ex.target.index(1.0)])
+
+    before = [prob(ex) for ex in examples]
+    losses = train_choice_sft(am, "choice", examples, ChoiceConfig(lr=5e-3, epochs=15))
+    assert losses[0] == pytest.approx(-sum(math.log(p) for p in before) / 4, rel=1e-5)
+    assert losses[-1] < 0.3 * losses[0]
+    assert min(prob(ex) for ex in examples) > 0.5
+
+
 def test_grpo_steps_raise_the_best_option_and_leave_the_other_adapter() -> None:
     am = _model()
     example = ChoiceExample.one_hot(_prompt(am, 0), _labels(am), 0)  # target unused by GRPO
@@ -151,6 +180,14 @@ def test_bad_input_is_a_value_error_naming_the_field() -> None:
         ChoiceExample((1.5,), (3, 4), (0.5, 0.5))
     with pytest.raises(ValueError, match="index 2 is not one of the 2 options"):
         ChoiceExample.one_hot((1,), (3, 4), 2)
+    with pytest.raises(ValueError, match=r"ChoiceExample\.positions has 1 entries"):
+        ChoiceExample((1, 2), (3, 3), (0.5, 0.5), (1,))
+    with pytest.raises(ValueError, match=r"ChoiceExample\.positions must lie in 0\.\.1"):
+        ChoiceExample((1, 2), (3, 3), (0.5, 0.5), (0, 2))
+    with pytest.raises(ValueError, match=r"ChoiceExample\.positions repeats"):
+        ChoiceExample((1, 2), (3, 3), (0.5, 0.5), (1, 1))
+    # The line readout reads one token at several positions: a repeated token is fine there.
+    assert ChoiceExample((1, 2), (3, 3), (0.5, 0.5), [0, 1]).positions == (0, 1)
     example = ChoiceExample([1, 2], [3, 4], [0.5, 0.5])
     assert example.input_ids == (1, 2) and example.target == (0.5, 0.5)  # lists become tuples
     with pytest.raises(ValueError, match=r"ChoiceGroup\.rewards has 3 entries"):

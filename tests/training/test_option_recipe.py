@@ -13,10 +13,12 @@ pytest.importorskip("peft")
 
 from cosplay_agents.decision.agent import SkillAgent  # noqa: E402
 from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
+from cosplay_agents.llm.options import read_options  # noqa: E402
 from cosplay_agents.training.optim.choice import ChoiceConfig  # noqa: E402
 from cosplay_agents.training.optim.models import tiny_causal_lm  # noqa: E402
 from cosplay_agents.training.option_recipe import (  # noqa: E402
     OPTION_ADAPTER,
+    OPTION_AGENT,
     RECIPE_FILE,
     GrpoStage,
     OptionRecipe,
@@ -53,7 +55,7 @@ def tiny_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_examples_show_exactly_what_the_option_agent_saw(tiny_folder: Path) -> None:
     """The model's own play, labelled: each example's prompt is the agent's recorded prompt."""
     backend = LocalBackend(tiny_folder)
-    agent = SkillAgent(backend, "tetris", skills="none", decide="option", seed=11)
+    agent = SkillAgent(backend, "tetris", seed=11, **(OPTION_AGENT | {"use_adapters": False}))
     states = collect_states("tetris", {"model": agent}, seeds=[11], max_steps=5)
     examples = option_examples(states, backend.tokenizer, temperature=2.0, seed=11)
     assert len(examples) == len(agent.records) == 5
@@ -65,7 +67,9 @@ def test_examples_show_exactly_what_the_option_agent_saw(tiny_folder: Path) -> N
             list(example.input_ids)
             == backend.tokenizer(text, add_special_tokens=False)["input_ids"]
         )
-        assert len(example.label_ids) == len(record.options)
+        reading = read_options(backend.tokenizer, record.prompt, len(record.options), "line")
+        assert example.positions == reading.positions and len(set(reading.positions)) > 1
+        assert example.label_ids == reading.label_ids
     assert agent.counts["fallbacks"] == 0
 
 

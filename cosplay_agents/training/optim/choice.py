@@ -1,8 +1,9 @@
 """SFT and GRPO of one adapter on the distribution over a decision's lettered options.
 
 Under constrained choice (issue 29) the prompt ends with a list of lettered options, and the
-policy is the model's next-token distribution at the prompt's end restricted to the option
-letters' tokens: one forward pass, nothing to parse. Both updates here act on exactly that
+policy is the softmax of one score per option read from one forward pass (the next token's
+logit of each letter, or a fixed token's logit at the end of each option's line:
+:mod:`cosplay_agents.llm.options`); nothing to parse. Both updates here act on exactly that
 distribution, so what is trained is what plays.
 
 * :func:`train_choice_sft` minimises the cross-entropy ``- sum_i target_i * log p_i`` against
@@ -39,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from cosplay_agents.llm.options import option_logits
+from cosplay_agents.llm.options import OptionReading, option_logits
 from cosplay_agents.training.optim.adapters import AdapterModel
 
 __all__ = [
@@ -80,18 +81,23 @@ class ChoiceExample:
 
     Attributes:
         input_ids: the full prompt's token ids, ending right before the option letter.
-        label_ids: the one token of each option's label (``A``, ``B``, ...), in option order.
+        label_ids: the token whose logit is each option's score, in option order (its label
+            ``A``, ``B``, ... for the letter readout).
         target: a probability distribution over the options (what SFT imitates; GRPO reads
-            only ``input_ids`` and ``label_ids``).
+            only the prompt and the readout).
+        positions: where each option's token is read (None: all at the last token), as
+            :class:`~cosplay_agents.llm.options.OptionReading` gives them.
 
     Raises:
-        ValueError: a field is empty, ``label_ids`` repeats a token, ``target`` has another
-            length than ``label_ids``, a negative entry, or does not sum to 1.
+        ValueError: a field is empty, ``label_ids`` (letters) or ``positions`` repeat,
+            ``target`` or ``positions`` has another length than ``label_ids``, a position is
+            outside the prompt, or ``target`` has a negative entry or does not sum to 1.
     """
 
     input_ids: tuple[int, ...]
     label_ids: tuple[int, ...]
     target: tuple[float, ...]
+    positions: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         input_ids = _token_ids(self.input_ids, "ChoiceExample.input_ids")
@@ -101,8 +107,22 @@ class ChoiceExample:
             raise ValueError("ChoiceExample.input_ids is empty: the prompt needs tokens")
         if not label_ids:
             raise ValueError("ChoiceExample.label_ids is empty: a decision needs options")
-        if len(set(label_ids)) != len(label_ids):
+        positions = None
+        if self.positions is not None:
+            positions = _token_ids(self.positions, "ChoiceExample.positions")
+            if len(positions) != len(label_ids):
+                raise ValueError(
+                    f"ChoiceExample.positions has {len(positions)} entries but label_ids has "
+                    f"{len(label_ids)}: one position per option is needed"
+                )
+            if not all(0 <= p < len(input_ids) for p in positions):
+                raise ValueError(
+                    f"ChoiceExample.positions must lie in 0..{len(input_ids) - 1}, got {positions}"
+                )
+        if positions is None and len(set(label_ids)) != len(label_ids):
             raise ValueError(f"ChoiceExample.label_ids repeats a token: {label_ids}")
+        if positions is not None and len(set(positions)) != len(positions):
+            raise ValueError(f"ChoiceExample.positions repeats a position: {positions}")
         if len(target) != len(label_ids):
             raise ValueError(
                 f"ChoiceExample.target has {len(target)} entries but label_ids has "
@@ -116,10 +136,15 @@ class ChoiceExample:
         object.__setattr__(self, "input_ids", input_ids)
         object.__setattr__(self, "label_ids", label_ids)
         object.__setattr__(self, "target", target)
+        object.__setattr__(self, "positions", positions)
 
     @classmethod
     def one_hot(
-        cls, input_ids: Sequence[int], label_ids: Sequence[int], index: int
+        cls,
+        input_ids: Sequence[int],
+        label_ids: Sequence[int],
+        index: int,
+        positions: Sequence[int] | None = None,
     ) -> ChoiceExample:
         """The example whose target is all on option ``index`` (a teacher's single pick).
 
@@ -129,7 +154,13 @@ class ChoiceExample:
         if not 0 <= index < len(label_ids):
             raise ValueError(f"index {index} is not one of the {len(label_ids)} options")
         target = tuple(1.0 if i == index else 0.0 for i in range(len(label_ids)))
-        return cls(tuple(input_ids), tuple(label_ids), target)
+        where = tuple(positions) if positions is not None else None
+        return cls(tuple(input_ids), tuple(label_ids), target, where)
+
+    @classmethod
+    def from_reading(cls, reading: OptionReading, target: Sequence[float]) -> ChoiceExample:
+        """The example of a prompt tokenised by :func:`~cosplay_agents.llm.options.read_options`."""
+        return cls(reading.input_ids, reading.label_ids, tuple(target), reading.positions)
 
 
 @dataclass(frozen=True)
@@ -214,7 +245,9 @@ def _log_probs(model: Any, example: ChoiceExample) -> Any:
     """Log-probabilities of ``example``'s options under ``model`` (float32, differentiable)."""
     import torch  # optional `local` extra (torch), loaded on use
 
-    logits = option_logits(model, example.input_ids, example.label_ids)  # as the backend plays
+    logits = option_logits(  # as the backend plays
+        model, example.input_ids, example.label_ids, positions=example.positions
+    )
     return torch.log_softmax(logits.float(), dim=-1)
 
 
