@@ -205,6 +205,20 @@ def load_checkpoint(
     )
 
 
+def _name_the_base(config: Path, base_model: str) -> None:
+    """Replace the training machine's base-model folder in a PEFT config by the base's spec.
+
+    PEFT records where the base model was loaded from (a cache path of the machine that
+    trained); a shipped checkpoint names its base by spec instead (``checkpoint.json``'s
+    ``base_model``), and the path would only leak that machine's layout. Loading reads the
+    base from the backend, never from this field.
+    """
+    if config.is_file():
+        data = json.loads(config.read_text())
+        data["base_model_name_or_path"] = base_model
+        config.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
 def write_checkpoint(
     folder: str | os.PathLike[str],
     *,
@@ -231,6 +245,7 @@ def write_checkpoint(
         for name, source in adapters.items():
             target = tmp / "adapters" / name
             shutil.copytree(source, target)
+            _name_the_base(target / "adapter_config.json", base_model)
             subfolders[name] = target.relative_to(tmp).as_posix()
         if bank is not None:
             shutil.copyfile(bank, tmp / "bank.json")

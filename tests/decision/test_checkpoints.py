@@ -23,7 +23,7 @@ from cosplay_agents.decision.factory import (
 def _adapter(folder: Path) -> Path:
     """A stand-in adapter folder (the loader checks files, not tensors)."""
     folder.mkdir(parents=True)
-    (folder / "adapter_config.json").write_text('{"r": 4}')
+    (folder / "adapter_config.json").write_text('{"base_model_name_or_path": "/cache/x", "r": 4}')
     (folder / "adapter_model.safetensors").write_bytes(bytes(range(256)) * 4)
     return folder
 
@@ -37,8 +37,11 @@ def _write(tmp_path: Path, **changes) -> Path:
         "base_model": "smollm2",
         "adapters": {"action_taking": _adapter(tmp_path / "src" / "action_taking")},
         "agent_options": {
-            "decide": "option", "readout": "line", "skills": "none", "temperature": 0.0,
-        },  # fmt: skip
+            "decide": "option",
+            "readout": "line",
+            "skills": "none",
+            "temperature": 0.0,
+        },
         "backend_options": {"dtype": "bfloat16"},
         "provenance": {"command": "python -m benchmarks.learning.episodes", "seeds": [1, 2]},
         "bank": bank,
@@ -57,10 +60,15 @@ def test_round_trip_keeps_every_field_and_file(tmp_path):
     )
     assert checkpoint.bank == folder / "bank.json"
     assert checkpoint.agent_options == {
-        "decide": "option", "readout": "line", "skills": "none", "temperature": 0.0,
-    }  # fmt: skip
+        "decide": "option",
+        "readout": "line",
+        "skills": "none",
+        "temperature": 0.0,
+    }
     assert checkpoint.backend_options == {"dtype": "bfloat16"}
     assert checkpoint.provenance["seeds"] == [1, 2]
+    config = json.loads((checkpoint.adapters["action_taking"] / "adapter_config.json").read_text())
+    assert config == {"base_model_name_or_path": "smollm2", "r": 4}  # no training machine path
     meta = json.loads((folder / CHECKPOINT_FILE).read_text())
     assert sorted(meta["files"]) == [
         "adapters/action_taking/adapter_config.json",

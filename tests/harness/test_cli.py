@@ -189,10 +189,12 @@ URL = "http://127.0.0.1:1/v1"  # never reached: the suite is only built, not run
 @pytest.mark.parametrize(
     ("argv", "labels"),
     [
-        (["--suite", "default", "--llm", "local:/m"],
-         ["random", "scripted", "cosplay (local:/m)"]),
-        (["--suite", "default", "--llm", "smollm2"],  # its own backend: the preset's label
-         ["random", "scripted", "cosplay-smollm2 (base, options)"]),
+        (["--suite", "default", "--llm", "local:/m"],  # two rows would merge: labels kept, tagged
+         ["random", "scripted", "cosplay-smollm2 (base, options) [local:/m]",
+          "cosplay-smollm2 (trained: checkpoint tetris) [local:/m]"]),
+        (["--suite", "default", "--llm", "smollm2"],  # its own backend: the preset's labels
+         ["random", "scripted", "cosplay-smollm2 (base, options)",
+          "cosplay-smollm2 (trained: checkpoint tetris)"]),
         (["--suite", "smoke", "--llm", "openai:m", "--base-url", URL],
          ["random", "scripted", "cosplay (openai:m)"]),
         (["--suite", "smoke", "--llm", "smollm2"], ["random", "scripted", "cosplay (smollm2)"]),

@@ -261,19 +261,22 @@ def test_agent_budget_caps_steps_and_is_labelled():
     assert sum(1 for s in suite.episodes() if s.agent == reduced) == 3
 
 
-def test_default_preset_has_a_full_budget_option_row_on_tetris():
+def test_default_preset_has_full_budget_base_and_trained_rows_on_tetris():
     suite = load_suite("default")
-    (entry,) = [a for a in suite.agents if a.name == "cosplay"]
-    assert entry.options["llm"] == "smollm2" and entry.options["decide"] == "option"
-    specs = [s for s in suite.episodes() if s.agent_name == "cosplay"]
+    base, trained = [a for a in suite.agents if a.name == "cosplay"]
+    assert base.options["llm"] == "smollm2" and base.options["decide"] == "option"
+    assert base.options["readout"] == "line"  # the trained agent's readout: the same rule
+    assert trained.options["checkpoint"] == "tetris"
     baseline = [s for s in suite.episodes() if s.agent_name == "random" and s.game == "tetris"]
-    # the baselines' seeds and cap: its row is comparable with theirs
-    assert [(s.game, s.seed, s.max_steps) for s in specs] == [
-        (s.game, s.seed, s.max_steps) for s in baseline
-    ]
-    assert len(specs) == 8 and specs[0].max_steps is None  # the env's own cap: 200
-    # --agents cosplay keeps the preset's entry (label, budget, options)
-    assert suite.override(agents=["cosplay"]).agents == (entry,)
+    for entry in (base, trained):
+        specs = [s for s in suite.episodes() if s.agent == entry.label]
+        # the baselines' seeds and cap: its row is comparable with theirs
+        assert [(s.game, s.seed, s.max_steps) for s in specs] == [
+            (s.game, s.seed, s.max_steps) for s in baseline
+        ]
+        assert len(specs) == 8 and specs[0].max_steps is None  # the env's own cap: 200
+    # --agents cosplay keeps the preset's first entry (label, budget, options)
+    assert suite.override(agents=["cosplay"]).agents == (base,)
 
 
 def test_unavailable_agent_is_skipped_loudly(tmp_path):
@@ -326,3 +329,22 @@ def test_default_cosplay_row_runs_the_embedded_model_once(tmp_path):
         assert usage["calls"] == 1 and usage["prompt_tokens"] > 100
         (step,) = read_mcap(tmp_path / record["trajectory"]).steps
         assert step.extras["parse"] == "option" and not step.extras["fallback"]
+
+
+@pytest.mark.slow
+def test_the_packaged_tetris_checkpoint_plays_through_cosplay_bench(tmp_path):
+    """The documented command, cut to one short episode: the trained adapter is what plays."""
+    pytest.importorskip("torch")  # the local extra; CI installs it
+    from cosplay_agents.cli import main
+
+    run = tmp_path / "run"
+    argv = ["bench", "--agents", "cosplay", "--llm", "smollm2", "--checkpoint", "tetris",
+            "--games", "tetris", "--episodes", "1", "--max-steps", "3", "--run-dir", str(run),
+            "--quiet", "--no-plots"]  # fmt: skip
+    assert main(argv) == 0
+    (record,) = iter_records(run)
+    assert record["status"] == "ok" and record["length"] == 3
+    assert record["agent_options"]["checkpoint"] == "tetris"
+    usage = record["usage"]["player"]
+    assert list(usage["by_adapter"]) == ["action_taking"] and usage["calls"] == 3
+    assert usage["counts"]["fallbacks"] == 0

@@ -120,7 +120,12 @@ def test_agent_tables_with_label_and_budget():
 
 #: The presets' row labels: written into every record and table, so they never drift.
 PRESET_LABELS = {
-    "default": ["random", "scripted", "cosplay-smollm2 (base, options)"],
+    "default": [
+        "random",
+        "scripted",
+        "cosplay-smollm2 (base, options)",
+        "cosplay-smollm2 (trained: checkpoint tetris)",
+    ],
     "smoke": ["random", "scripted", "cosplay (fake LLM)"],
     "paper": ["random", "scripted"],
 }
