@@ -7,8 +7,9 @@ With the embedded SmolLM2-135M-Instruct on this machine, in one run:
   the backend's default), a handful of decisions from the start of seed 0's game, no bank;
 * **decisions/s, after**: the same agent with ``decide="option"`` (its own option prompt,
   :func:`~cosplay_agents.decision.options.option_prompt`: one lettered option per distinct
-  effect, read from one next-token distribution) over ``--decisions`` moves, for float32 and
-  bfloat16 weights, 1 and 2 torch threads, with and without the prefix cache;
+  effect, each scored at the end of its line in one forward pass, as the trained agent plays)
+  over ``--decisions`` moves, for float32 and bfloat16 weights, 1 and 2 torch threads, with
+  and without the prefix cache;
 * **SFT examples/s, before and after**: option-distribution SFT
   (:func:`~cosplay_agents.training.optim.choice.train_choice_sft`) on the same decisions as
   training builds them (:func:`~cosplay_agents.training.option_recipe.option_examples` of
@@ -36,10 +37,17 @@ from cosplay_agents.decision import SkillAgent
 from cosplay_agents.llm import LocalBackend
 from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
 from cosplay_agents.training.optim.choice import ChoiceConfig, train_choice_sft
-from cosplay_agents.training.option_recipe import OPTION_ADAPTER, OptionRecipe, option_examples
+from cosplay_agents.training.option_recipe import (
+    OPTION_ADAPTER,
+    OPTION_AGENT,
+    OptionRecipe,
+    option_examples,
+)
 from cosplay_agents.training.rollout.teacher_values import collect_states
 
 ENV_ID = "cosplay/Tetris-v0"
+#: How the option agent decides: as the trained agent does (its readout included).
+OPTION_MODE = {key: OPTION_AGENT[key] for key in ("decide", "readout")}
 #: Issue 29's targets.
 TARGET_DECISIONS_PER_S, TARGET_SECONDS_PER_EXAMPLE = 5.0, 0.5
 
@@ -101,7 +109,7 @@ def main() -> None:
             for prefix in (False, True):
                 backend.prefix_slots = 2 if prefix else 0
                 backend.clear_prefix_cache()
-                row = time_agent(backend, args.decisions, threads, decide="option")
+                row = time_agent(backend, args.decisions, threads, **OPTION_MODE)
                 rows.append(("option agent", dtype, threads, "yes" if prefix else "no", row))
     print(f"{'decisions':<22}{'dtype':<10}{'threads':>7}{'prefix':>8}{'prompt tok':>12}"
           f"{'cached tok':>12}{'dec/s':>9}{'x before':>10}")  # fmt: skip
