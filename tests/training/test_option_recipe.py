@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("torch")
+torch = pytest.importorskip("torch")
 pytest.importorskip("peft")
 
 from cosplay_agents.decision.agent import SkillAgent  # noqa: E402
 from cosplay_agents.llm.local_backend import LocalBackend  # noqa: E402
-from cosplay_agents.llm.options import read_options  # noqa: E402
+from cosplay_agents.llm.options import option_logits, read_options  # noqa: E402
 from cosplay_agents.training.optim.choice import ChoiceConfig  # noqa: E402
 from cosplay_agents.training.optim.models import tiny_causal_lm  # noqa: E402
 from cosplay_agents.training.option_recipe import (  # noqa: E402
@@ -71,6 +71,25 @@ def test_examples_show_exactly_what_the_option_agent_saw(tiny_folder: Path) -> N
         assert example.positions == reading.positions and len(set(reading.positions)) > 1
         assert example.label_ids == reading.label_ids
     assert agent.counts["fallbacks"] == 0
+    # What played is the line readout: the agent's greedy pick is the argmax of the example's
+    # scores, and the letter readout would have picked otherwise somewhere (so this can fail).
+    letter_differs = False
+    for example, record in zip(examples, agent.records, strict=True):
+        picked = record.options.index(record.action_text)
+        with torch.inference_mode():
+            line = option_logits(backend.model, example.input_ids, example.label_ids,
+                                 positions=example.positions)  # fmt: skip
+        assert picked == int(line.argmax())
+        letter = read_options(backend.tokenizer, record.prompt, len(record.options), "letter")
+        with torch.inference_mode():
+            by_letter = option_logits(backend.model, letter.input_ids, letter.label_ids)
+        letter_differs |= int(by_letter.argmax()) != picked
+    assert letter_differs
+
+
+def test_an_unknown_readout_is_refused_naming_the_accepted(tiny_folder: Path) -> None:
+    with pytest.raises(ValueError, match=r"readout must be one of \['letter', 'line'\]"):
+        SkillAgent(LocalBackend(tiny_folder), "tetris", decide="option", readout="column")
 
 
 def test_soft_targets_are_distributions_that_sharpen_with_the_temperature() -> None:
