@@ -4,9 +4,10 @@
 
 1. the reference rows on the evaluation seeds: random, the first legal move, the scripted
    teacher, the best fixed rule that reads only the printed effects (Tetris: fewest new holes,
-   then most lines, then lowest stack; 2048: most merges, then most points, then most empty
-   cells) and a non-LLM learner fitted to the same labels (softmax regression on each option's
-   printed effects: what the labels alone are worth from what the prompt shows);
+   then most lines, then lowest stack; 2048: the largest tile in a corner, then most empty
+   cells, then most equal neighbours) and a non-LLM learner fitted to the same labels
+   (softmax regression on each option's printed effects: what the labels alone are worth
+   from what the prompt shows);
 2. the base embedded model choosing among the options (the decision agent, ``decide="option"``);
 3. SFT of the ``action`` adapter on teacher-labelled states
    (:mod:`cosplay_agents.training.option_recipe`), then the same episodes with it;
@@ -74,9 +75,12 @@ from cosplay_envs.catalog import resolve_game
 EVAL_SEEDS = "900000-900031"
 
 #: The printed-effects rule of each game: the key it sorts the options by (smallest first).
+#: Each is the best of a few orders of the env card's effects on training seeds (2048, seeds
+#: 300000-300015 at 200 steps: corner, empty, pairs 2480; corner, ordered, empty 2430;
+#: merges, points, empty 2129).
 EFFECT_RULES: dict[str, Callable[[Mapping[str, int]], tuple[int, ...]]] = {
     "tetris": lambda e: (e["new_holes"], -e["lines"], e["height"]),
-    "2048": lambda e: (-e["merges"], -e["score"], -e["empty"]),
+    "2048": lambda e: (-e["corner"], -e["empty"], -e["pairs"]),
 }
 
 

@@ -24,7 +24,7 @@ from cosplay_envs.scenario import check_fields, scenario_int
 from cosplay_envs.twenty48 import rules
 from cosplay_envs.twenty48.render import twenty48_frame
 
-__all__ = ["TwentyFortyEightEnv", "TwentyFortyEightSnapshot"]
+__all__ = ["EFFECT_KEYS", "TwentyFortyEightEnv", "TwentyFortyEightSnapshot"]
 
 _TILE_VALUES = [0] + [1 << e for e in range(1, rules.MAX_EXPONENT + 1)]
 #: Board cells as fixed-width text, indexed by exponent (width 7 fits 131072).
@@ -45,6 +45,11 @@ _LEGAL_IDS = [
 _N_LEGAL = [len(v) for v in _VALID]
 _LEGAL_TEXT = [", ".join(v) if v else "none (game over)" for v in _VALID]
 
+#: The keys of each ``info["action_effects"]`` entry, in :data:`rules.Effect` order.
+EFFECT_KEYS = ("merges", "score", "empty", "corner", "ordered", "pairs")
+_MOVES_HEADER = "Moves (what each slide does and leaves, before the new tile):"
+#: One legal move's line of the text, %-formatted with its rules.Effect.
+_EFFECT_TEXT = "merges %d, +%d points, %d empty, corner %d, %d ordered, %d pairs"
 _ILLEGAL_TEXT = [f"  {name}: illegal (the board would not change)" for name in rules.DIRECTIONS]
 _ILLEGAL_REASON = [f"moving {name} would not change the board" for name in rules.DIRECTIONS]
 
@@ -131,10 +136,18 @@ class TwentyFortyEightEnv(gym.Env):
     - ``action_effects``: for each name in ``valid_actions`` (same order), what that slide
       would do before the new tile spawns, computed by the rules
       (:func:`cosplay_envs.twenty48.rules.slide_effects`, the same result as
-      :func:`~cosplay_envs.twenty48.rules.move`) and printed on its line of the text:
-      ``{"merges": .., "score": .., "empty": ..}``, the merges it makes (each turns two tiles
-      into one), the points they earn (the step's reward) and the empty cells right after the
-      slide; all ints, ``{}`` when the game is over;
+      :func:`~cosplay_envs.twenty48.rules.move` and
+      :func:`~cosplay_envs.twenty48.rules.board_shape`) and printed on its line of the text:
+      ``{"merges": .., "score": .., "empty": .., "corner": .., "ordered": .., "pairs": ..}``,
+      the merges it makes (each turns two tiles into one), the points they earn (the step's
+      reward), the empty cells right after the slide, and how that board is arranged for the
+      moves after it: ``corner`` 1 when a largest tile sits in a corner, ``ordered`` the rows
+      and columns (of 8) whose tiles never fall, or never rise, along the line (an empty cell
+      counts as the smallest), ``pairs`` the equal neighbours along rows and columns with
+      empty cells skipped (the merges a next slide could make). The last three are what the
+      usual 2048 heuristics reward beyond empty cells (the scripted expectimax's among them),
+      so a reader of the text can weigh a slide as they do. All ints, ``{}`` when the game is
+      over;
     - ``predicates``: see below;
     - ``score``: cumulative merge score; ``step_score``: this step's reward;
     - ``max_tile``, ``empty_cells``: tile value and count of empty cells now;
@@ -152,8 +165,7 @@ class TwentyFortyEightEnv(gym.Env):
 
     ## Text format
     The board (tile values, ``.`` for empty), score, max tile, empty cells, and for each
-    direction either that it is illegal or its ``action_effects``: the merges it would make,
-    the points they earn and the empty cells right after the slide (before the new tile
+    direction either that it is illegal or its ``action_effects`` (before the new tile
     spawns). For the scenario
     ``{"board": [[2, 4, 8, 16], [0, 2, 8, 16], [0, 0, 2, 4], [0, 0, 0, 2]], "score": 60}``::
 
@@ -165,11 +177,11 @@ class TwentyFortyEightEnv(gym.Env):
         Score: 60
         Max tile: 16
         Empty cells: 6
-        Moves (tiles merged, points gained, empty cells after the slide):
-          up: merges 2, +48 points, 8 empty
+        Moves (what each slide does and leaves, before the new tile):
+          up: merges 2, +48 points, 8 empty, corner 1, 8 ordered, 1 pairs
           right: illegal (the board would not change)
-          down: merges 2, +48 points, 8 empty
-          left: merges 0, +0 points, 6 empty
+          down: merges 2, +48 points, 8 empty, corner 0, 4 ordered, 3 pairs
+          left: merges 0, +0 points, 6 empty, corner 1, 4 ordered, 3 pairs
         Legal moves: up, down, left
 
     ## Scenario format
@@ -305,7 +317,7 @@ class TwentyFortyEightEnv(gym.Env):
         #: Legal moves as a 4-bit index (bit 3 = up ... bit 0 = left) into the caches below.
         self._legal = (o[0][0] << 3) | (o[1][0] << 2) | (o[2][0] << 1) | o[3][0]
         self._empty = board.count(0)
-        #: Each move's (merges, points, empty after) or None: info's action_effects, the text.
+        #: Each move's rules.Effect or None: info's action_effects, the text.
         self._effects = rules.slide_effects(board, o)
         self._text_cache: str | None = None
 
@@ -338,11 +350,11 @@ class TwentyFortyEightEnv(gym.Env):
             f"{cell[b[12]]}{cell[b[13]]}{cell[b[14]]}{cell[b[15]]}\n"
             f"Score: {self._score}\nMax tile: {_TILE_VALUES[self._top]}\n"
             f"Empty cells: {self._empty}\n"
-            "Moves (tiles merged, points gained, empty cells after the slide):\n"
-            f"{f'  up: merges {e0[0]}, +{e0[1]} points, {e0[2]} empty' if e0 else illegal[0]}\n"
-            f"{f'  right: merges {e1[0]}, +{e1[1]} points, {e1[2]} empty' if e1 else illegal[1]}\n"
-            f"{f'  down: merges {e2[0]}, +{e2[1]} points, {e2[2]} empty' if e2 else illegal[2]}\n"
-            f"{f'  left: merges {e3[0]}, +{e3[1]} points, {e3[2]} empty' if e3 else illegal[3]}\n"
+            f"{_MOVES_HEADER}\n"
+            f"{f'  up: {_EFFECT_TEXT % e0}' if e0 else illegal[0]}\n"
+            f"{f'  right: {_EFFECT_TEXT % e1}' if e1 else illegal[1]}\n"
+            f"{f'  down: {_EFFECT_TEXT % e2}' if e2 else illegal[2]}\n"
+            f"{f'  left: {_EFFECT_TEXT % e3}' if e3 else illegal[3]}\n"
             f"Legal moves: {_LEGAL_TEXT[self._legal]}"
         )
         self._text_cache = text
@@ -359,7 +371,14 @@ class TwentyFortyEightEnv(gym.Env):
         return {
             "valid_actions": list(_VALID[legal]),
             "action_effects": {
-                name: {"merges": effects[d][0], "score": effects[d][1], "empty": effects[d][2]}
+                name: {
+                    "merges": effects[d][0],
+                    "score": effects[d][1],
+                    "empty": effects[d][2],
+                    "corner": effects[d][3],
+                    "ordered": effects[d][4],
+                    "pairs": effects[d][5],
+                }
                 for d, name in _LEGAL_IDS[legal]
             },
             "predicates": {

@@ -35,6 +35,8 @@ __all__ = [
     "Board",
     "Effect",
     "Outcome",
+    "Shape",
+    "board_shape",
     "empty_cells",
     "from_values",
     "is_game_over",
@@ -68,8 +70,12 @@ Line = tuple[int, int, int, int]
 #: :func:`outcomes` builds four of them per board and speed is the point of this module.
 Outcome = tuple[bool, int, int, tuple[Line, Line, Line, Line]]
 #: What one legal slide does before the new tile spawns: (tiles merged, points gained,
-#: empty cells after the slide). See :func:`slide_effects`.
-Effect = tuple[int, int, int]
+#: empty cells after the slide), then the :data:`Shape` of the board it leaves (corner,
+#: ordered, pairs). See :func:`slide_effects`.
+Effect = tuple[int, int, int, int, int, int]
+#: How a board is arranged for the moves after it: (a largest tile sits in a corner, 0 or 1;
+#: rows and columns in order, of 8; equal neighbours). See :func:`board_shape`.
+Shape = tuple[int, int, int]
 
 
 class _Generator(Protocol):
@@ -230,28 +236,136 @@ def move(board: Board, direction: int) -> tuple[Board, int, bool]:
     return result_board(direction, results), score, changed
 
 
+def _line_shape(line: Sequence[int]) -> tuple[int, int]:
+    """One line's (in order, equal neighbours): see :func:`board_shape`."""
+    a, b, c, d = line
+    ordered = int(a <= b <= c <= d or a >= b >= c >= d)
+    tiles = [e for e in line if e]
+    pairs = sum(1 for x, y in zip(tiles, tiles[1:], strict=False) if x == y and x < MAX_EXPONENT)
+    return ordered, pairs
+
+
+#: ``in order + 16 * equal neighbours`` of every four-nibble line: a board's eight lines sum
+#: without carrying (at most 8 in order), so :func:`board_shape` is eight look-ups and a sum.
+_SHAPE = [
+    ordered | (pairs << 4)
+    for ordered, pairs in map(_line_shape, (
+        ((k >> 12) & 15, (k >> 8) & 15, (k >> 4) & 15, k & 15) for k in range(1 << 16)
+    ))
+]  # fmt: skip
+
+
+def _after(key: int) -> tuple[int, int, int, int]:
+    """What sliding line ``key`` leaves: its result's shape, spread, top and larger end.
+
+    The spread puts the result's tile ``j`` in the low nibble of 16-bit word ``j``, so the
+    spreads of a direction's four result lines, shifted by 12, 8, 4 and 0 and or-ed, hold the
+    keys of the four lines across them (:func:`_effect`); the ends of a direction's first and
+    last result lines are the board's corners. A line of two 15s slides to a 16, which
+    overflows its nibble: :func:`slide_effects` takes the direct path for such boards.
+    """
+    result = a, b, c, d = _TABLE[key][0]
+    ordered, pairs = _line_shape(result)
+    spread = a | (b << 16) | (c << 32) | (d << 48)
+    return ordered | (pairs << 4), spread, max(result), max(a, d)
+
+
+_AFTER = [_after(key) for key in range(1 << 16)]
+
+
+def _effect(merges: int, points: int, empty: int, k0: int, k1: int, k2: int, k3: int) -> Effect:
+    """One legal slide's :data:`Effect` from its four input line keys, in reading order.
+
+    The board after the slide is never built: the lines along the slide are read from
+    :data:`_AFTER`, the lines across it from the or-ed spreads, and the corners are the ends
+    of the first and last result lines, whichever the direction.
+    """
+    after, table = _AFTER, _SHAPE
+    s0, w0, m0, e0 = after[k0]
+    s1, w1, m1, _ = after[k1]
+    s2, w2, m2, _ = after[k2]
+    s3, w3, m3, e3 = after[k3]
+    across = (w0 << 12) | (w1 << 8) | (w2 << 4) | w3
+    total = (
+        s0 + s1 + s2 + s3
+        + table[across & 0xFFFF] + table[(across >> 16) & 0xFFFF]
+        + table[(across >> 32) & 0xFFFF] + table[across >> 48]
+    )  # fmt: skip
+    top = max(m0, m1, m2, m3)
+    return merges, points, empty, int(e0 == top or e3 == top), total & 15, total >> 4
+
+
 def slide_effects(
     board: Board, moves: tuple[Outcome, Outcome, Outcome, Outcome] | None = None
 ) -> tuple[Effect | None, Effect | None, Effect | None, Effect | None]:
     """The :data:`Effect` of each move (up, right, down, left); ``None`` where it is illegal.
 
     ``moves`` is ``outcomes(board)`` when the caller already has it (the env does, every
-    step), so this slides nothing: the points and the empty count are the outcome's, and the
+    step), so this slides nothing: the points and the empty count are the outcome's, the
     merges follow from the empty count because every merge turns two tiles into one and
     nothing else changes the number of tiles (two capped tiles do not merge, so they count
-    as no merge). The result is what :func:`move` would give, without building the boards.
+    as no merge), and the shape comes from per-line tables. The result is what :func:`move`
+    and :func:`board_shape` would give (the tests check it), at about the cost of
+    :func:`outcomes` itself.
     """
-    (x0, s0, e0, _), (x1, s1, e1, _), (x2, s2, e2, _), (x3, s3, e3, _) = (
-        outcomes(board) if moves is None else moves
-    )
+    o0, o1, o2, o3 = outcomes(board) if moves is None else moves
     n = board.count(0)
+    if max(board) > 14:  # the tables' keys hold exponents below 16, before and after
+        return tuple(  # type: ignore[return-value]
+            (o[2] - n, o[1], o[2], *board_shape(result_board(d, o[3]))) if o[0] else None
+            for d, o in enumerate((o0, o1, o2, o3))
+        )
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14, b15 = board
+    r0 = (b0 << 12) | (b1 << 8) | (b2 << 4) | b3
+    r1 = (b4 << 12) | (b5 << 8) | (b6 << 4) | b7
+    r2 = (b8 << 12) | (b9 << 8) | (b10 << 4) | b11
+    r3 = (b12 << 12) | (b13 << 8) | (b14 << 4) | b15
+    c0 = (b0 << 12) | (b4 << 8) | (b8 << 4) | b12
+    c1 = (b1 << 12) | (b5 << 8) | (b9 << 4) | b13
+    c2 = (b2 << 12) | (b6 << 8) | (b10 << 4) | b14
+    c3 = (b3 << 12) | (b7 << 8) | (b11 << 4) | b15
+    rev = _REVERSE
     # Written out, not a loop over the four: the env calls this on every step.
     return (
-        (e0 - n, s0, e0) if x0 else None,
-        (e1 - n, s1, e1) if x1 else None,
-        (e2 - n, s2, e2) if x2 else None,
-        (e3 - n, s3, e3) if x3 else None,
+        _effect(o0[2] - n, o0[1], o0[2], c0, c1, c2, c3) if o0[0] else None,
+        _effect(o1[2] - n, o1[1], o1[2], rev[r0], rev[r1], rev[r2], rev[r3]) if o1[0] else None,
+        _effect(o2[2] - n, o2[1], o2[2], rev[c0], rev[c1], rev[c2], rev[c3]) if o2[0] else None,
+        _effect(o3[2] - n, o3[1], o3[2], r0, r1, r2, r3) if o3[0] else None,
+    )  # fmt: skip
+
+
+def board_shape(board: Board) -> Shape:
+    """How ``board`` is arranged for the moves after it: the :data:`Shape`.
+
+    What the usual 2048 heuristics (the expectimax baseline's among them) reward beyond empty
+    cells, as three small counts a reader can compare between moves:
+
+    - **corner**: 1 when a largest tile sits in one of the four corners, else 0;
+    - **ordered**: how many of the 4 rows and 4 columns are in order, their exponents never
+      falling (or never rising) along the line, an empty cell counting as the smallest;
+    - **pairs**: equal neighbours along rows and columns with empty cells skipped (the merges
+      a next slide could make; two capped tiles are no pair). A tile equal to the one right of
+      it and the one below it counts twice, and ``2 2 2`` in a line counts two.
+    """
+    top = max(board)
+    corner = int(board[0] == top or board[3] == top or board[12] == top or board[15] == top)
+    if top > 15:
+        lines = [board[i : i + 4] for i in (0, 4, 8, 12)] + [board[c::4] for c in range(4)]
+        shapes = [_line_shape(line) for line in lines]
+        return corner, sum(o for o, _ in shapes), sum(p for _, p in shapes)
+    t = _SHAPE
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14, b15 = board
+    total = (
+        t[(b0 << 12) | (b1 << 8) | (b2 << 4) | b3]
+        + t[(b4 << 12) | (b5 << 8) | (b6 << 4) | b7]
+        + t[(b8 << 12) | (b9 << 8) | (b10 << 4) | b11]
+        + t[(b12 << 12) | (b13 << 8) | (b14 << 4) | b15]
+        + t[(b0 << 12) | (b4 << 8) | (b8 << 4) | b12]
+        + t[(b1 << 12) | (b5 << 8) | (b9 << 4) | b13]
+        + t[(b2 << 12) | (b6 << 8) | (b10 << 4) | b14]
+        + t[(b3 << 12) | (b7 << 8) | (b11 << 4) | b15]
     )
+    return corner, total & 15, total >> 4
 
 
 def empty_cells(board: Board) -> list[int]:

@@ -66,7 +66,8 @@ def test_the_answer_after_an_echo_is_read(prompt_2048, tail, index, method):
         "Max tile: 4",
         "Max tile: 4, so keep it in the corner",
         "The state says max_tile=4 and empty_cells=14.",
-        "Moves: 1. up: merges 0, +0 points, 14 empty\n2. right: merges 0, +0 points, 14 empty",
+        "Moves: 1. up: merges 0, +0 points, 14 empty, corner 1, 7 ordered, 0 pairs\n"
+        "2. right: merges 0, +0 points, 14 empty, corner 0, 7 ordered, 0 pairs",
         "      4      .      .",
         "ACTION: <number of the chosen action>",
         "up\nright\ndown\nleft",  # the choice list a backend appends when it parses
@@ -77,7 +78,8 @@ def test_numbers_echoed_from_the_prompt_are_never_the_action(prompt_2048, reply)
 
 
 def test_one_copied_option_line_is_an_answer(prompt_2048):
-    got = parse_choice("2. right: merges 0, +0 points, 14 empty", MOVES, prompt=prompt_2048)
+    line = "2. right: merges 0, +0 points, 14 empty, corner 0, 7 ordered, 0 pairs"
+    got = parse_choice(line, MOVES, prompt=prompt_2048)
     assert got.index == 1
     assert parse_choice("left\nleft", MOVES, prompt=prompt_2048).index == 3
     assert drop_echo("Score: 0\nhello", prompt_2048) == "hello"

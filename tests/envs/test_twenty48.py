@@ -197,9 +197,28 @@ def test_slide_effects_count_merges_points_and_empties() -> None:
     board = rules.from_values([[2, 2, 4, 4], [8, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
     up, right, down, left = rules.slide_effects(board)
     assert up is None
-    assert right == (2, 12, 13) and left == (2, 12, 13)
-    assert down == (0, 0, 11)  # 2 2 4 4 and the 8 fall to the bottom rows, nothing merges
+    # Right leaves . . 4 8 / . . . 8: the 8 in the top-right corner, every line in order,
+    # the two 8s one pair.
+    assert right == (2, 12, 13, 1, 8, 1)
+    # Left leaves 4 8 . . / 8 . . .: no 8 in a corner; row 0 and column 0 (4 8) rise then
+    # fall; nothing equal touches.
+    assert left == (2, 12, 13, 0, 6, 0)
+    # Down: 2 2 4 4 and the 8 fall to the bottom rows, nothing merges; it leaves
+    # 2 . . . / 8 2 4 4: the 8 in a corner, row 3 out of order, the two 4s a pair.
+    assert down == (0, 0, 11, 1, 7, 1)
     assert rules.slide_effects(board, rules.outcomes(board)) == (up, right, down, left)
+
+
+def test_board_shape_counts_corner_ordered_lines_and_pairs() -> None:
+    # The env card's scenario: 16 in the top-right corner, all 8 lines in order, and two
+    # pairs down columns 2 (8 8) and 3 (16 16).
+    board = rules.from_values([[2, 4, 8, 16], [0, 2, 8, 16], [0, 0, 2, 4], [0, 0, 0, 2]])
+    assert rules.board_shape(board) == (1, 8, 2)
+    # Empty cells are skipped for pairs (2 . 2 is a pair) but count as the smallest tile for
+    # order (row 2 . 2 . and columns 2 4 . . are out of order; 4 4 4 . is in order); 4 4 4 is
+    # two pairs. In order: rows 1-3 and column 3.
+    board = rules.from_values([[2, 0, 2, 0], [4, 4, 4, 0], [0, 0, 0, 0], [0, 0, 0, 8]])
+    assert rules.board_shape(board) == (1, 4, 3)
 
 
 def test_capped_tiles_count_as_no_merge() -> None:
@@ -207,7 +226,9 @@ def test_capped_tiles_count_as_no_merge() -> None:
     board = rules.from_values([[cap, cap, 0, 0]] + [[0] * 4] * 3)
     up, right, down, left = rules.slide_effects(board)
     assert (up, left) == (None, None)
-    assert right == (0, 0, 14) and down == (0, 0, 14)
+    # Either way the two capped tiles end on an edge with a corner, all lines in order, and
+    # capped tiles are no pair.
+    assert right == (0, 0, 14, 1, 8, 0) and down == (0, 0, 14, 1, 8, 0)
 
 
 def merges_in(line: tuple[int, ...]) -> int:
@@ -222,11 +243,26 @@ def merges_in(line: tuple[int, ...]) -> int:
     return merges
 
 
+def shape_of(board: tuple[int, ...]) -> tuple[int, int, int]:
+    """The board's (corner, ordered, pairs), straight from the definition."""
+    top = max(board)
+    lines = [board[r * 4 : r * 4 + 4] for r in range(4)] + [board[c::4] for c in range(4)]
+    ordered = sum(list(line) in (sorted(line), sorted(line, reverse=True)) for line in lines)
+    pairs = 0
+    for line in lines:
+        tiles = [e for e in line if e]
+        pairs += sum(a == b < rules.MAX_EXPONENT for a, b in zip(tiles, tiles[1:], strict=False))
+    return int(top in (board[0], board[3], board[12], board[15])), ordered, pairs
+
+
 def test_slide_effects_agree_with_move_on_random_boards() -> None:
-    """Each effect is what ``move`` gives, and the merges are counted line by line."""
+    """Each effect is what ``move`` gives, the merges counted line by line, the shape that of
+    the board ``move`` leaves; on both the table path and the direct one."""
     rng = np.random.default_rng(4)
-    for n in range(400):
-        top = 18 if n % 4 == 0 else 12  # every fourth board takes the direct (slow) path
+    for n in range(800):
+        # Every fourth board takes the direct path (a 65536 tile or more), every fourth a
+        # table board that can make a 65536 (two 32768s), which the shape tables can't hold.
+        top = (18, 16, 12, 12)[n % 4]
         board = tuple(int(e) for e in rng.integers(0, top, 16) * (rng.random(16) < 0.7))
         for direction, effect in enumerate(rules.slide_effects(board)):
             after, score, changed = rules.move(board, direction)
@@ -235,4 +271,6 @@ def test_slide_effects_agree_with_move_on_random_boards() -> None:
                 continue
             lines = rules.LINES[direction]
             merges = sum(merges_in(tuple(board[i] for i in line)) for line in lines)
-            assert effect == (merges, score, after.count(0)), (board, direction)
+            expected = (merges, score, after.count(0), *shape_of(after))
+            assert effect == expected, (board, direction)
+            assert rules.board_shape(after) == shape_of(after)

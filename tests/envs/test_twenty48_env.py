@@ -15,9 +15,15 @@ from gymnasium.utils.env_checker import check_env
 import cosplay_envs  # noqa: F401  (registers the ids)
 from cosplay_envs.core import ScenarioError
 from cosplay_envs.twenty48 import rules
-from cosplay_envs.twenty48.env import TwentyFortyEightEnv
+from cosplay_envs.twenty48.env import EFFECT_KEYS, TwentyFortyEightEnv
+
+#: The effect keys that describe the board a slide leaves (rules.board_shape's order).
+SHAPE = EFFECT_KEYS[3:]
 
 GRID = [[2, 2, 0, 4], [0, 4, 4, 4], [2, 0, 2, 8], [2, 8, 0, 8]]
+# Up leaves 4 2 4 8 / 2 4 2 16 / . 8 . . / . . . .: the 16 off the corners, only row 3 and
+# columns 0 and 2 in order, no equal neighbours. Right leaves every line in order with the 16
+# in the bottom-right corner and four pairs (4 4 in row 0, 4 4 4 in column 2, 8 8 in column 3).
 GRID_TEXT = """\
 2048 board (tile values, . = empty):
       2      2      .      4
@@ -27,11 +33,11 @@ GRID_TEXT = """\
 Score: 100
 Max tile: 8
 Empty cells: 4
-Moves (tiles merged, points gained, empty cells after the slide):
-  up: merges 3, +28 points, 7 empty
-  right: merges 4, +32 points, 8 empty
-  down: merges 3, +28 points, 7 empty
-  left: merges 4, +32 points, 8 empty
+Moves (what each slide does and leaves, before the new tile):
+  up: merges 3, +28 points, 7 empty, corner 0, 3 ordered, 0 pairs
+  right: merges 4, +32 points, 8 empty, corner 1, 8 ordered, 4 pairs
+  down: merges 3, +28 points, 7 empty, corner 1, 5 ordered, 1 pairs
+  left: merges 4, +32 points, 8 empty, corner 0, 5 ordered, 2 pairs
 Legal moves: up, right, down, left"""
 # Only "left" (merging the 2s) and "right" are legal; after "left" the board is full and
 # dead whichever tile spawns in the top-right corner (its neighbours are 16 and 32).
@@ -111,18 +117,19 @@ def test_action_effects_of_two_merging_pairs() -> None:
     env = TwentyFortyEightEnv()
     obs, info = env.reset(options=scenario(board))
     assert info["valid_actions"] == ["right", "down", "left"]
+    # The shapes left (corner, ordered, pairs) are worked out in test_twenty48.py.
+    shape = {"right": (1, 8, 1), "down": (1, 7, 1), "left": (0, 6, 0)}
     assert info["action_effects"] == {
-        "right": {"merges": 2, "score": 12, "empty": 13},
-        "down": {"merges": 0, "score": 0, "empty": 11},
-        "left": {"merges": 2, "score": 12, "empty": 13},
+        name: {"merges": m, "score": s, "empty": e, **dict(zip(SHAPE, shape[name], strict=True))}
+        for name, m, s, e in (("right", 2, 12, 13), ("down", 0, 0, 11), ("left", 2, 12, 13))
     }
     assert list(info["action_effects"]) == info["valid_actions"]
-    moves = obs["text"].split("empty cells after the slide):\n", 1)[1].splitlines()[:4]
+    moves = obs["text"].split("before the new tile):\n", 1)[1].splitlines()[:4]
     assert moves == [
         "  up: illegal (the board would not change)",
-        "  right: merges 2, +12 points, 13 empty",
-        "  down: merges 0, +0 points, 11 empty",
-        "  left: merges 2, +12 points, 13 empty",
+        "  right: merges 2, +12 points, 13 empty, corner 1, 8 ordered, 1 pairs",
+        "  down: merges 0, +0 points, 11 empty, corner 1, 7 ordered, 1 pairs",
+        "  left: merges 2, +12 points, 13 empty, corner 0, 6 ordered, 0 pairs",
     ]
     _, reward, _, _, after = env.step(3)
     assert reward == 12 and after["empty_cells"] == 13 - 1  # the spawn fills one of the 13
@@ -131,7 +138,10 @@ def test_action_effects_of_two_merging_pairs() -> None:
 def test_action_effects_leave_out_illegal_moves() -> None:
     board = [[2, 4, 8, 16], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]]
     _, info = TwentyFortyEightEnv().reset(options=scenario(board))
-    assert info["action_effects"] == {"down": {"merges": 0, "score": 0, "empty": 12}}
+    # Down leaves . . . . (x3) / 2 4 8 16: 16 in a corner, every line in order, no pairs.
+    assert info["action_effects"] == {
+        "down": {"merges": 0, "score": 0, "empty": 12, "corner": 1, "ordered": 8, "pairs": 0}
+    }
     _, info = TwentyFortyEightEnv().reset(options=scenario(DEAD))
     assert info["valid_actions"] == [] and info["action_effects"] == {}
 
@@ -148,8 +158,10 @@ def test_action_effects_follow_the_rules_on_random_play() -> None:
         for name, effect in effects.items():
             after, score, changed = rules.move(board, rules.DIRECTIONS.index(name))
             tiles_merged = after.count(0) - board.count(0)  # a merge makes one tile of two
+            shape = dict(zip(SHAPE, rules.board_shape(after), strict=True))
             assert changed and effect == {"merges": tiles_merged, "score": score,
-                                          "empty": after.count(0)}  # fmt: skip
+                                          "empty": after.count(0), **shape}  # fmt: skip
+            assert tuple(effect) == EFFECT_KEYS
             assert all(type(v) is int for v in effect.values())
         json.dumps(info)
         legal = np.flatnonzero(obs["action_mask"])
