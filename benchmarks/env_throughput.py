@@ -7,7 +7,9 @@ short bursts and the reported ratio is the median of the per-burst ratios, so a 
 machine does not favour whichever env happened to run while it was quiet.
 
 - 2048: ``cosplay/2048-v0`` against ``gymnasium_2048/TwentyFortyEight-v0`` (gymnasium-2048);
-  target: ours with text on >= 3x the peer.
+  target: ours with text on >= 3x the peer. Missed since each slide's effect also reports the
+  shape of the board it leaves (corner, ordered lines, pairs: ~4 us a step; measured in one
+  run under load: 1.85x against 2.89x before; docs/envs/2048.md).
 - Tetris: ``cosplay/Tetris-v0`` placements against Tetris-Gymnasium's
   ``GroupedActionsObservations`` placements; target: >= 2x the peer.
 - Candy Crush has no maintained PyPI peer (lmgame-bench vendors its own engine); its
