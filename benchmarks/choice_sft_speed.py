@@ -2,11 +2,13 @@
 
 One epoch of :func:`~cosplay_agents.training.optim.choice.train_choice_sft` over
 ``--examples`` decisions (chat prompts of ~``--prompt-tokens`` tokens ending in a list of
-lettered options, one-hot targets, batch 4) trains ``action_taking`` of the embedded
-SmolLM2-135M. Each configuration (float32 and bfloat16, where the CPU has bfloat16
-instructions, times each thread count) runs in a fresh process, so its peak RSS (the child's
-own ``ru_maxrss``) is the loaded model plus that training and nothing else; one warm-up step
-is left out of the timing. Issue 29's target is at most 0.5 s per example.
+lettered options, one a line, one-hot targets, batch 4) trains ``action_taking`` of the
+embedded SmolLM2-135M, reading the options as ``--readout`` says (the letter after the list,
+or the end of each option's line: :mod:`cosplay_agents.llm.options`). Each configuration
+(float32 and bfloat16, where the CPU has bfloat16 instructions, times each thread count) runs
+in a fresh process, so its peak RSS (the child's own ``ru_maxrss``) is the loaded model plus
+that training and nothing else; one warm-up step is left out of the timing. Issue 29's target
+is at most 0.5 s per example.
 
     python benchmarks/choice_sft_speed.py                # SmolLM2-135M, ~1 minute
     python benchmarks/choice_sft_speed.py --model tiny   # the tiny test model (float32 only)
@@ -45,6 +47,7 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
     """Load the model in ``args.dtype``, train one epoch; report time, loss and memory."""
     import torch
 
+    from cosplay_agents.llm.options import read_options
     from cosplay_agents.training.optim.adapters import AdapterModel, LoraSettings
     from cosplay_agents.training.optim.choice import ChoiceConfig, ChoiceExample, train_choice_sft
 
@@ -54,28 +57,23 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
     )
     loaded = peak_rss_mb()
     tok = am.tokenizer
-    labels = []
-    for letter in OPTIONS:
-        ids = tok(letter, add_special_tokens=False).input_ids
-        if len(ids) != 1:
-            raise ValueError(f"option label {letter!r} is {len(ids)} tokens in this tokenizer")
-        labels.append(ids[0])
-    listing = " ".join(f"{letter}: drop at column {i}." for i, letter in enumerate(OPTIONS))
+    listing = "\n".join(f"{letter}: drop at column {i}." for i, letter in enumerate(OPTIONS))
 
-    def prompt_ids(turn: int, lines: int) -> list[int]:
+    def example(turn: int, lines: int) -> ChoiceExample:
         messages = [
             {"role": "system", "content": "You play Tetris. Answer with one option letter."},
-            {"role": "user", "content": f"Turn {turn}. {LINE * lines}Options: {listing} Pick:"},
+            {"role": "user", "content": f"Turn {turn}. {LINE * lines}Options:\n{listing}"},
         ]
-        prompt = tok.apply_chat_template(messages, add_generation_prompt=True, tokenize=True)
-        return prompt if isinstance(prompt, list) else list(prompt["input_ids"])
+        reading = read_options(tok, messages, len(OPTIONS), args.readout)
+        target = [float(k == turn % len(OPTIONS)) for k in range(len(OPTIONS))]
+        return ChoiceExample.from_reading(reading, target)
 
-    bare, per_line = len(prompt_ids(0, 0)), len(tok(LINE, add_special_tokens=False).input_ids)
+    bare, per_line = (
+        len(example(0, 0).input_ids),
+        len(tok(LINE, add_special_tokens=False).input_ids),
+    )
     lines = max(0, round((args.prompt_tokens - bare) / per_line))
-    examples = [  # the first one is the warm-up
-        ChoiceExample.one_hot(prompt_ids(i, lines), labels, i % len(OPTIONS))
-        for i in range(args.examples + 1)
-    ]
+    examples = [example(i, lines) for i in range(args.examples + 1)]  # the first: warm-up
     config = ChoiceConfig(epochs=1, batch_size=4)
     train_choice_sft(am, "action_taking", examples[:1], config)
     started = time.perf_counter()
@@ -93,7 +91,7 @@ def run_child(args: argparse.Namespace) -> dict[str, Any]:
 def _child(args: argparse.Namespace, dtype: str, threads: int) -> dict[str, Any]:
     return run_row(__file__, ["--model", args.model, "--examples", str(args.examples),
                               "--prompt-tokens", str(args.prompt_tokens),
-                              "--top-layers", str(args.top_layers),
+                              "--top-layers", str(args.top_layers), "--readout", args.readout,
                               "--dtype", dtype, "--threads", str(threads)])  # fmt: skip
 
 
@@ -105,6 +103,7 @@ def main() -> None:
     p.add_argument(
         "--top-layers", type=int, default=0, help="LoRA in the last N layers only (0: all)"
     )
+    p.add_argument("--readout", default="line", choices=["letter", "line"])
     p.add_argument("--dtype", default="float32", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
@@ -118,7 +117,7 @@ def main() -> None:
     threads = [int(t) for t in args.threads.split(",") if t]
     print(
         f"model={args.model} examples={args.examples} prompt~{args.prompt_tokens} tokens "
-        f"top_layers={args.top_layers or 'all'}"
+        f"top_layers={args.top_layers or 'all'} readout={args.readout}"
     )
     print(
         f"{'dtype':9} {'threads':>7} {'prompt':>6} {'examples/s':>10} {'s/example':>9} "

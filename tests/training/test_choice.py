@@ -228,11 +228,13 @@ def test_same_seed_same_losses_and_the_global_stream_untouched() -> None:
     assert run(1)[0] != first[0]
 
 
-def test_the_speed_benchmark_runs_on_the_tiny_model() -> None:
+@pytest.mark.parametrize("readout", ["letter", "line"])
+def test_the_speed_benchmark_runs_on_the_tiny_model(readout: str) -> None:
     script = Path(__file__).resolve().parents[2] / "benchmarks" / "choice_sft_speed.py"
     command = [sys.executable, str(script), "--model", "tiny", "--examples", "4"]
-    command += ["--dtypes", "float32", "--threads", "1"]
+    command += ["--dtypes", "float32", "--threads", "1", "--readout", readout]
     proc = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
+    assert f"readout={readout}" in proc.stdout
     rows = [line for line in proc.stdout.splitlines() if line.startswith("float32")]
     assert len(rows) == 1 and rows[0].split()[-1] in ("met", "missed"), proc.stdout
