@@ -38,7 +38,7 @@ import resource
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -224,6 +224,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--top-layers", type=int, default=10, help="LoRA in the last N layers")
     parser.add_argument("--grpo-steps", type=int, default=GrpoStage.steps, help="0: no GRPO")
     parser.add_argument("--grpo-seeds", default="310000-310007", help="the SFT model's episodes")
+    parser.add_argument("--grpo-lr", type=float, default=GrpoStage().optim.lr)
     parser.add_argument(
         "--coevolve-iterations", type=int, default=OptionCoevolution.iterations, help="0: none"
     )
@@ -308,6 +309,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         seeds=tuple(parse_seeds(args.grpo_seeds)),
         max_steps=args.train_steps,
         steps=max(1, args.grpo_steps),
+        optim=replace(GrpoStage().optim, lr=args.grpo_lr),
     )
     evaluation = {
         "eval_seeds": args.eval_seeds, "max_steps": args.max_steps, "game": game,
