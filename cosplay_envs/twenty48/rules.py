@@ -315,6 +315,8 @@ def slide_effects(
             (o[2] - n, o[1], o[2], *board_shape(result_board(d, o[3]))) if o[0] else None
             for d, o in enumerate((o0, o1, o2, o3))
         )
+    # outcomes_small's eight line keys, written out again: a helper both call would add ~0.3 us
+    # to outcomes_small, the inner loop of the env and of the expectimax baseline.
     b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13, b14, b15 = board
     r0 = (b0 << 12) | (b1 << 8) | (b2 << 4) | b3
     r1 = (b4 << 12) | (b5 << 8) | (b6 << 4) | b7
