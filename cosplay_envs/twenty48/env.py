@@ -370,7 +370,7 @@ class TwentyFortyEightEnv(gym.Env):
         effects = self._effects
         return {
             "valid_actions": list(_VALID[legal]),
-            "action_effects": {
+            "action_effects": {  # EFFECT_KEYS, written out: a dict literal beats a zip here
                 name: {
                     "merges": effects[d][0],
                     "score": effects[d][1],
