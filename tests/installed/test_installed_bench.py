@@ -21,21 +21,27 @@ def test_wheel_ships_the_presets(wheel):
     assert presets <= names
 
 
-def test_wheel_ships_the_trained_tetris_checkpoint_and_it_loads_by_name(wheel, run_installed):
+def test_wheel_ships_the_trained_checkpoints_and_they_load_by_name(wheel, run_installed):
     names = set(zipfile.ZipFile(wheel).namelist())
-    folder = "cosplay_agents/checkpoints/tetris"
-    assert {f"{folder}/checkpoint.json", f"{folder}/provenance.json",
-            f"{folder}/adapters/action_taking/adapter_model.safetensors",
-            f"{folder}/adapters/action_taking/adapter_config.json"} <= names  # fmt: skip
+    for game in ("2048", "tetris"):
+        folder = f"cosplay_agents/checkpoints/{game}"
+        assert {f"{folder}/checkpoint.json", f"{folder}/provenance.json",
+                f"{folder}/adapters/action_taking/adapter_model.safetensors",
+                f"{folder}/adapters/action_taking/adapter_config.json"} <= names  # fmt: skip
     # load_checkpoint verifies every file's SHA-256: the wheel's copy is the one trained.
     code = (
         "from cosplay_agents.decision.checkpoints import load_checkpoint, packaged_checkpoints;"
-        "c = load_checkpoint('tetris', game='tetris', llm='smollm2');"
-        "print(packaged_checkpoints(), c.game, c.agent_options['readout'], c.path.parent.name)"
+        "print(packaged_checkpoints());"
+        "[print(c.game, c.agent_options['readout'], c.path.parent.name) for c in"
+        " (load_checkpoint(g, game=g, llm='smollm2') for g in ('2048', 'tetris'))]"
     )
     proc = run_installed(["python", "-c", code])
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["['tetris']", "tetris", "line", "checkpoints"]
+    assert proc.stdout.splitlines() == [
+        "['2048', 'tetris']",
+        "2048 line checkpoints",
+        "tetris line checkpoints",
+    ]
 
 
 def test_installed_package_is_the_wheel_not_the_checkout(run_installed):
